@@ -1,0 +1,31 @@
+# `make demo` and `make test` do all set-up on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export DRAKE_ALLOW_NETWORK ?= lcm:meshcat
+export MPLBACKEND ?= Agg
+
+.PHONY: demo test lint bench figures clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/drake-phri simulate --scenario diagrams/sim_default.yaml --duration 20 \
+	  --controller passive --record out/sim.html
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check drake_phri tests bench
+
+test: lint
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	for f in bench/*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .ruff_cache

@@ -1,0 +1,61 @@
+"""`drake-phri` command line.
+
+Each subcommand lives in its own module, which provides
+`add_arguments(parser: argparse.ArgumentParser) -> None` and
+`main(args: argparse.Namespace) -> int`. Only the chosen subcommand's module is
+imported, so `drake-phri --help` stays fast and a broken subcommand cannot break the
+others.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "simulate": ("drake_phri.experiments.simulate", "run the simulated closed loop"),
+    "render-diagram": ("drake_phri.experiments.render", "render diagrams as SVG (graphviz)"),
+    "train": ("drake_phri.experiments.train", "run Algorithm 1 (GP Q-learning)"),
+    "evaluate": ("drake_phri.experiments.evaluate", "evaluate a policy against baselines"),
+    "reproduce": ("drake_phri.experiments.reproduce", "reproduce the paper's experiments"),
+    "emulate-robot": ("drake_phri.station.emulator", "simulated PR2 behind the LCM protocol"),
+    "run-hardware": ("drake_phri.station.runner", "run a policy against the LCM robot"),
+}
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drake-phri",
+        description="Sensorimotor RL for physical human-robot interaction on Drake.",
+    )
+    lines = "\n".join(f"  {name:16s}{text}" for name, (_, text) in COMMANDS.items())
+    parser.epilog = "commands:\n" + lines
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("command", choices=sorted(COMMANDS), metavar="command")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in COMMANDS:
+        _top_parser().parse_args(argv)  # prints help or a usage error, exits
+        return 2
+    name = argv[0]
+    module_name, text = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name == module_name:
+            print(f"drake-phri {name}: not available in this version", file=sys.stderr)
+            return 2
+        raise
+    parser = argparse.ArgumentParser(prog=f"drake-phri {name}", description=text)
+    module.add_arguments(parser)
+    args = parser.parse_args(argv[1:])
+    return int(module.main(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Closed-loop runs, the paper's experiments, metrics, figures and the report."""

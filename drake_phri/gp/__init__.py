@@ -1,0 +1,1 @@
+"""Gaussian processes in pure NumPy/SciPy (no pydrake)."""

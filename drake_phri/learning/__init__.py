@@ -1,0 +1,1 @@
+"""The paper's learning method in pure NumPy/SciPy (no pydrake)."""

@@ -1,0 +1,1 @@
+"""The swappable hardware boundary: make_station(scenario) builds sim or hardware."""
