@@ -1,0 +1,209 @@
+"""Scenario: what a station (simulated or hardware) and its surroundings are made of.
+
+
+A scenario is a tree of dataclasses loaded from YAML with
+`pydrake.common.yaml.yaml_load_typed`, in the style of Drake's examples/hardware_sim.
+Every field has a default, so a YAML file only lists what it changes. An unknown or
+mistyped key is an error that names the file and the key.
+
+Units: SI (m, kg, s, rad, N). Ball positions d are scaled to [0, 1] along the plank
+(0 at the robot's grip, 1 at the human's grip), as in ../shared/DESIGN.md.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads the field types.
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+@dataclass
+class PlankConfig:
+    """The plank held by the robot's hand at d = 0 and the human at d = 1."""
+
+    length: float = 1.0  # m, along the plank's x axis
+    width: float = 0.25  # m
+    thickness: float = 0.02  # m
+    mass: float = 1.0  # kg
+    rim_height: float = 0.02  # m, low rims at both ends
+
+
+@dataclass
+class BallConfig:
+    """The ball rolling without slipping along the plank."""
+
+    radius: float = 0.03  # m
+    mass: float = 0.1  # kg
+    hollow: bool = False  # solid: a = 5/7 g sin(alpha); hollow: 3/5 g sin(alpha)
+    initial_d: float = 0.3  # scaled position in [0, 1]
+    initial_d_dot: float = 0.0  # scaled velocity, 1/s
+
+
+@dataclass
+class ArmConfig:
+    """The PR2-like 7-DOF left arm and its joint-level tracking controller."""
+
+    # Joint order: shoulder_pan, shoulder_lift, upper_arm_roll, elbow_flex,
+    # forearm_roll, wrist_flex, wrist_roll (rad). Empty = the model's nominal posture.
+    initial_q: list[float] = field(default_factory=list)
+    torso_lift: float = 0.0  # m, fixed prismatic torso height in [0, 0.33]
+    kp: float = 400.0  # joint-level stiffness gain (1/s^2 after inverse dynamics)
+    kd: float = 40.0  # joint-level damping gain (1/s)
+
+
+@dataclass
+class CommandLimits:
+    """Bounds xi on the end-effector velocity command a = [x_dot, z_dot, theta_dot]."""
+
+    max_velocity: list[float] = field(default_factory=lambda: [0.1, 0.1, 0.2])
+
+
+@dataclass
+class FixtureConfig:
+    """A stiff spring that holds the plank's far end when no human partner is there."""
+
+    enabled: bool = True
+    stiffness: float = 5000.0  # N/m per translational axis
+    damping: float = 100.0  # N s/m
+    rotational_stiffness: float = 0.0  # N m/rad (0 = a pin: the far end may pitch)
+    rotational_damping: float = 0.0  # N m s/rad
+
+
+@dataclass
+class HumanPartnerConfig:
+    """The simulated human partner holding the plank's far end with both hands."""
+
+    role: str = "none"  # none | equal | leader | follower | passive
+    stiffness: float = 600.0  # N/m, two-handed grip, per translational axis
+    damping: float = 40.0  # N s/m
+    rotational_stiffness: float = 20.0  # N m/rad
+    rotational_damping: float = 2.0  # N m s/rad
+    delay: float = 0.2  # s, latency of the human's ball-vision loop
+    noise_std: float = 0.01  # scaled d units, noise of what the human sees
+    kp: float = 0.0  # 0 = the role's default gain
+    kd: float = 0.0  # 0 = the role's default gain
+    max_tilt: float = 0.15  # rad, the human's own tilt limit
+    # [t_start, t_end] intervals (s) during which the human does not see the ball.
+    look_away: list[list[float]] = field(default_factory=list)
+    seed: int = 0
+
+
+@dataclass
+class VisionConfig:
+    """The ball-vision estimator: samples d at 1/period Hz."""
+
+    period: float = 0.25  # s
+    noise_std: float = 0.01  # scaled d units
+    dropout_probability: float = 0.0  # per sample
+    seed: int = 0
+
+
+@dataclass
+class LcmConfig:
+    """The LCM bus and channels of the hardware boundary (memq://null = off)."""
+
+    url: str = "memq://null"
+    command_channel: str = "PHRI_EE_TWIST_COMMAND"
+    status_channel: str = "PHRI_ROBOT_STATUS"
+    wrench_channel: str = "PHRI_WRIST_WRENCH"
+    ball_channel: str = "PHRI_BALL_MEASUREMENT"
+    command_rate: float = 200.0  # Hz, re-send rate of the latest decision
+    status_timeout: float = 0.5  # s, older status = stale
+
+
+@dataclass
+class Scenario:
+    """Everything a station and its surroundings are made of."""
+
+    name: str = "sim_default"
+    hardware: bool = False  # True: make_station builds the LCM hardware interface
+    time_step: float = 0.002  # s, MultibodyPlant discrete step
+    control_period: float = 0.25  # s, 4 Hz decisions
+    plank: PlankConfig = field(default_factory=PlankConfig)
+    ball: BallConfig = field(default_factory=BallConfig)
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    command_limits: CommandLimits = field(default_factory=CommandLimits)
+    fixture: FixtureConfig = field(default_factory=FixtureConfig)
+    human: HumanPartnerConfig = field(default_factory=HumanPartnerConfig)
+    vision: VisionConfig = field(default_factory=VisionConfig)
+    lcm: LcmConfig = field(default_factory=LcmConfig)
+    # Goal schedule: [[t, d_star], ...], t in s, d_star in [0, 1]; the first entry
+    # holds from t = 0.
+    goal_steps: list[list[float]] = field(default_factory=lambda: [[0.0, 0.5]])
+    random_seed: int = 0
+
+
+class ScenarioError(ValueError):
+    """A scenario file or value is wrong; the message names the file and key."""
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Loads a Scenario from a YAML file; unknown keys and bad values are errors."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file not found: {path}")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=Scenario())
+    except (RuntimeError, ValueError, TypeError) as err:
+        raise ScenarioError(f"{path}: {err}") from err
+    validate_scenario(scenario, source=str(path))
+    return scenario
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> None:
+    """Writes a scenario as YAML (all fields), atomically."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(yaml_dump_typed(scenario))
+    tmp.replace(path)
+
+
+_ROLES = ("none", "equal", "leader", "follower", "passive")
+
+
+def validate_scenario(scenario: Scenario, source: str = "scenario") -> None:
+    """Checks values the YAML types cannot; raises ScenarioError naming the key."""
+
+    def fail(key: str, why: str) -> None:
+        raise ScenarioError(f"{source}: key '{key}': {why}")
+
+    if scenario.time_step <= 0:
+        fail("time_step", f"must be > 0, got {scenario.time_step}")
+    if scenario.control_period <= 0:
+        fail("control_period", f"must be > 0, got {scenario.control_period}")
+    if len(scenario.command_limits.max_velocity) != 3 or any(
+        v <= 0 for v in scenario.command_limits.max_velocity
+    ):
+        fail("command_limits.max_velocity", "needs 3 positive values [x_dot, z_dot, theta_dot]")
+    if scenario.arm.initial_q and len(scenario.arm.initial_q) != 7:
+        fail("arm.initial_q", f"needs 7 joint angles, got {len(scenario.arm.initial_q)}")
+    if not 0.0 <= scenario.arm.torso_lift <= 0.33:
+        fail("arm.torso_lift", f"must be in [0, 0.33] m, got {scenario.arm.torso_lift}")
+    for key in ("length", "width", "thickness", "mass"):
+        if getattr(scenario.plank, key) <= 0:
+            fail(f"plank.{key}", "must be > 0")
+    if scenario.ball.radius <= 0 or scenario.ball.mass <= 0:
+        fail("ball", "radius and mass must be > 0")
+    if not 0.0 <= scenario.ball.initial_d <= 1.0:
+        fail("ball.initial_d", f"must be in [0, 1], got {scenario.ball.initial_d}")
+    if scenario.human.role not in _ROLES:
+        fail("human.role", f"'{scenario.human.role}' is not one of {', '.join(_ROLES)}")
+    for i, interval in enumerate(scenario.human.look_away):
+        if len(interval) != 2 or interval[1] < interval[0]:
+            fail(f"human.look_away[{i}]", f"needs [t_start, t_end], got {interval}")
+    if not 0.0 <= scenario.vision.dropout_probability <= 1.0:
+        fail("vision.dropout_probability", "must be in [0, 1]")
+    if not scenario.goal_steps:
+        fail("goal_steps", "needs at least one [t, d_star] entry")
+    for i, step in enumerate(scenario.goal_steps):
+        if len(step) != 2 or not 0.0 <= step[1] <= 1.0:
+            fail(f"goal_steps[{i}]", f"needs [t, d_star] with d_star in [0, 1], got {step}")
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """A plain-dict copy (for JSON metadata)."""
+    return dataclasses.asdict(scenario)
