@@ -1,0 +1,200 @@
+"""Artifacts on disk: .npz arrays (allow_pickle=False) with a JSON header, and JSON files.
+
+Every .npz written here holds the named numeric arrays plus one entry `__header__`: the
+UTF-8 bytes of a JSON object
+  {"format": "drake_phri-artifact", "version": 1, "kind": <kind>, "meta": {...},
+   "arrays": {name: {"shape": [...], "dtype": "float64", "sha256": hex}}, "header_sha256": hex}
+where header_sha256 is the SHA-256 of the canonical JSON of the other fields. Loading checks
+the format tag, version, kind, the set of arrays, each array's shape, dtype and checksum,
+and the header's checksum; a corrupted, truncated, edited or foreign file fails with an
+ArtifactError that names the file and what was wrong. Nothing is unpickled, so loading
+never executes code. JSON files carry the same format/version/kind and a checksum.
+Files are written atomically: a temporary file in the same folder, fsync, os.replace.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "drake_phri-artifact"
+VERSION = 1
+_HEADER = "__header__"
+_ALLOWED_KINDS = "biuf"  # bool, int, uint, float numpy dtype kinds
+
+
+class ArtifactError(ValueError):
+    """An artifact file is missing, corrupted, edited, foreign or of the wrong kind."""
+
+
+def _canonical(obj: Any) -> bytes:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _array_sha(a: np.ndarray) -> str:
+    return _sha(np.ascontiguousarray(a).tobytes())
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Writes `data` to `path` atomically (tmp file in the same folder + os.replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def save_npz(
+    path: str | Path, kind: str, arrays: Mapping[str, np.ndarray], meta: Mapping | None = None
+) -> None:
+    """Writes numeric arrays and JSON-able `meta` as a checked .npz artifact of `kind`."""
+    import io
+
+    entries: dict[str, np.ndarray] = {}
+    manifest: dict[str, dict] = {}
+    for name, value in arrays.items():
+        if name == _HEADER or not name.isidentifier():
+            raise ArtifactError(f"{path}: bad array name {name!r}")
+        a = np.ascontiguousarray(value)
+        if a.dtype.kind not in _ALLOWED_KINDS:
+            raise ArtifactError(f"{path}: array {name!r} has non-numeric dtype {a.dtype}")
+        entries[name] = a
+        manifest[name] = {"shape": list(a.shape), "dtype": a.dtype.str, "sha256": _array_sha(a)}
+    header = {
+        "format": FORMAT,
+        "version": VERSION,
+        "kind": kind,
+        "meta": dict(meta or {}),
+        "arrays": manifest,
+    }
+    header["header_sha256"] = _sha(_canonical(header))
+    entries[_HEADER] = np.frombuffer(_canonical(header), dtype=np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **entries)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_npz(path: str | Path, kind: str) -> tuple[dict[str, np.ndarray], dict]:
+    """Reads a .npz artifact of `kind`; returns (arrays, meta). Raises ArtifactError."""
+    path = Path(path)
+    if not path.is_file():
+        raise ArtifactError(f"{path}: artifact file not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = list(z.files)
+            if _HEADER not in names:
+                raise ArtifactError(f"{path}: not a drake_phri artifact (no {_HEADER} entry)")
+            raw = z[_HEADER]
+            data = {n: z[n] for n in names if n != _HEADER}
+    except ArtifactError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as err:
+        why = f"{type(err).__name__}: {err}"
+        raise ArtifactError(f"{path}: unreadable or corrupted .npz ({why})") from None
+    if raw.dtype != np.uint8 or raw.ndim != 1:
+        raise ArtifactError(f"{path}: malformed {_HEADER} entry")
+    try:
+        header = json.loads(raw.tobytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ArtifactError(f"{path}: header is not valid JSON ({err})") from None
+    _check_header(path, header, kind)
+    manifest = header["arrays"]
+    if not isinstance(manifest, dict) or set(manifest) != set(data):
+        missing = sorted(set(manifest) - set(data)) if isinstance(manifest, dict) else []
+        extra = sorted(set(data) - set(manifest)) if isinstance(manifest, dict) else []
+        raise ArtifactError(
+            f"{path}: array set differs from header (missing {missing}, extra {extra})"
+        )
+    for name, a in data.items():
+        m = manifest[name]
+        if not isinstance(m, dict):
+            raise ArtifactError(f"{path}: header entry for array {name!r} is malformed")
+        if list(a.shape) != m.get("shape") or a.dtype.str != m.get("dtype"):
+            raise ArtifactError(
+                f"{path}: array {name!r} has shape {list(a.shape)} dtype {a.dtype.str}, "
+                f"header says {m.get('shape')} {m.get('dtype')}"
+            )
+        if _array_sha(a) != m.get("sha256"):
+            raise ArtifactError(
+                f"{path}: array {name!r} fails its checksum (file edited or corrupted)"
+            )
+    return data, header["meta"]
+
+
+def _check_header(path: Path, header: Any, kind: str) -> None:
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise ArtifactError(f"{path}: foreign file (format tag is not {FORMAT!r})")
+    if header.get("version") != VERSION:
+        raise ArtifactError(
+            f"{path}: unsupported artifact version {header.get('version')!r} (expected {VERSION})"
+        )
+    if header.get("kind") != kind:
+        raise ArtifactError(f"{path}: artifact kind is {header.get('kind')!r}, expected {kind!r}")
+    body = {k: v for k, v in header.items() if k != "header_sha256"}
+    try:
+        ok = _sha(_canonical(body)) == header.get("header_sha256")
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ArtifactError(f"{path}: header fails its checksum (file edited or corrupted)")
+    if not isinstance(header.get("meta"), dict):
+        raise ArtifactError(f"{path}: header 'meta' is not an object")
+
+
+def save_json(path: str | Path, kind: str, data: Mapping) -> None:
+    """Writes a JSON artifact {format, version, kind, data, sha256} atomically."""
+    body = {"format": FORMAT, "version": VERSION, "kind": kind, "data": dict(data)}
+    body["sha256"] = _sha(_canonical(body))
+    text = json.dumps(body, indent=2, sort_keys=True, allow_nan=False) + "\n"
+    atomic_write_bytes(path, text.encode())
+
+
+def load_json(path: str | Path, kind: str) -> dict:
+    """Reads a JSON artifact of `kind` written by save_json; returns its data."""
+    path = Path(path)
+    if not path.is_file():
+        raise ArtifactError(f"{path}: artifact file not found")
+    try:
+        body = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ArtifactError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(body, dict) or body.get("format") != FORMAT:
+        raise ArtifactError(f"{path}: foreign file (format tag is not {FORMAT!r})")
+    if body.get("version") != VERSION:
+        raise ArtifactError(f"{path}: unsupported artifact version {body.get('version')!r}")
+    if body.get("kind") != kind:
+        raise ArtifactError(f"{path}: artifact kind is {body.get('kind')!r}, expected {kind!r}")
+    rest = {k: v for k, v in body.items() if k != "sha256"}
+    if _sha(_canonical(rest)) != body.get("sha256"):
+        raise ArtifactError(f"{path}: fails its checksum (file edited or corrupted)")
+    if not isinstance(body.get("data"), dict):
+        raise ArtifactError(f"{path}: 'data' is not an object")
+    return body["data"]
+
+
+def require(arrays: Mapping[str, np.ndarray], name: str, path: str | Path, ndim: int | None = None):
+    """Returns arrays[name], or raises ArtifactError naming the file and missing array."""
+    if name not in arrays:
+        raise ArtifactError(f"{path}: missing array {name!r}")
+    a = arrays[name]
+    if ndim is not None and a.ndim != ndim:
+        raise ArtifactError(f"{path}: array {name!r} must be {ndim}-D, got shape {a.shape}")
+    return a

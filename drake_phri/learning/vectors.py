@@ -1,0 +1,24 @@
+"""Names and indices of the state and action vectors (../shared/DESIGN.md).
+
+s = [x, z, theta, delta_d, d, d_dot, tau] (7): end-effector x, z (m), pitch theta (rad),
+delta_d = d - d*, ball position d and velocity d_dot (scaled plank units, 1/s), and tau
+= sum of absolute wrist torques (N m).
+a = [x_dot, z_dot, theta_dot] (3): end-effector velocity (m/s, m/s, rad/s).
+"""
+
+from __future__ import annotations
+
+STATE_NAMES: tuple[str, ...] = ("x", "z", "theta", "delta_d", "d", "d_dot", "tau")
+ACTION_NAMES: tuple[str, ...] = ("x_dot", "z_dot", "theta_dot")
+STATE_DIM = 7
+ACTION_DIM = 3
+INPUT_DIM = STATE_DIM + ACTION_DIM  # [s, a]
+
+X, Z, THETA, DELTA_D, D, D_DOT, TAU = range(STATE_DIM)
+# The state entries the forward model predicts the change of; delta_d follows d.
+MODELLED: tuple[int, ...] = (X, Z, THETA, D, D_DOT, TAU)
+# The state entries the cost weighs: [delta_d, d_dot, tau].
+COST_INDICES: tuple[int, ...] = (DELTA_D, D_DOT, TAU)
+
+# Default bounds xi on the action (m/s, m/s, rad/s).
+DEFAULT_XI: tuple[float, float, float] = (0.1, 0.1, 0.2)
