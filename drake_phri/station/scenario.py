@@ -85,6 +85,11 @@ class HumanPartnerConfig:
     # [t_start, t_end] intervals (s) during which the human does not see the ball.
     look_away: list[list[float]] = field(default_factory=list)
     seed: int = 0
+    velocity_noise_std: float = 0.03  # 1/s, noise of the d_dot the human sees
+    update_period: float = 0.01  # s, the human's internal loop (delay line, reaching)
+    reach_time: float = 0.4  # s, 95 % time of the critically damped (smooth) reaching
+    follow_time_constant: float = 0.5  # s, follower: horizontal reference yields to the plank
+    weight_support: float = 0.5  # share of plank + ball weight carried as feedforward force
 
 
 @dataclass
@@ -95,6 +100,12 @@ class VisionConfig:
     noise_std: float = 0.01  # scaled d units
     dropout_probability: float = 0.0  # per sample
     seed: int = 0
+    # s, age of the newest image at a control tick: besides t = 0 the camera samples at
+    # t = k period - latency, so a decision at k period sees an image `latency` old.
+    latency: float = 0.02
+    # d_dot = smoothing * previous + (1 - smoothing) * finite difference of the last two
+    # valid samples (0 = raw finite difference).
+    velocity_smoothing: float = 0.5
 
 
 @dataclass
@@ -197,6 +208,21 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> None:
             fail(f"human.look_away[{i}]", f"needs [t_start, t_end], got {interval}")
     if not 0.0 <= scenario.vision.dropout_probability <= 1.0:
         fail("vision.dropout_probability", "must be in [0, 1]")
+    if scenario.vision.period <= 0:
+        fail("vision.period", f"must be > 0, got {scenario.vision.period}")
+    if not 0.0 < scenario.vision.latency < scenario.vision.period:
+        fail("vision.latency", f"must be in (0, vision.period), got {scenario.vision.latency}")
+    if not 0.0 <= scenario.vision.velocity_smoothing < 1.0:
+        fail("vision.velocity_smoothing", "must be in [0, 1)")
+    for key in ("vision.seed", "human.seed"):
+        section, name = key.split(".")
+        if getattr(getattr(scenario, section), name) < 0:
+            fail(key, "must be >= 0")
+    if scenario.human.delay < 0:
+        fail("human.delay", f"must be >= 0, got {scenario.human.delay}")
+    for key in ("update_period", "reach_time", "follow_time_constant"):
+        if getattr(scenario.human, key) <= 0:
+            fail(f"human.{key}", f"must be > 0, got {getattr(scenario.human, key)}")
     if not scenario.goal_steps:
         fail("goal_steps", "needs at least one [t, d_star] entry")
     for i, step in enumerate(scenario.goal_steps):

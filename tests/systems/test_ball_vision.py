@@ -1,0 +1,100 @@
+"""BallVisionEstimator: noise and dropout statistics (Monte Carlo), d_dot, timing, NaN."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_phri.station.scenario import VisionConfig
+from drake_phri.systems.ball_vision import BallVisionEstimator
+
+
+class _Ramp(LeafSystem):
+    """[d0 + v t, v] (a ball rolling at constant speed)."""
+
+    def __init__(self, d0, v):
+        super().__init__()
+        self.DeclareVectorOutputPort(
+            "y", 2, lambda c, out: out.SetFromVector([d0 + v * c.get_time(), v])
+        )
+
+
+def _run(config, source, samples, extra_evaluations=0):
+    """Measurements right after each of the first `samples` samples."""
+    builder = DiagramBuilder()
+    source = builder.AddSystem(source)
+    vision = builder.AddSystem(BallVisionEstimator(config))
+    builder.Connect(source.get_output_port(), vision.GetInputPort("true_ball_state"))
+    simulator = Simulator(builder.Build())
+    context = vision.GetMyContextFromRoot(simulator.get_context())
+    port = vision.GetOutputPort("ball_measurement")
+    simulator.Initialize()
+    out = [np.array(port.Eval(context))]
+    for k in range(1, samples):
+        for _ in range(extra_evaluations):
+            port.Eval(context)
+            simulator.AdvanceTo(context.get_time() + 0.001)
+        simulator.AdvanceTo(k * config.period - config.latency + 1e-9)
+        out.append(np.array(port.Eval(context)))
+    return np.array(out)
+
+
+def test_noise_statistics_monte_carlo():
+    n, sigma = 400, 0.02
+    out = _run(VisionConfig(noise_std=sigma, seed=3), ConstantVectorSource([0.5, 0.0]), n)
+    assert np.all(out[:, 2] == 1.0)
+    residual = out[:, 0] - 0.5
+    assert abs(residual.mean()) < 4 * sigma / np.sqrt(n)
+    # Sample std within a 99.99 % chi-square-ish band: sd(s) ~ sigma / sqrt(2 n).
+    assert abs(residual.std(ddof=1) - sigma) < 4 * sigma / np.sqrt(2 * n)
+
+
+def test_dropout_rate_and_hold():
+    n, p = 400, 0.3
+    out = _run(VisionConfig(dropout_probability=p, seed=1), ConstantVectorSource([0.5, 0.0]), n)
+    dropped = out[:, 2] == 0.0
+    assert abs(dropped.mean() - p) < 4 * np.sqrt(p * (1 - p) / n)
+    for k in np.flatnonzero(dropped[1:]) + 1:  # a dropout holds the previous estimate
+        np.testing.assert_array_equal(out[k, :2], out[k - 1, :2])
+
+
+def test_reproducible_and_independent_of_evaluations():
+    config = VisionConfig(noise_std=0.01, dropout_probability=0.2, seed=7)
+    a = _run(config, ConstantVectorSource([0.4, 0.0]), 30)
+    b = _run(config, ConstantVectorSource([0.4, 0.0]), 30, extra_evaluations=3)
+    np.testing.assert_array_equal(a, b)
+    other = VisionConfig(noise_std=0.01, dropout_probability=0.2, seed=8)
+    c = _run(other, ConstantVectorSource([0.4, 0.0]), 30)
+    assert not np.array_equal(a, c)
+
+
+def test_sample_times_and_exact_velocity_without_noise():
+    config = VisionConfig(noise_std=0.0, velocity_smoothing=0.0, latency=0.02)
+    out = _run(config, _Ramp(0.2, 0.1), 6)
+    sample_times = np.array([0.0] + [k * 0.25 - 0.02 for k in range(1, 6)])
+    np.testing.assert_allclose(out[:, 0], 0.2 + 0.1 * sample_times, atol=1e-12)
+    assert out[0, 1] == 0.0  # one sample: no velocity yet
+    np.testing.assert_allclose(out[1:, 1], 0.1, atol=1e-9)
+
+
+def test_smoothed_velocity_converges_to_the_ramp_speed():
+    config = VisionConfig(noise_std=0.0, velocity_smoothing=0.5)
+    out = _run(config, _Ramp(0.1, 0.05), 20)
+    # The smoothed estimate after k finite differences: v (1 - 0.5^k) (it starts at 0).
+    k = np.arange(20)
+    np.testing.assert_allclose(out[:, 1], 0.05 * (1 - 0.5**k), atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0], [1.2, 0.0], [-0.1, 0.0], [np.inf, np.nan]])
+def test_out_of_view_or_nan_flags_invalid_and_never_raises(bad):
+    out = _run(VisionConfig(), ConstantVectorSource(bad), 5)
+    assert np.all(out[:, 2] == 0.0)
+    assert np.all(np.isnan(out[:, :2]))  # nothing valid was ever seen: no estimate
+
+
+def test_bad_config_names_the_field():
+    with pytest.raises(ValueError, match="latency"):
+        BallVisionEstimator(VisionConfig(latency=0.3))
+    with pytest.raises(ValueError, match="dropout_probability"):
+        BallVisionEstimator(VisionConfig(dropout_probability=1.5))
