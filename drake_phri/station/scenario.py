@@ -118,7 +118,16 @@ class LcmConfig:
     wrench_channel: str = "PHRI_WRIST_WRENCH"
     ball_channel: str = "PHRI_BALL_MEASUREMENT"
     command_rate: float = 200.0  # Hz, re-send rate of the latest decision
-    status_timeout: float = 0.5  # s, older status = stale
+    # s, robot status or wrench older than this = stale: the station sends zero twists
+    # (10 missed messages at status_rate; the SafetyFilter's own limit is 2 control periods)
+    status_timeout: float = 0.1
+    status_rate: float = 100.0  # Hz, robot status and wrench rate (the emulator sends this)
+    ball_timeout: float = 0.75  # s, no ball message for this long = vision dropout
+    command_timeout: float = 0.1  # s, robot side: no valid command this long = zero twist
+    first_status_timeout: float = 10.0  # s, run-hardware waits this long for the robot
+    silence_timeout: float = 1.0  # s, run-hardware exits non-zero after this much silence
+    # N, wrist force magnitude above which the SafetyFilter stops (latched), both stations
+    max_wrist_force: float = 60.0
 
 
 @dataclass

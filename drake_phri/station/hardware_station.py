@@ -1,0 +1,127 @@
+"""The hardware station: the PR2 behind LCM, with the simulated station's port names.
+
+Like Drake's examples/hardware_sim, the same Scenario builds either station; the
+policy side connects by port name only. Protocol: docs/hardware_protocol.md.
+
+    ee_velocity_command -> PhriCommandSender -> LcmPublisherSystem (command_rate Hz)
+    LcmSubscriberSystem x3 (raw bytes) -> PhriStatusReceiver -> ee_pose, wrist_wrench,
+                                                                ball_measurement, status_age
+"""
+
+from __future__ import annotations
+
+import math
+
+from drake import lcmt_robot_state
+from pydrake.lcm import DrakeLcm, DrakeLcmInterface
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.lcm import (
+    LcmInterfaceSystem,
+    LcmPublisherSystem,
+    LcmSubscriberSystem,
+    PySerializer,
+)
+
+from drake_phri.station.command_sender import PhriCommandSender
+from drake_phri.station.lcm_raw import RawLcmSerializer
+from drake_phri.station.scenario import LcmConfig, Scenario, ScenarioError
+from drake_phri.station.status_receiver import PhriStatusReceiver
+
+# Ports a hardware station exports (DESIGN.md's station ports + status_age).
+INPUT_PORTS = ("ee_velocity_command",)
+OUTPUT_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "status_age")
+RECEIVER_NAME = "status_receiver"
+COMMAND_SENDER_NAME = "command_sender"
+
+
+def validate_lcm_config(config: LcmConfig, source: str = "scenario") -> None:
+    """Checks the `lcm:` keys; raises ScenarioError naming the key."""
+
+    def fail(key: str, why: str) -> None:
+        raise ScenarioError(f"{source}: key 'lcm.{key}': {why}")
+
+    if not config.url.startswith(("udpm://", "memq://")):
+        fail("url", f"needs a udpm:// or memq:// LCM URL, got '{config.url}'")
+    channels = [
+        config.command_channel,
+        config.status_channel,
+        config.wrench_channel,
+        config.ball_channel,
+    ]
+    for key, name in zip(("command", "status", "wrench", "ball"), channels, strict=True):
+        if not name:
+            fail(f"{key}_channel", "must not be empty")
+    if len(set(channels)) != len(channels):
+        fail("*_channel", f"the four channels must differ, got {channels}")
+    if config.command_rate < 100.0:
+        fail("command_rate", f"must be >= 100 Hz (protocol), got {config.command_rate}")
+    for key in (
+        "status_rate",
+        "status_timeout",
+        "ball_timeout",
+        "command_timeout",
+        "first_status_timeout",
+        "silence_timeout",
+        "max_wrist_force",
+    ):
+        value = getattr(config, key)
+        if not (math.isfinite(value) and value > 0):
+            fail(key, f"must be a finite value > 0, got {value}")
+    if config.status_timeout < 2.0 / config.status_rate:
+        fail(
+            "status_timeout",
+            f"must cover >= 2 status periods (2/status_rate s), got {config.status_timeout}",
+        )
+
+
+def make_hardware_station(scenario: Scenario, lcm: DrakeLcmInterface | None = None) -> Diagram:
+    """Builds the LCM interface Diagram named 'hardware_station'.
+
+    lcm: the bus to use; None = a new DrakeLcm(scenario.lcm.url). The Diagram keeps it
+    alive. Ports: input ee_velocity_command (3); outputs ee_pose (3), wrist_wrench (6),
+    ball_measurement (3), status_age (1) (see PhriStatusReceiver). Run it in a
+    Simulator with set_target_realtime_rate(1.0): context time is the local clock
+    for staleness and command timestamps.
+    """
+    config = scenario.lcm
+    validate_lcm_config(config)
+    if lcm is None:
+        lcm = DrakeLcm(config.url)
+    period = 1.0 / config.command_rate
+    builder = DiagramBuilder()
+    interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+
+    receiver = builder.AddNamedSystem(
+        RECEIVER_NAME,
+        PhriStatusReceiver(period, config.status_timeout, config.ball_timeout),
+    )
+    for name, channel in (
+        ("robot_status", config.status_channel),
+        ("wrist_wrench", config.wrench_channel),
+        ("ball_measurement", config.ball_channel),
+    ):
+        subscriber = builder.AddNamedSystem(
+            f"{name}_subscriber", LcmSubscriberSystem(channel, RawLcmSerializer(), interface)
+        )
+        builder.Connect(subscriber.get_output_port(), receiver.GetInputPort(f"{name}_bytes"))
+
+    sender = builder.AddNamedSystem(
+        COMMAND_SENDER_NAME,
+        PhriCommandSender(scenario.command_limits.max_velocity, config.status_timeout),
+    )
+    publisher = builder.AddNamedSystem(
+        "command_publisher",
+        LcmPublisherSystem(
+            config.command_channel, PySerializer(lcmt_robot_state), interface, period
+        ),
+    )
+    builder.Connect(sender.get_output_port(), publisher.get_input_port())
+    builder.Connect(receiver.GetOutputPort("status_age"), sender.GetInputPort("status_age"))
+
+    builder.ExportInput(sender.GetInputPort("ee_velocity_command"), "ee_velocity_command")
+    for port in OUTPUT_PORTS:
+        builder.ExportOutput(receiver.GetOutputPort(port), port)
+    diagram = builder.Build()
+    diagram.set_name("hardware_station")
+    diagram.lcm = lcm  # keeps the bus alive with the Diagram; callers may use it too
+    return diagram

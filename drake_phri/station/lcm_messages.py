@@ -1,0 +1,210 @@
+"""Encode, decode and validate the LCM messages of the hardware protocol.
+
+The protocol (docs/hardware_protocol.md) uses Drake's shipped lcmt types only:
+
+| channel (LcmConfig)  | type              | content                                        |
+|----------------------|-------------------|------------------------------------------------|
+| command_channel      | lcmt_robot_state  | twist [x_dot, z_dot, theta_dot] (m/s, m/s, rad/s) |
+| status_channel       | lcmt_robot_state  | end-effector pose [x, z, theta] (m, m, rad)     |
+| wrench_channel       | lcmt_force_torque | wrist wrench, sensor frame (N, N m)            |
+| ball_channel         | lcmt_robot_state  | ball [d, d_dot, valid] (1, 1/s, flag)          |
+
+Every message carries a timestamp in microseconds (`utime`; `timestamp` for
+lcmt_force_torque) on the sender's clock. A decoder returns a `Decoded(utime, values)`
+or raises `MessageError` whose `reason` is one of `REASONS`; it never returns NaN or
+out-of-range values. This module needs the `drake` LCM types but not pydrake.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from drake import lcmt_force_torque, lcmt_robot_state
+
+TWIST_NAMES = ("x_dot", "z_dot", "theta_dot")
+POSE_NAMES = ("x", "z", "theta")
+BALL_NAMES = ("d", "d_dot", "valid")
+
+# Plausibility bounds: a value outside them is a broken sensor or bridge, not a state.
+POSE_BOUNDS = ((-1.0, 2.0), (-1.0, 2.5), (-math.pi / 2, math.pi / 2))  # x, z (m), theta (rad)
+MAX_FORCE = 1000.0  # N, per axis
+MAX_TORQUE = 100.0  # N m, per axis
+BALL_D_BOUNDS = (-0.25, 1.25)  # scaled plank units; the plank is [0, 1]
+MAX_BALL_SPEED = 10.0  # 1/s
+MAX_UTIME = 2**62  # us; rejects garbage timestamps
+# float32 rounding of a twist exactly at its bound must not count as out of range.
+_TWIST_TOLERANCE = 1e-6
+
+REASONS = (
+    "truncated",  # fewer or more bytes than the type's encoding
+    "foreign_type",  # fingerprint of another LCM type
+    "wrong_fields",  # lcmt_robot_state with other entry names or count
+    "non_finite",  # NaN or inf
+    "out_of_range",  # outside the bounds above
+    "bad_utime",  # negative or absurd timestamp
+)
+
+
+class MessageError(ValueError):
+    """A message failed to decode or validate; `reason` is one of REASONS."""
+
+    def __init__(self, reason: str, detail: str):
+        assert reason in REASONS, reason
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+@dataclass(frozen=True)
+class Decoded:
+    """A validated message: sender timestamp (us) and values (float64)."""
+
+    utime: int
+    values: np.ndarray
+
+
+def _vector(values: Sequence[float], size: int, what: str) -> np.ndarray:
+    array = np.asarray(values, dtype=float).reshape(-1)
+    if array.shape != (size,):
+        raise ValueError(f"{what}: needs {size} values, got shape {np.shape(values)}")
+    return array
+
+
+def _check_utime(utime: int, what: str) -> None:
+    if not 0 <= utime <= MAX_UTIME:
+        raise MessageError("bad_utime", f"{what}: utime {utime} outside [0, 2^62] us")
+
+
+def _decode_type(data: bytes, lcm_type, what: str):
+    """Decodes bytes as lcm_type; wrong fingerprint or length -> MessageError."""
+    data = bytes(data)
+    if len(data) < 8:
+        raise MessageError("truncated", f"{what}: {len(data)} bytes, shorter than a fingerprint")
+    if data[:8] != lcm_type._get_packed_fingerprint():
+        raise MessageError("foreign_type", f"{what}: not an {lcm_type.__name__} message")
+    try:
+        message = lcm_type.decode(data)
+        length = len(message.encode())
+    except Exception as err:  # struct.error, UnicodeError, ...: the payload is cut
+        raise MessageError("truncated", f"{what}: {type(err).__name__}: {err}") from None
+    if length != len(data):
+        raise MessageError("truncated", f"{what}: {len(data)} bytes, the fields take {length}")
+    return message
+
+
+def _encode_named(utime: int, names: Sequence[str], values: np.ndarray) -> bytes:
+    message = lcmt_robot_state()
+    message.utime = int(utime)
+    message.num_joints = len(names)
+    message.joint_name = list(names)
+    message.joint_position = [float(v) for v in values]
+    return message.encode()
+
+
+def _decode_named(data: bytes, names: Sequence[str], what: str) -> Decoded:
+    message = _decode_type(data, lcmt_robot_state, what)
+    _check_utime(message.utime, what)
+    if tuple(message.joint_name) != tuple(names):
+        raise MessageError(
+            "wrong_fields", f"{what}: entries {list(message.joint_name)}, expected {list(names)}"
+        )
+    values = np.asarray(message.joint_position, dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise MessageError(
+            "non_finite", f"{what}: {dict(zip(names, values.tolist(), strict=True))}"
+        )
+    return Decoded(int(message.utime), values)
+
+
+def _check_bounds(values: np.ndarray, bounds, names: Sequence[str], what: str) -> None:
+    for value, (low, high), name in zip(values, bounds, names, strict=True):
+        if not low <= value <= high:
+            raise MessageError("out_of_range", f"{what}: {name} = {value} not in [{low}, {high}]")
+
+
+# --- command: runner -> robot ------------------------------------------------------------
+
+
+def encode_twist_command(utime: int, twist: Sequence[float]) -> bytes:
+    """[x_dot, z_dot, theta_dot] (m/s, m/s, rad/s, base frame) -> lcmt_robot_state bytes."""
+    return _encode_named(utime, TWIST_NAMES, _vector(twist, 3, "twist"))
+
+
+def decode_twist_command(data: bytes, max_velocity: Sequence[float]) -> Decoded:
+    """Validates a command; |component| must not exceed max_velocity (xi)."""
+    decoded = _decode_named(data, TWIST_NAMES, "twist command")
+    xi = _vector(max_velocity, 3, "max_velocity")
+    bounds = [(-(b + _TWIST_TOLERANCE), b + _TWIST_TOLERANCE) for b in xi]
+    _check_bounds(decoded.values, bounds, TWIST_NAMES, "twist command")
+    return Decoded(decoded.utime, np.clip(decoded.values, -xi, xi))
+
+
+# --- status: robot -> runner -------------------------------------------------------------
+
+
+def encode_robot_status(utime: int, ee_pose: Sequence[float]) -> bytes:
+    """[x, z, theta] (m, m, rad; base frame, theta about +Y) -> lcmt_robot_state bytes."""
+    return _encode_named(utime, POSE_NAMES, _vector(ee_pose, 3, "ee_pose"))
+
+
+def decode_robot_status(data: bytes) -> Decoded:
+    decoded = _decode_named(data, POSE_NAMES, "robot status")
+    _check_bounds(decoded.values, POSE_BOUNDS, POSE_NAMES, "robot status")
+    return decoded
+
+
+def encode_wrist_wrench(utime: int, wrench: Sequence[float]) -> bytes:
+    """[tx, ty, tz, fx, fy, fz] (N m, N; F/T sensor frame) -> lcmt_force_torque bytes."""
+    w = _vector(wrench, 6, "wrist_wrench")
+    message = lcmt_force_torque()
+    message.timestamp = int(utime)
+    message.tx, message.ty, message.tz, message.fx, message.fy, message.fz = (float(v) for v in w)
+    return message.encode()
+
+
+def decode_wrist_wrench(data: bytes) -> Decoded:
+    """Returns values in DESIGN.md order [tx, ty, tz, fx, fy, fz]."""
+    message = _decode_type(data, lcmt_force_torque, "wrist wrench")
+    _check_utime(message.timestamp, "wrist wrench")
+    names = ("tx", "ty", "tz", "fx", "fy", "fz")
+    values = np.array([getattr(message, name) for name in names], dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise MessageError(
+            "non_finite", f"wrist wrench: {dict(zip(names, values.tolist(), strict=True))}"
+        )
+    bounds = [(-MAX_TORQUE, MAX_TORQUE)] * 3 + [(-MAX_FORCE, MAX_FORCE)] * 3
+    _check_bounds(values, bounds, names, "wrist wrench")
+    return Decoded(int(message.timestamp), values)
+
+
+def encode_ball_measurement(utime: int, measurement: Sequence[float]) -> bytes:
+    """[d, d_dot, valid] (scaled plank units, 1/s, 0 or 1) -> lcmt_robot_state bytes.
+
+    With valid = 0 (vision dropout) d and d_dot are not used; send 0.
+    """
+    return _encode_named(utime, BALL_NAMES, _vector(measurement, 3, "ball_measurement"))
+
+
+def decode_ball_measurement(data: bytes) -> Decoded:
+    """A dropout (valid = 0) decodes to [0, 0, 0] whatever d and d_dot held."""
+    message = _decode_type(data, lcmt_robot_state, "ball measurement")
+    _check_utime(message.utime, "ball measurement")
+    if tuple(message.joint_name) != BALL_NAMES:
+        raise MessageError(
+            "wrong_fields",
+            f"ball measurement: entries {list(message.joint_name)}, expected {list(BALL_NAMES)}",
+        )
+    d, d_dot, valid = (float(v) for v in message.joint_position)
+    if valid not in (0.0, 1.0):
+        raise MessageError("out_of_range", f"ball measurement: valid = {valid}, not 0 or 1")
+    if valid == 0.0:
+        return Decoded(int(message.utime), np.zeros(3))
+    values = np.array([d, d_dot, 1.0])
+    if not np.all(np.isfinite(values)):
+        raise MessageError("non_finite", f"ball measurement: d = {d}, d_dot = {d_dot}")
+    bounds = [BALL_D_BOUNDS, (-MAX_BALL_SPEED, MAX_BALL_SPEED), (0.0, 1.0)]
+    _check_bounds(values, bounds, BALL_NAMES, "ball measurement")
+    return Decoded(int(message.utime), values)
