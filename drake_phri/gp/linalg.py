@@ -1,0 +1,148 @@
+"""Cholesky helpers: a jitter ladder, extension, row removal and insertion in O(N^2)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import blas, cho_solve, lapack, solve_triangular
+
+#: Relative jitter levels tried (times the mean diagonal) when a Cholesky factorisation fails.
+JITTER_LADDER = (0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
+
+
+class CholeskyError(np.linalg.LinAlgError):
+    """The matrix is not positive definite even after the largest jitter of the ladder."""
+
+
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """A @ B through SciPy's BLAS (float64, C-ordered result for C-ordered inputs).
+
+    NumPy and SciPy wheels ship separate OpenBLAS builds with separate thread pools;
+    alternating NumPy matrix products with SciPy factorisations makes the pools fight for
+    the cores (about 10 ms per switch on 2 cores). The GP therefore keeps its matrix-matrix
+    products on SciPy's BLAS, like its LAPACK calls.
+    """
+    return blas.dgemm(1.0, np.asarray(B, dtype=np.float64).T, np.asarray(A, dtype=np.float64).T).T
+
+
+def _potrf(A: np.ndarray) -> tuple[np.ndarray, int]:
+    """Lower Cholesky factor of A (LAPACK potrf, no finiteness check) and the info code."""
+    L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=0)
+    return L, info
+
+
+def jittered_cholesky(K: np.ndarray, name: str = "K") -> tuple[np.ndarray, float]:
+    """Lower Cholesky factor of K + jitter * I with the smallest jitter of JITTER_LADDER that works.
+
+    Returns (L, jitter). Raises CholeskyError naming `name` when every level fails or K is not
+    finite (never returns NaN).
+    """
+    if not np.all(np.isfinite(K)):
+        raise CholeskyError(f"{name} has non-finite entries; cannot factorise")
+    scale = float(np.mean(np.diag(K))) if K.shape[0] else 1.0
+    scale = scale if scale > 0 else 1.0
+    n = K.shape[0]
+    for rel in JITTER_LADDER:
+        jitter = rel * scale
+        A = K if jitter == 0.0 else K + jitter * np.eye(n)
+        L, info = _potrf(A)
+        if info == 0 and np.all(np.isfinite(L)) and np.all(np.diag(L) > 0):
+            return L, jitter
+    raise CholeskyError(
+        f"{name} ({n} x {n}) is not positive definite even with jitter "
+        f"{JITTER_LADDER[-1]:g} x mean diagonal ({JITTER_LADDER[-1] * scale:.3g})"
+    )
+
+
+def cholesky_inverse(L: np.ndarray) -> np.ndarray:
+    """(L L^T)^-1 from the lower Cholesky factor L (LAPACK potri), symmetric."""
+    Kinv, info = lapack.dpotri(L, lower=1)
+    if info != 0:
+        raise CholeskyError(f"potri failed with info={info}")
+    Kinv = np.tril(Kinv)
+    Kinv += np.tril(Kinv, -1).T
+    return Kinv
+
+
+def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """L^-1 b for lower-triangular L."""
+    return solve_triangular(L, b, lower=True, check_finite=False)
+
+
+def cho_solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(L L^T)^-1 b for lower-triangular L."""
+    return cho_solve((L, True), b, check_finite=False)
+
+
+def cholesky_append(L: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Cholesky factor of [[A, B], [B^T, C]] given L = chol(A), in O(N^2 M).
+
+    Raises CholeskyError when the Schur complement is not positive definite.
+    """
+    n, m = L.shape[0], C.shape[0]
+    L21 = solve_lower(L, B).T if n else np.zeros((m, 0))
+    schur = C - matmul(L21, L21.T)
+    L22, info = _potrf(schur)
+    if info != 0 or not np.all(np.isfinite(L22)) or not np.all(np.diag(L22) > 0):
+        raise CholeskyError("Schur complement of the appended block is not positive definite")
+    out = np.zeros((n + m, n + m))
+    out[:n, :n] = L
+    out[n:, :n] = L21
+    out[n:, n:] = L22
+    return out
+
+
+def _rank_one_update(L: np.ndarray, x: np.ndarray, sign: float) -> np.ndarray:
+    """Lower factor of L L^T + sign * x x^T (sign = +1 update, -1 downdate), O(N^2).
+
+    Raises CholeskyError if a downdate loses positive definiteness.
+    """
+    L = L.copy()
+    x = x.copy()
+    n = L.shape[0]
+    for k in range(n):
+        lkk = L[k, k]
+        r2 = lkk * lkk + sign * x[k] * x[k]
+        if not r2 > 0.0:
+            raise CholeskyError("rank-one downdate made the matrix indefinite")
+        r = np.sqrt(r2)
+        c, s = r / lkk, x[k] / lkk
+        L[k, k] = r
+        if k + 1 < n:
+            col = L[k + 1 :, k]
+            col[:] = (col + sign * s * x[k + 1 :]) / c
+            x[k + 1 :] = c * x[k + 1 :] - s * col
+    return L
+
+
+def cholesky_delete(L: np.ndarray, i: int) -> np.ndarray:
+    """Cholesky factor of A with row and column i removed, given L = chol(A), in O(N^2)."""
+    n = L.shape[0]
+    out = np.delete(np.delete(L, i, axis=0), i, axis=1)
+    if i < n - 1:
+        out[i:, i:] = _rank_one_update(L[i + 1 :, i + 1 :], L[i + 1 :, i], +1.0)
+    return out
+
+
+def cholesky_insert(L: np.ndarray, i: int, b: np.ndarray, c: float) -> np.ndarray:
+    """Cholesky factor of A with a row/column inserted at index i, given L = chol(A), O(N^2).
+
+    b (N,) are the new off-diagonal entries against the old rows (in old order), c the new
+    diagonal entry. Raises CholeskyError when the result is not positive definite.
+    """
+    n = L.shape[0]
+    L11, L31, L33 = L[:i, :i], L[i:, :i], L[i:, i:]
+    l21 = solve_lower(L11, b[:i]) if i else np.zeros(0)
+    d2 = c - l21 @ l21
+    if not d2 > 0.0:
+        raise CholeskyError("inserted row makes the matrix indefinite")
+    l22 = np.sqrt(d2)
+    l32 = (b[i:] - L31 @ l21) / l22
+    out = np.zeros((n + 1, n + 1))
+    out[:i, :i] = L11
+    out[i, :i] = l21
+    out[i, i] = l22
+    out[i + 1 :, :i] = L31
+    out[i + 1 :, i] = l32
+    if i < n:
+        out[i + 1 :, i + 1 :] = _rank_one_update(L33, l32, -1.0)
+    return out
