@@ -23,7 +23,7 @@ from pydrake.systems.lcm import (
 )
 
 from drake_phri.station.command_sender import PhriCommandSender
-from drake_phri.station.lcm_raw import RawLcmSerializer
+from drake_phri.station.lcm_raw import RawLcmHistorySerializer
 from drake_phri.station.scenario import LcmConfig, Scenario, ScenarioError
 from drake_phri.station.status_receiver import PhriStatusReceiver
 
@@ -101,7 +101,8 @@ def make_hardware_station(scenario: Scenario, lcm: DrakeLcmInterface | None = No
         ("ball_measurement", config.ball_channel),
     ):
         subscriber = builder.AddNamedSystem(
-            f"{name}_subscriber", LcmSubscriberSystem(channel, RawLcmSerializer(), interface)
+            f"{name}_subscriber",
+            LcmSubscriberSystem(channel, RawLcmHistorySerializer(), interface),
         )
         builder.Connect(subscriber.get_output_port(), receiver.GetInputPort(f"{name}_bytes"))
 

@@ -30,6 +30,10 @@ _DECODERS: tuple[Callable[[bytes], Decoded], ...] = (
     decode_ball_measurement,
 )
 MAX_EVENTS_KEPT = 100
+# s: a message's utime may run ahead of the local time elapsed since the last accepted
+# one by at most this much (jitter); a bigger jump is a garbage timestamp (bad_utime)
+# that would otherwise lock out every later message.
+MAX_CLOCK_LEAD = 1.0
 
 
 class StatusEvent(NamedTuple):
@@ -39,10 +43,12 @@ class StatusEvent(NamedTuple):
     channel: str  # one of CHANNELS
     reason: str  # lcm_messages.REASONS, or old_utime | stale | recovered
     detail: str
+    age: float = math.nan  # s since the channel's latest valid message (stale events)
 
 
 @dataclass(frozen=True)
 class _Channel:
+    seq: int = 0  # sequence number of the latest message processed
     raw: bytes = b""  # the latest bytes seen (valid or not)
     utime: int = -1  # sender timestamp of the latest valid message, us
     values: tuple = ()  # the latest valid values
@@ -60,10 +66,11 @@ class ReceiverState:
 
 
 class PhriStatusReceiver(LeafSystem):
-    """Decodes and validates the three status channels every `period` seconds.
+    """Decodes and validates the status channels every `period` s, at (k + 1/2) period.
 
-    Input ports (abstract, `bytes` from an LcmSubscriberSystem with RawLcmSerializer):
-      robot_status_bytes, wrist_wrench_bytes, ball_measurement_bytes.
+    Input ports (abstract: the (seq, bytes) history of an LcmSubscriberSystem with
+    RawLcmHistorySerializer): robot_status_bytes, wrist_wrench_bytes,
+    ball_measurement_bytes.
     Output ports:
       ee_pose (3): [x, z, theta] (m, m, rad), base frame; the latest valid status
         (zeros before the first).
@@ -75,8 +82,10 @@ class PhriStatusReceiver(LeafSystem):
         wrench messages; +inf before both arrived or while either channel's latest
         message is invalid.
       status_events (abstract ReceiverState): events (rejections, staleness), for logs.
-    A message is new when its bytes differ from the previous ones; it is accepted when
-    it decodes, validates and its utime is later than the last accepted one.
+    Every message is processed once, in order of arrival; one with the same bytes as
+    the previous is a repeat and ignored; a message is accepted when it decodes,
+    validates, and its utime is later than the last accepted one but not further ahead
+    of it than the local time elapsed since + MAX_CLOCK_LEAD.
     """
 
     def __init__(self, period: float, status_timeout: float, ball_timeout: float):
@@ -85,12 +94,14 @@ class PhriStatusReceiver(LeafSystem):
             raise ValueError("period, status_timeout and ball_timeout must be > 0")
         self._timeouts = (status_timeout, status_timeout, ball_timeout)
         self._inputs = [
-            self.DeclareAbstractInputPort(f"{name}_bytes", AbstractValue.Make(b""))
+            self.DeclareAbstractInputPort(f"{name}_bytes", AbstractValue.Make(()))
             for name in CHANNELS
         ]
         initial = ReceiverState(channels=tuple(_Channel() for _ in CHANNELS))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        # Offset by half a period: the receiver never updates at a decision time
+        # t = k T, so a controller and a logger deciding at k T see the same status.
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, period / 2, self._update)
         depends = {self.time_ticket(), self.abstract_state_ticket(self._state_index)}
         self.DeclareVectorOutputPort("ee_pose", 3, self._calc_pose, depends)
         self.DeclareVectorOutputPort("wrist_wrench", 6, self._calc_wrench, depends)
@@ -113,9 +124,13 @@ class PhriStatusReceiver(LeafSystem):
         events: list[StatusEvent] = []
         for i, name in enumerate(CHANNELS):
             channel = channels[i]
-            raw = self._inputs[i].Eval(context)
-            if raw and raw != channel.raw:
-                channel, event = self._receive(name, i, channel, raw, t)
+            for seq, raw in self._inputs[i].Eval(context):
+                if seq <= channel.seq:
+                    continue  # processed at an earlier update
+                if raw == channel.raw:  # the same bytes again: a repeat, not news
+                    channel = replace(channel, seq=seq)
+                    continue
+                channel, event = self._receive(name, i, channel, seq, raw, t)
                 if event is not None:
                     events.append(event)
             if (
@@ -125,24 +140,32 @@ class PhriStatusReceiver(LeafSystem):
                 and channel.receipt_time > -math.inf
             ):
                 age = t - channel.receipt_time
-                events.append(StatusEvent(t, name, "stale", f"no valid message for {age:.3f} s"))
+                detail = f"no valid message for {age:.3f} s"
+                events.append(StatusEvent(t, name, "stale", detail, age))
                 channel = replace(channel, stale_reported=True)
             channels[i] = channel
         for event in events:
-            LOGGER.warning("t=%.3f %s: %s: %s", *event)
+            LOGGER.warning("t=%.3f %s: %s: %s", *event[:4])
         kept = (old.events + tuple(events))[-MAX_EVENTS_KEPT:]
         new = ReceiverState(tuple(channels), kept, old.num_events + len(events))
         state.get_mutable_abstract_state(self._state_index).set_value(new)
 
     @staticmethod
-    def _receive(name: str, i: int, channel: _Channel, raw: bytes, t: float):
+    def _receive(name: str, i: int, channel: _Channel, seq: int, raw: bytes, t: float):
+        rejected = replace(channel, seq=seq, raw=raw, ok=False)
         try:
             decoded = _DECODERS[i](raw)
         except MessageError as err:
-            return replace(channel, raw=raw, ok=False), StatusEvent(t, name, err.reason, err.detail)
+            return rejected, StatusEvent(t, name, err.reason, err.detail)
         if decoded.utime <= channel.utime:
             detail = f"utime {decoded.utime} us not after the last accepted {channel.utime} us"
-            return replace(channel, raw=raw, ok=False), StatusEvent(t, name, "old_utime", detail)
+            return rejected, StatusEvent(t, name, "old_utime", detail)
+        if channel.utime >= 0:
+            ahead = (decoded.utime - channel.utime) * 1e-6
+            elapsed = t - channel.receipt_time
+            if ahead > elapsed + MAX_CLOCK_LEAD:  # the sender's clock cannot run that fast
+                detail = f"utime jumped {ahead:.3f} s ahead in {elapsed:.3f} s"
+                return rejected, StatusEvent(t, name, "bad_utime", detail)
         event = None
         if not channel.ok or channel.stale_reported:
             event = StatusEvent(t, name, "recovered", f"valid message, utime {decoded.utime} us")
@@ -150,7 +173,7 @@ class PhriStatusReceiver(LeafSystem):
         if name == "ball_measurement" and decoded.values[2] == 1.0:
             held = (float(decoded.values[0]), float(decoded.values[1]))
         values = tuple(float(v) for v in decoded.values)
-        return _Channel(raw, decoded.utime, values, t, True, False, held), event
+        return _Channel(seq, raw, decoded.utime, values, t, True, False, held), event
 
     def _values(self, context: Context, i: int) -> np.ndarray:
         channel = self._state(context).channels[i]

@@ -221,3 +221,26 @@ def test_command_message_is_a_plain_lcmt_robot_state():
     message = lcmt_robot_state.decode(raw[-1])
     assert message.joint_name == ["x_dot", "z_dot", "theta_dot"]
     assert message.num_joints == 3
+
+
+def test_bad_message_right_before_a_good_one_is_still_logged():
+    rig = Rig()
+    rig.advance(0.1)
+    rig.publish(status=m.encode_robot_status(rig.utime + 1, [math.nan, 0.9, 0.0]))
+    rig.simulator.AdvanceTo(rig.context.get_time() + 0.001)  # taken in, no receiver tick yet
+    rig.good()
+    rig.advance(0.01, status_every=0)
+    assert [e.reason for e in rig.events()] == ["non_finite", "recovered"]
+    assert rig.out("status_age")[0] < 0.01
+
+
+def test_a_garbage_future_utime_is_rejected_and_does_not_lock_the_channel_out():
+    rig = Rig()
+    rig.advance(0.1)
+    rig.publish(status=m.encode_robot_status(rig.utime + 10**12, POSE))  # 11.6 days ahead
+    rig.advance(0.005, status_every=0)
+    assert [(e.channel, e.reason) for e in rig.events()] == [("robot_status", "bad_utime")]
+    rig.advance(0.1)  # the robot's normal messages are accepted again
+    assert rig.events()[-1].reason == "recovered"
+    assert rig.out("status_age")[0] < 0.02
+    np.testing.assert_allclose(rig.commands[-1][1], ACTION, atol=1e-7)

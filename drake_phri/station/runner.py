@@ -1,0 +1,347 @@
+"""`drake-phri run-hardware`: a policy against whatever robot answers on the LCM bus.
+
+    goal -> SensorimotorState -> controller -> SafetyFilter -> hardware station (LCM)
+                  ^                                                   |
+                  +------ ee_pose, wrist_wrench, ball_measurement ----+
+
+Runs in real time (Simulator target realtime rate 1.0). Before anything is sent the
+policy file is checked (a truncated, edited or foreign file is an error) and the
+run waits, at most lcm.first_status_timeout s, for the robot's first valid status.
+Every decision is logged (drake_phri/station/decision_log.py). The run ends after
+--duration s, or when the robot has been silent for lcm.silence_timeout s.
+
+Exit status: 0 done; 2 bad input (scenario, policy file); 3 the robot went silent
+during the run; 4 no robot status before the run; 130 interrupted (Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.lcm import DrakeLcm, DrakeLcmInterface
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import (
+    Diagram,
+    DiagramBuilder,
+    EventStatus,
+    LeafSystem,
+)
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_phri.learning.artifacts import ArtifactError
+from drake_phri.station import lcm_messages
+from drake_phri.station.decision_log import DecisionLog, DecisionRecorder
+from drake_phri.station.hardware_station import (
+    RECEIVER_NAME,
+    make_hardware_station,
+    validate_lcm_config,
+)
+from drake_phri.station.scenario import Scenario, ScenarioError, load_scenario
+from drake_phri.systems.safety_filter import SafetyFilter, SafetyStatus
+from drake_phri.systems.sensorimotor_state import SensorimotorState
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+EXIT_SILENT = 3
+EXIT_NO_ROBOT = 4
+EXIT_INTERRUPTED = 130
+
+CONTROLLERS = ("ball_pd", "passive")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--policy", type=Path, help="policy artifact (runs/.../policy.npz)")
+    source.add_argument(
+        "--controller", choices=CONTROLLERS, help="a baseline controller instead of a policy"
+    )
+    parser.add_argument("--scenario", type=Path, required=True, help="scenario YAML")
+    parser.add_argument("--duration", type=float, default=60.0, help="seconds to run")
+    parser.add_argument("--log", type=Path, default=Path("runs/hardware/hw.npz"), help="log")
+    parser.add_argument("--lcm-url", default=None, help="override the scenario's lcm.url")
+
+
+def make_safety_filter(scenario: Scenario) -> SafetyFilter:
+    """The SafetyFilter with the scenario's limits (both stations use this)."""
+    return SafetyFilter(
+        scenario.command_limits.max_velocity,
+        scenario.control_period,
+        scenario.lcm.max_wrist_force,
+        update_period=1.0 / scenario.lcm.command_rate,
+    )
+
+
+def make_goal_source(scenario: Scenario) -> TrajectorySource:
+    """The goal d* as a zero-order hold of scenario.goal_steps (the first from t = 0)."""
+    steps = sorted(scenario.goal_steps, key=lambda step: step[0])
+    times = [0.0] + [float(t) for t, _ in steps[1:]] + [1e9]
+    values = [float(d) for _, d in steps] + [float(steps[-1][1])]
+    trajectory = PiecewisePolynomial.ZeroOrderHold(times, np.array([values]))
+    return TrajectorySource(trajectory)
+
+
+def make_baseline_controller(scenario: Scenario, name: str) -> LeafSystem:
+    """A baseline with the controller ports (state -> action)."""
+    if name == "passive":
+        from drake_phri.systems.passive_robot import PassiveRobot
+
+        return PassiveRobot(scenario.control_period)
+    if name == "ball_pd":
+        from drake_phri.systems.ball_pd_controller import BallPDController
+
+        return BallPDController(
+            scenario.control_period,
+            scenario.command_limits.max_velocity,
+            plank_travel=scenario.plank.length,
+            hollow_ball=scenario.ball.hollow,
+        )
+    raise ValueError(f"unknown controller '{name}', expected one of {', '.join(CONTROLLERS)}")
+
+
+def load_policy_controller(path: Path, scenario: Scenario) -> LeafSystem:
+    """The exported policy as a LeafSystem (state -> action); raises ArtifactError."""
+    from drake_phri.learning.policy import UCBPolicy
+    from drake_phri.systems.q_policy_system import QPolicySystem
+
+    policy = UCBPolicy.load(path)
+    return QPolicySystem(policy, scenario.control_period)
+
+
+@dataclass
+class HardwareLoop:
+    diagram: Diagram
+    station: Diagram
+    controller: LeafSystem
+    safety: SafetyFilter
+    lcm: DrakeLcmInterface
+
+
+def build_hardware_loop(
+    scenario: Scenario,
+    controller: LeafSystem,
+    lcm: DrakeLcmInterface,
+    sink: Callable[[dict], None],
+) -> HardwareLoop:
+    """The closed loop around the hardware station; `sink` gets one row per decision."""
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("hardware_station", make_hardware_station(scenario, lcm))
+    goal = builder.AddNamedSystem("goal", make_goal_source(scenario))
+    sensorimotor = builder.AddNamedSystem("sensorimotor_state", SensorimotorState())
+    builder.AddNamedSystem("controller", controller)
+    safety = builder.AddNamedSystem("safety_filter", make_safety_filter(scenario))
+    recorder = builder.AddNamedSystem("recorder", DecisionRecorder(scenario.control_period, sink))
+    for port in ("ee_pose", "wrist_wrench", "ball_measurement"):
+        builder.Connect(station.GetOutputPort(port), sensorimotor.GetInputPort(port))
+    builder.Connect(goal.get_output_port(), sensorimotor.GetInputPort("goal"))
+    builder.Connect(sensorimotor.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("action"), safety.GetInputPort("action"))
+    builder.Connect(station.GetOutputPort("wrist_wrench"), safety.GetInputPort("wrist_wrench"))
+    builder.Connect(station.GetOutputPort("status_age"), safety.GetInputPort("status_age"))
+    builder.Connect(
+        safety.GetOutputPort("ee_velocity_command"), station.GetInputPort("ee_velocity_command")
+    )
+    builder.Connect(sensorimotor.GetOutputPort("state"), recorder.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("action"), recorder.GetInputPort("action"))
+    builder.Connect(safety.GetOutputPort("ee_velocity_command"), recorder.GetInputPort("command"))
+    builder.Connect(safety.GetOutputPort("safety_status"), recorder.GetInputPort("safety_status"))
+    builder.Connect(station.GetOutputPort("status_age"), recorder.GetInputPort("status_age"))
+    diagram = builder.Build()
+    diagram.set_name("run_hardware")
+    return HardwareLoop(diagram, station, controller, safety, lcm)
+
+
+def wait_for_status(scenario: Scenario, lcm: DrakeLcmInterface, timeout: float) -> bool:
+    """Handles the bus until a valid robot status and wrench arrived, or timeout (s).
+
+    The station's own subscribers receive these messages too (same bus object).
+    """
+    seen = {"status": False, "wrench": False, "done": False}
+
+    def check(key: str, decode) -> Callable[[bytes], None]:
+        def handler(data: bytes) -> None:
+            if seen["done"]:
+                return  # DrakeLcm has no unsubscribe in Python: stay cheap afterwards
+            try:
+                decode(data)
+            except lcm_messages.MessageError:
+                return
+            seen[key] = True
+
+        return handler
+
+    lcm.Subscribe(scenario.lcm.status_channel, check("status", lcm_messages.decode_robot_status))
+    lcm.Subscribe(scenario.lcm.wrench_channel, check("wrench", lcm_messages.decode_wrist_wrench))
+    deadline = time.monotonic() + timeout
+    while not (seen["status"] and seen["wrench"]) and time.monotonic() < deadline:
+        lcm.HandleSubscriptions(20)
+    seen["done"] = True
+    return seen["status"] and seen["wrench"]
+
+
+def send_zero_twists(scenario: Scenario, lcm: DrakeLcmInterface, utime: int, seconds: float = 0.1):
+    """Publishes zero twists at command_rate for `seconds` (utime continues the run's)."""
+    period = 1.0 / scenario.lcm.command_rate
+    for k in range(max(1, int(round(seconds / period)))):
+        lcm.Publish(
+            scenario.lcm.command_channel,
+            lcm_messages.encode_twist_command(utime + int(k * period * 1e6), np.zeros(3)),
+        )
+        time.sleep(period)
+
+
+class _EventCollector:
+    """The DecisionRecorder's sink: moves each row, the station's status events and the
+    SafetyFilter's status changes into the log."""
+
+    def __init__(self, log: DecisionLog):
+        self.log = log
+        self.loop: HardwareLoop | None = None
+        self.root_context = None
+        self.written = 0
+        self.last_safety = SafetyStatus.OK
+
+    def receiver_state(self):
+        """The station's PhriStatusReceiver state (ReceiverState) in the root context."""
+        receiver = self.loop.station.GetSubsystemByName(RECEIVER_NAME)
+        return receiver.GetOutputPort("status_events").Eval(
+            receiver.GetMyContextFromRoot(self.root_context)
+        )
+
+    def silence(self) -> float:
+        """Seconds since the older of the latest valid status and wrench messages (since
+        the start while none has been received yet)."""
+        status, wrench = self.receiver_state().channels[:2]
+        oldest = max(0.0, min(status.receipt_time, wrench.receipt_time))
+        return self.root_context.get_time() - oldest
+
+    def __call__(self, row: dict) -> None:
+        if self.root_context is not None:
+            state = self.receiver_state()
+            new = min(state.num_events - self.written, len(state.events))
+            for event in state.events[len(state.events) - new :]:
+                self.log.add_event(
+                    {
+                        "t": event.time,
+                        "source": event.channel,
+                        "reason": event.reason,
+                        "detail": event.detail,
+                        "age": event.age,
+                    }
+                )
+            self.written = state.num_events
+        safety = SafetyStatus(int(row["safety_status"][0]))
+        if safety != self.last_safety:
+            self.log.add_event(
+                {
+                    "t": row["t"],
+                    "source": "safety_filter",
+                    "reason": safety.name,
+                    "detail": f"{self.last_safety.name} -> {safety.name}",
+                }
+            )
+            self.last_safety = safety
+        self.log.add_row(row)
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"drake-phri run-hardware: {message}", file=sys.stderr)
+    return code
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.lcm_url:
+            scenario.lcm.url = args.lcm_url
+        validate_lcm_config(scenario.lcm, source=str(args.scenario))
+    except ScenarioError as err:
+        return _fail(str(err), EXIT_BAD_INPUT)
+    if not args.duration > 0:
+        return _fail(f"--duration must be > 0 s, got {args.duration}", EXIT_BAD_INPUT)
+    # The policy is checked before the bus is opened: a bad file sends nothing.
+    try:
+        if args.policy is not None:
+            controller = load_policy_controller(args.policy, scenario)
+            source = str(args.policy)
+        else:
+            controller = make_baseline_controller(scenario, args.controller)
+            source = f"controller:{args.controller}"
+    except (ArtifactError, ValueError, OSError) as err:
+        return _fail(f"cannot use policy {args.policy}: {err}; nothing was sent", EXIT_BAD_INPUT)
+
+    lcm = DrakeLcm(scenario.lcm.url)
+    log = DecisionLog(
+        args.log,
+        {
+            "scenario": scenario.name,
+            "source": source,
+            "lcm_url": scenario.lcm.url,
+            "control_period": scenario.control_period,
+        },
+    )
+    collector = _EventCollector(log)
+    loop = build_hardware_loop(scenario, controller, lcm, collector)
+    collector.loop = loop
+
+    print(
+        f"run-hardware: waiting up to {scenario.lcm.first_status_timeout:g} s for the robot on "
+        f"{scenario.lcm.status_channel} ({scenario.lcm.url})",
+        flush=True,
+    )
+    if not wait_for_status(scenario, lcm, scenario.lcm.first_status_timeout):
+        log.close(exit="no_robot")
+        return _fail(
+            f"no valid robot status on {scenario.lcm.status_channel} and "
+            f"{scenario.lcm.wrench_channel} within {scenario.lcm.first_status_timeout:g} s "
+            f"(lcm.first_status_timeout); is the robot (or emulate-robot) running on "
+            f"{scenario.lcm.url}?",
+            EXIT_NO_ROBOT,
+        )
+
+    simulator = Simulator(loop.diagram)
+    context = simulator.get_mutable_context()
+    collector.root_context = context
+    silent = {}
+
+    def monitor(root_context) -> EventStatus:
+        silence = collector.silence()
+        if silence > scenario.lcm.silence_timeout:
+            silent["t"], silent["silence"] = root_context.get_time(), silence
+            return EventStatus.ReachedTermination(loop.diagram, "robot status went stale")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.set_target_realtime_rate(1.0)
+    print(f"run-hardware: running {args.duration:g} s ({source})", flush=True)
+    code = EXIT_OK
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(args.duration)
+    except KeyboardInterrupt:
+        code = EXIT_INTERRUPTED
+    t_end = context.get_time()
+    send_zero_twists(scenario, lcm, int(round(t_end * 1e6)) + 1)
+    if silent:
+        code = EXIT_SILENT
+    exit_reason = {EXIT_OK: "done", EXIT_SILENT: "robot_silent", EXIT_INTERRUPTED: "interrupted"}
+    path = log.close(exit=exit_reason[code], t_end=t_end)
+    n = len(log.rows)
+    if code == EXIT_SILENT:
+        return _fail(
+            f"robot status went stale at t = {silent['t']:.2f} s: no valid message on "
+            f"{scenario.lcm.status_channel}/{scenario.lcm.wrench_channel} for "
+            f"{silent['silence']:.2f} s (lcm.silence_timeout = {scenario.lcm.silence_timeout:g}"
+            f" s); zero twists sent; {n} decisions logged to {path}",
+            EXIT_SILENT,
+        )
+    if code == EXIT_INTERRUPTED:
+        return _fail(f"interrupted at t = {t_end:.2f} s; {n} decisions logged to {path}", code)
+    print(f"run-hardware: done, {n} decisions logged to {path}", flush=True)
+    return EXIT_OK

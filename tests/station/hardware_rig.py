@@ -1,0 +1,159 @@
+"""Test helpers for the hardware tests: a scripted robot on a real udpm LCM bus, and
+runner / emulator subprocesses. Each test uses its own UDP port (no cross-talk)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.lcm import DrakeLcm
+
+from drake_phri.station import lcm_messages as m
+from drake_phri.station.scenario import Scenario, load_scenario, save_scenario
+
+REPO = Path(__file__).resolve().parents[2]
+BASE_PORT = 20185
+
+
+def udpm_url(k: int) -> str:
+    return f"udpm://239.241.129.92:{BASE_PORT + k}?ttl=0"
+
+
+def scenario_file(tmp_path: Path, k: int, **lcm) -> tuple[Scenario, Path]:
+    """diagrams/hardware_pr2.yaml on port 20185 + k, with lcm overrides, saved to tmp."""
+    scenario = load_scenario(REPO / "diagrams" / "hardware_pr2.yaml")
+    scenario.lcm.url = udpm_url(k)
+    for key, value in lcm.items():
+        setattr(scenario.lcm, key, value)
+    path = tmp_path / f"hardware_{k}.yaml"
+    save_scenario(scenario, path)
+    return scenario, path
+
+
+def drake_phri(*args: str, **kwargs) -> subprocess.Popen:
+    env = dict(os.environ, DRAKE_ALLOW_NETWORK="lcm:meshcat", PYTHONUNBUFFERED="1")
+    return subprocess.Popen(
+        [sys.executable, "-m", "drake_phri.cli", *args],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )
+
+
+class CommandListener(threading.Thread):
+    """Records every twist command on the bus: (utime, twist) or (utime, None) if bad."""
+
+    def __init__(self, scenario: Scenario):
+        super().__init__(daemon=True)
+        self.scenario = scenario
+        self.lcm = DrakeLcm(scenario.lcm.url)
+        self.commands: list[tuple[int, np.ndarray]] = []
+        self.bad = 0
+        self._halt = threading.Event()
+        self.lcm.Subscribe(scenario.lcm.command_channel, self._on_command)
+
+    def _on_command(self, data: bytes) -> None:
+        try:
+            d = m.decode_twist_command(data, self.scenario.command_limits.max_velocity)
+        except m.MessageError:
+            self.bad += 1
+            return
+        self.commands.append((d.utime, d.values))
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            self.lcm.HandleSubscriptions(10)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join(timeout=2)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        utimes = np.array([u for u, _ in self.commands], dtype=np.int64)
+        twists = np.array([c for _, c in self.commands]).reshape(-1, 3)
+        return utimes, twists
+
+
+class ScriptedRobot(CommandListener):
+    """A toy robot: integrates the commanded twist, rolls a ball, publishes status and
+    wrench at status_rate and the ball at 4 Hz. `inject(channel, data)` sends `data`
+    instead of the next tick's message on that channel; `silence()` stops all
+    publishing (as if it died)."""
+
+    def __init__(self, scenario: Scenario):
+        super().__init__(scenario)
+        self.pose = np.array([0.6, 0.9, 0.0])
+        self.ball = np.array([0.3, 0.0])  # d, d_dot
+        self.wrench = np.array([0.0, 1.5, 0.0, 0.0, 0.0, -10.0])
+        self.twist = np.zeros(3)
+        self._injections: list[tuple[str, bytes]] = []
+        self._silent = threading.Event()
+        self._lock = threading.Lock()
+
+    def _on_command(self, data: bytes) -> None:
+        super()._on_command(data)
+        if self.commands:
+            self.twist = self.commands[-1][1]
+
+    def inject(self, channel: str, data) -> None:
+        """data: bytes, or a function of the tick's utime returning bytes."""
+        with self._lock:
+            self._injections.append((channel, data))
+
+    def silence(self) -> None:
+        self._silent.set()
+
+    def run(self) -> None:
+        lcm = self.scenario.lcm
+        dt = 1.0 / lcm.status_rate
+        start = time.monotonic()
+        tick = 0
+        while not self._halt.is_set():
+            next_time = start + (tick + 1) * dt
+            self.pose = self.pose + dt * self.twist
+            self.pose[2] = float(np.clip(self.pose[2], -0.3, 0.3))
+            accel = (5.0 / 7.0) * 9.81 * np.sin(self.pose[2])
+            self.ball = self.ball + dt * np.array([self.ball[1], accel])
+            if not 0.0 <= self.ball[0] <= 1.0:
+                self.ball = np.array([float(np.clip(self.ball[0], 0.0, 1.0)), 0.0])
+            utime = int((time.monotonic() - start) * 1e6) + 1
+            if not self._silent.is_set():
+                with self._lock:
+                    injected, self._injections = dict(self._injections), []
+                messages = {
+                    lcm.status_channel: m.encode_robot_status(utime, self.pose),
+                    lcm.wrench_channel: m.encode_wrist_wrench(utime, self.wrench),
+                }
+                if tick % int(round(0.25 / dt)) == 0:
+                    ball = m.encode_ball_measurement(utime, [*self.ball, 1.0])
+                    messages[lcm.ball_channel] = ball
+                # An injected message replaces this tick's message on its channel (LCM
+                # keeps one pending message per subscription: two back-to-back messages
+                # on one channel would lose the second).
+                messages.update(
+                    {ch: data(utime) if callable(data) else data for ch, data in injected.items()}
+                )
+                for channel, data in messages.items():
+                    self.lcm.Publish(channel, data)
+            tick += 1
+            while (left := next_time - time.monotonic()) > 0:
+                self.lcm.HandleSubscriptions(max(1, int(left * 1000)))
+            self.lcm.HandleSubscriptions(0)
+
+
+def finish(process: subprocess.Popen, timeout: float) -> tuple[int, str, str]:
+    """Waits for a subprocess (killing it after timeout); returns (code, stdout, stderr)."""
+    try:
+        out, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, err = process.communicate()
+    return process.returncode, out, err

@@ -1,0 +1,139 @@
+"""`drake-phri run-hardware` as a real process against a scripted robot on udpm LCM."""
+
+import math
+import time
+
+import numpy as np
+from hardware_rig import ScriptedRobot, drake_phri, finish, scenario_file
+from pydrake.systems.analysis import Simulator
+
+from drake_phri.station import lcm_messages as m
+from drake_phri.station.decision_log import load_hardware_log
+from drake_phri.systems.ball_pd_controller import BallPDController
+from drake_phri.systems.safety_filter import SafetyStatus
+
+
+def _wait_for(condition, timeout):
+    """Polls until condition() holds (start-up of a subprocess); False after timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def _first_command_after(utimes, twists, t):
+    index = int(np.searchsorted(utimes, t * 1e6, side="right"))
+    return twists[index] if index < len(utimes) else None
+
+
+def _offline_ball_pd(scenario, states):
+    """BallPDController decisions for the logged states, one control period apart."""
+    controller = BallPDController(
+        scenario.control_period,
+        scenario.command_limits.max_velocity,
+        plank_travel=scenario.plank.length,
+        hollow_ball=scenario.ball.hollow,
+    )
+    context = controller.CreateDefaultContext()
+    simulator = Simulator(controller, context)
+    actions = []
+    for k, state in enumerate(states):
+        controller.GetInputPort("state").FixValue(context, state)
+        simulator.AdvanceTo(k * scenario.control_period + 1e-6)  # the update at k T
+        actions.append(controller.GetOutputPort("action").Eval(context).copy())
+    return np.array(actions)
+
+
+def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_path):
+    scenario, path = scenario_file(tmp_path, 1)
+    ch = scenario.lcm
+    robot = ScriptedRobot(scenario)
+    robot.start()
+    log = tmp_path / "hw.npz"
+    runner = drake_phri(
+        "run-hardware", "--controller", "ball_pd", "--scenario", str(path),
+        "--duration", "4", "--log", str(log),
+    )  # fmt: skip
+    try:
+        assert _wait_for(lambda: len(robot.commands) > 60, 30), "runner never commanded"
+        for bad in (
+            m.encode_robot_status(1, [math.nan, 0.9, 0.0]),
+            m.encode_robot_status(1, [0.6, 0.9, 0.0])[:-2],
+            m.encode_robot_status(1, [0.6, 7.0, 0.0]),
+        ):
+            time.sleep(0.3)
+            robot.inject(ch.status_channel, bad)
+        time.sleep(0.3)
+        # One valid wrench message with |f| = 100 N > max_wrist_force, then normal again.
+        robot.inject(ch.wrench_channel, lambda u: m.encode_wrist_wrench(u, [0, 0, 0, 0, 0, -100]))
+        code, out, err = finish(runner, 30)
+    finally:
+        robot.stop()
+    assert code == 0, err
+    assert "Traceback" not in err
+    arrays, meta = load_hardware_log(log)
+    events = meta["events"]
+    status_events = [e["reason"] for e in events if e["source"] == "robot_status"]
+    assert status_events == [
+        "non_finite", "recovered", "truncated", "recovered", "out_of_range", "recovered"
+    ], events  # fmt: skip
+    rejected = [e for e in events if e["source"] == "robot_status" and e["reason"] != "recovered"]
+    utimes, twists = robot.arrays()
+    assert robot.bad == 0
+    assert np.all(np.diff(utimes) > 0)
+    for event in rejected:  # the next command after each rejection is zero ...
+        np.testing.assert_array_equal(_first_command_after(utimes, twists, event["t"]), 0.0)
+    # ... and commands resume in between (the ball controller is active).
+    t0, t1 = rejected[0]["t"], rejected[1]["t"]
+    between = twists[(utimes > (t0 + 0.05) * 1e6) & (utimes < (t1 - 0.01) * 1e6)]
+    assert len(between) and np.any(between != 0.0)
+    # The force stop: from its event on, every command is zero, to the end of the run.
+    stop = [e for e in events if e["source"] == "safety_filter" and e["reason"] == "FORCE_STOP"]
+    assert len(stop) == 1, events
+    after = twists[utimes > stop[0]["t"] * 1e6]
+    assert len(after) > 100 and np.all(after == 0.0)
+    rows_after = arrays["t"] >= stop[0]["t"]
+    assert np.all(arrays["safety_status"][rows_after] == SafetyStatus.FORCE_STOP)
+    assert np.all(arrays["commands"][rows_after] == 0.0)
+    assert "FORCE_STOP" in err  # also in the process's log output
+    # Transitions before the stop: the logged actions are what the controller computes.
+    np.testing.assert_allclose(
+        arrays["actions"], _offline_ball_pd(scenario, arrays["states"]), atol=1e-9
+    )
+
+
+def test_silent_robot_zero_commands_then_exit_with_a_stale_message(tmp_path):
+    scenario, path = scenario_file(tmp_path, 2)
+    robot = ScriptedRobot(scenario)
+    robot.start()
+    log = tmp_path / "hw.npz"
+    runner = drake_phri(
+        "run-hardware", "--controller", "ball_pd", "--scenario", str(path),
+        "--duration", "60", "--log", str(log),
+    )  # fmt: skip
+    try:
+        assert _wait_for(lambda: len(robot.commands) > 200, 30), "runner never commanded"
+        robot.silence()
+        code, out, err = finish(runner, 30)
+        time.sleep(0.1)
+    finally:
+        robot.stop()
+    assert code == 3, err
+    assert "robot status went stale" in err
+    arrays, meta = load_hardware_log(log)
+    assert meta["exit"] == "robot_silent"
+    stale = [e for e in meta["events"] if e["reason"] == "stale" and e["source"] == "robot_status"]
+    assert len(stale) == 1
+    last_valid = stale[0]["t"] - stale[0]["age"]  # runner clock
+    utimes, twists = robot.arrays()
+    nonzero = utimes[np.any(twists != 0.0, axis=1)]
+    assert len(nonzero) > 50
+    # Zero commands from the moment the status went stale (runner clock) ...
+    first_zero = utimes[utimes > nonzero[-1]][0] * 1e-6
+    assert first_zero - last_valid <= 0.5
+    assert first_zero <= stale[0]["t"] + 1.0 / scenario.lcm.command_rate + 1e-6
+    # ... to the end: the runner keeps sending zeros, then exits.
+    assert np.all(twists[utimes > first_zero * 1e6] == 0.0)
+    assert len(utimes[utimes > first_zero * 1e6]) >= 0.5 * scenario.lcm.command_rate
