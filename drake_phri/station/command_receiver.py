@@ -1,0 +1,95 @@
+"""PhriCommandReceiver: the robot side's twist command, validated, with a watchdog."""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
+
+from drake_phri.station.lcm_messages import MessageError, decode_twist_command
+
+LOGGER = logging.getLogger("drake_phri.robot")
+
+
+@dataclass(frozen=True)
+class CommandState:
+    seq: int = 0  # sequence number of the latest message processed
+    utime: int = -1  # controller timestamp of the latest valid command, us
+    twist: tuple = (0.0, 0.0, 0.0)  # the latest valid twist
+    receipt_time: float = -math.inf  # context time at which it arrived
+    num_rejected: int = 0
+    timed_out: bool = True  # the watchdog's state at the last update (for logging)
+
+
+class PhriCommandReceiver(LeafSystem):
+    """What a robot-side bridge does with the command channel (docs/hardware_protocol.md).
+
+    Input port:
+      command_bytes (abstract): the (seq, bytes) history of an LcmSubscriberSystem with
+        RawLcmHistorySerializer on the command channel.
+    Output port:
+      ee_velocity_command (3): [x_dot, z_dot, theta_dot] (m/s, m/s, rad/s), base frame:
+        the latest valid command, or zero when none arrived for `command_timeout` s.
+    Every `period` s each new message is decoded and validated (type, entry names,
+    finite, |value| <= max_velocity, utime later than the last); an invalid one is
+    dropped and logged (logger "drake_phri.robot").
+    """
+
+    def __init__(self, max_velocity: Sequence[float], command_timeout: float, period: float):
+        super().__init__()
+        self._xi = np.asarray(max_velocity, dtype=float)
+        if self._xi.shape != (3,) or not np.all(self._xi > 0):
+            raise ValueError(f"max_velocity: needs 3 positive values, got {max_velocity}")
+        if not command_timeout > 0 or not period > 0:
+            raise ValueError("command_timeout and period must be > 0")
+        self._timeout = float(command_timeout)
+        self._input = self.DeclareAbstractInputPort("command_bytes", AbstractValue.Make(()))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(CommandState()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "ee_velocity_command",
+            3,
+            self._calc,
+            {self.time_ticket(), self.abstract_state_ticket(self._state_index)},
+        )
+
+    def command_state(self, context: Context) -> CommandState:
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def _update(self, context: Context, state: State) -> None:
+        current = self.command_state(context)
+        t = context.get_time()
+        for seq, raw in self._input.Eval(context):
+            if seq <= current.seq:
+                continue
+            current = replace(current, seq=seq)
+            try:
+                decoded = decode_twist_command(raw, self._xi)
+                if decoded.utime <= current.utime:
+                    raise MessageError("bad_utime", f"utime {decoded.utime} us not increasing")
+            except MessageError as err:
+                current = replace(current, num_rejected=current.num_rejected + 1)
+                LOGGER.warning("t=%.3f command rejected: %s", t, err)
+                continue
+            twist = tuple(float(v) for v in decoded.values)
+            current = replace(current, utime=decoded.utime, twist=twist, receipt_time=t)
+        timed_out = t - current.receipt_time > self._timeout
+        if timed_out != current.timed_out:
+            if timed_out:
+                LOGGER.warning("t=%.3f no valid command for %.3f s: zero twist", t, self._timeout)
+            else:
+                LOGGER.info("t=%.3f commands resumed", t)
+            current = replace(current, timed_out=timed_out)
+        state.get_mutable_abstract_state(self._state_index).set_value(current)
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        current = self.command_state(context)
+        if context.get_time() - current.receipt_time > self._timeout:
+            output.SetZero()
+        else:
+            output.SetFromVector(np.array(current.twist))

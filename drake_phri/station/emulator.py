@@ -1,0 +1,172 @@
+"""`drake-phri emulate-robot`: the simulated station behind the LCM protocol, in real time.
+
+Like Drake's iiwa simulation standing in for the real arm: the robot side of
+docs/hardware_protocol.md, so that `drake-phri run-hardware` (or a train run on the
+hardware scenario) can be exercised without the PR2.
+
+    LCM command -> PhriCommandReceiver (validation, watchdog) -> sim station
+    sim station -> PhriStatusSender -> LCM status (status_rate), wrench (status_rate),
+                                       ball (one message per vision sample)
+
+The simulated station is built from the same scenario with `hardware` off (the human
+partner and the vision as the scenario sets them); its `sim_goal` input, where it has
+one, gets the scenario's goal schedule.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import signal
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from drake import lcmt_force_torque, lcmt_robot_state
+from pydrake.lcm import DrakeLcm, DrakeLcmInterface
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.lcm import (
+    LcmInterfaceSystem,
+    LcmPublisherSystem,
+    LcmSubscriberSystem,
+    PySerializer,
+)
+
+from drake_phri.station.command_receiver import PhriCommandReceiver
+from drake_phri.station.hardware_station import validate_lcm_config
+from drake_phri.station.lcm_raw import RawLcmHistorySerializer
+from drake_phri.station.scenario import Scenario, ScenarioError, load_scenario
+from drake_phri.station.status_sender import PhriStatusSender
+
+STATION_NAME = "sim_station"
+COMMAND_RECEIVER_NAME = "command_receiver"
+
+
+def _default_station(scenario: Scenario) -> Diagram:
+    from drake_phri.station.sim_station import make_sim_station
+
+    return make_sim_station(scenario)
+
+
+def ball_publish_offset(scenario: Scenario, step: float = 1e-3) -> float:
+    """Publish time of the ball message within a vision period: just after the vision
+    samples (at k period - latency), so each message carries a fresh sample."""
+    period = scenario.vision.period
+    return (period - scenario.vision.latency + step) % period
+
+
+def make_robot_emulator(
+    scenario: Scenario,
+    lcm: DrakeLcmInterface,
+    make_station: Callable[[Scenario], Diagram] = _default_station,
+) -> Diagram:
+    """The emulator Diagram: the sim station with the robot side of the LCM protocol."""
+    config = scenario.lcm
+    validate_lcm_config(config)
+    sim_scenario = copy.deepcopy(scenario)
+    sim_scenario.hardware = False
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem(STATION_NAME, make_station(sim_scenario))
+    interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
+
+    subscriber = builder.AddNamedSystem(
+        "command_subscriber",
+        LcmSubscriberSystem(config.command_channel, RawLcmHistorySerializer(), interface),
+    )
+    receiver = builder.AddNamedSystem(
+        COMMAND_RECEIVER_NAME,
+        PhriCommandReceiver(
+            scenario.command_limits.max_velocity,
+            config.command_timeout,
+            period=0.5 / config.command_rate,
+        ),
+    )
+    builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("command_bytes"))
+    builder.Connect(
+        receiver.GetOutputPort("ee_velocity_command"), station.GetInputPort("ee_velocity_command")
+    )
+
+    sender = builder.AddNamedSystem("status_sender", PhriStatusSender())
+    for port in ("ee_pose", "wrist_wrench", "ball_measurement"):
+        builder.Connect(station.GetOutputPort(port), sender.GetInputPort(port))
+    status_period = 1.0 / config.status_rate
+    for port, channel, lcm_type, period, offset in (
+        ("robot_status", config.status_channel, lcmt_robot_state, status_period, 0.0),
+        ("wrist_wrench", config.wrench_channel, lcmt_force_torque, status_period, 0.0),
+        (
+            "ball_measurement",
+            config.ball_channel,
+            lcmt_robot_state,
+            scenario.vision.period,
+            ball_publish_offset(scenario),
+        ),
+    ):
+        publisher = builder.AddNamedSystem(
+            f"{port}_publisher",
+            LcmPublisherSystem(channel, PySerializer(lcm_type), interface, period, offset),
+        )
+        builder.Connect(sender.GetOutputPort(port), publisher.get_input_port())
+
+    if station.HasInputPort("sim_goal"):
+        from drake_phri.station.runner import make_goal_source
+
+        goal = builder.AddNamedSystem("goal", make_goal_source(scenario))
+        builder.Connect(goal.get_output_port(), station.GetInputPort("sim_goal"))
+    diagram = builder.Build()
+    diagram.set_name("robot_emulator")
+    return diagram
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", type=Path, required=True, help="scenario YAML")
+    parser.add_argument(
+        "--duration", type=float, default=float("inf"), help="seconds to run (default: forever)"
+    )
+    parser.add_argument("--lcm-url", default=None, help="override the scenario's lcm.url")
+    parser.add_argument(
+        "--realtime-rate", type=float, default=1.0, help="target realtime rate (1 = real time)"
+    )
+
+
+def _stop_on_sigterm() -> None:
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.lcm_url:
+            scenario.lcm.url = args.lcm_url
+        validate_lcm_config(scenario.lcm, source=str(args.scenario))
+    except ScenarioError as err:
+        print(f"drake-phri emulate-robot: {err}", file=sys.stderr)
+        return 2
+    if not args.duration > 0 or not args.realtime_rate > 0:
+        print(
+            "drake-phri emulate-robot: --duration and --realtime-rate must be > 0", file=sys.stderr
+        )
+        return 2
+    lcm = DrakeLcm(scenario.lcm.url)
+    diagram = make_robot_emulator(scenario, lcm)
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(args.realtime_rate)
+    _stop_on_sigterm()
+    print(
+        f"emulate-robot: simulating '{scenario.name}' (human: {scenario.human.role}) on "
+        f"{scenario.lcm.url}; status on {scenario.lcm.status_channel}, commands on "
+        f"{scenario.lcm.command_channel}",
+        flush=True,
+    )
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(min(args.duration, 1e9))
+    except KeyboardInterrupt:
+        pass
+    t = simulator.get_context().get_time()
+    rate = simulator.get_actual_realtime_rate()
+    print(f"emulate-robot: stopped at t = {t:.2f} s (realtime rate {rate:.2f})", flush=True)
+    return 0
