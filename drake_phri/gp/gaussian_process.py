@@ -15,6 +15,7 @@ from scipy.optimize import minimize
 from ._validation import check_bounds, check_positive, check_X, check_y
 from .kernels import _se_ard, scaled_sqdist
 from .linalg import (
+    JITTER_LADDER,
     CholeskyError,
     cho_solve_lower,
     cholesky_append,
@@ -321,6 +322,12 @@ class GaussianProcess:
     def _noise_diag(self) -> float:
         return self.noise_std_**2 + self.jitter_
 
+    def _min_pivot2(self) -> float:
+        """Smallest squared pivot an O(N^2) update may create: the first jitter rung times the
+        diagonal. Below it the update falls back to a full factorisation with the ladder, so
+        incremental results stay equal to a full refit."""
+        return JITTER_LADDER[1] * (self.signal_std_**2 + self.noise_std_**2)
+
     def add_points(self, X_new, y_new) -> GaussianProcess:
         """Append points, keep hyperparameters; O(N^2 M) Cholesky extension."""
         self._check_fitted()
@@ -332,7 +339,7 @@ class GaussianProcess:
         X = np.vstack([self.X_train_, X_new])
         y = np.concatenate([self.y_train_, y_new])
         try:
-            L = cholesky_append(self.L_, B, C)
+            L = cholesky_append(self.L_, B, C, self._min_pivot2())
         except CholeskyError:
             self._factorize(X, y)
             return self
@@ -399,7 +406,7 @@ class GaussianProcess:
             rest = np.delete(self.X_train_, i, axis=0)
             b = _se_ard(x, rest, self.lengthscales_, self.signal_std_)[0]
             c = self.signal_std_**2 + self._noise_diag()
-            L = cholesky_insert(L, i, b, c)
+            L = cholesky_insert(L, i, b, c, self._min_pivot2())
         except CholeskyError:
             self._factorize(X, yv)
             return self

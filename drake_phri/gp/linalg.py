@@ -73,16 +73,19 @@ def cho_solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
     return cho_solve((L, True), b, check_finite=False)
 
 
-def cholesky_append(L: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
+def cholesky_append(
+    L: np.ndarray, B: np.ndarray, C: np.ndarray, min_pivot2: float = 0.0
+) -> np.ndarray:
     """Cholesky factor of [[A, B], [B^T, C]] given L = chol(A), in O(N^2 M).
 
-    Raises CholeskyError when the Schur complement is not positive definite.
+    Raises CholeskyError when the Schur complement is not positive definite or a new squared
+    pivot is <= min_pivot2 (the caller then refactorises with the jitter ladder).
     """
     n, m = L.shape[0], C.shape[0]
     L21 = solve_lower(L, B).T if n else np.zeros((m, 0))
     schur = C - matmul(L21, L21.T)
     L22, info = _potrf(schur)
-    if info != 0 or not np.all(np.isfinite(L22)) or not np.all(np.diag(L22) > 0):
+    if info != 0 or not np.all(np.isfinite(L22)) or not np.all(np.diag(L22) ** 2 > min_pivot2):
         raise CholeskyError("Schur complement of the appended block is not positive definite")
     out = np.zeros((n + m, n + m))
     out[:n, :n] = L
@@ -91,10 +94,12 @@ def cholesky_append(L: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.ndarray:
     return out
 
 
-def _rank_one_update(L: np.ndarray, x: np.ndarray, sign: float) -> np.ndarray:
+def _rank_one_update(
+    L: np.ndarray, x: np.ndarray, sign: float, min_pivot2: float = 0.0
+) -> np.ndarray:
     """Lower factor of L L^T + sign * x x^T (sign = +1 update, -1 downdate), O(N^2).
 
-    Raises CholeskyError if a downdate loses positive definiteness.
+    Raises CholeskyError if a squared pivot drops to <= min_pivot2.
     """
     L = L.copy()
     x = x.copy()
@@ -102,7 +107,7 @@ def _rank_one_update(L: np.ndarray, x: np.ndarray, sign: float) -> np.ndarray:
     for k in range(n):
         lkk = L[k, k]
         r2 = lkk * lkk + sign * x[k] * x[k]
-        if not r2 > 0.0:
+        if not r2 > min_pivot2:
             raise CholeskyError("rank-one downdate made the matrix indefinite")
         r = np.sqrt(r2)
         c, s = r / lkk, x[k] / lkk
@@ -123,17 +128,19 @@ def cholesky_delete(L: np.ndarray, i: int) -> np.ndarray:
     return out
 
 
-def cholesky_insert(L: np.ndarray, i: int, b: np.ndarray, c: float) -> np.ndarray:
+def cholesky_insert(
+    L: np.ndarray, i: int, b: np.ndarray, c: float, min_pivot2: float = 0.0
+) -> np.ndarray:
     """Cholesky factor of A with a row/column inserted at index i, given L = chol(A), O(N^2).
 
     b (N,) are the new off-diagonal entries against the old rows (in old order), c the new
-    diagonal entry. Raises CholeskyError when the result is not positive definite.
+    diagonal entry. Raises CholeskyError when a squared pivot is <= min_pivot2.
     """
     n = L.shape[0]
     L11, L31, L33 = L[:i, :i], L[i:, :i], L[i:, i:]
     l21 = solve_lower(L11, b[:i]) if i else np.zeros(0)
     d2 = c - l21 @ l21
-    if not d2 > 0.0:
+    if not d2 > min_pivot2:
         raise CholeskyError("inserted row makes the matrix indefinite")
     l22 = np.sqrt(d2)
     l32 = (b[i:] - L31 @ l21) / l22
@@ -144,5 +151,5 @@ def cholesky_insert(L: np.ndarray, i: int, b: np.ndarray, c: float) -> np.ndarra
     out[i + 1 :, :i] = L31
     out[i + 1 :, i] = l32
     if i < n:
-        out[i + 1 :, i + 1 :] = _rank_one_update(L33, l32, -1.0)
+        out[i + 1 :, i + 1 :] = _rank_one_update(L33, l32, -1.0, min_pivot2)
     return out

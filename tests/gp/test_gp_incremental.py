@@ -102,17 +102,23 @@ def test_sequence_of_updates_stays_exact(data):
     assert_same(gp, fixed_gp(Xr, yr), Xs)
 
 
-def test_replace_near_duplicate_falls_back_to_refactorisation(data):
-    """Replacing a point by an exact duplicate of another with tiny noise still matches."""
+@pytest.mark.parametrize("op", ["replace", "add"])
+def test_exact_duplicate_with_tiny_noise_falls_back_to_full_refit(data, op):
+    """A duplicate point with sn^2 far below the jitter ladder: the O(N^2) path would create a
+    near-zero pivot, so it refactorises with the ladder and still equals a full refit."""
     X, y, Xs = data
-    gp = fixed_gp(X, y, sn=1e-7)
-    gp.replace_point(3, X[10], y[10])
+    gp = fixed_gp(X, y, sn=1e-9)
+    assert gp.jitter_ == 0.0
     X2, y2 = X.copy(), y.copy()
-    X2[3], y2[3] = X[10], y[10]
-    ref = fixed_gp(X2, y2, sn=1e-7)
-    assert np.all(np.isfinite(gp.alpha_)) and np.isfinite(gp.log_marginal_likelihood_)
-    m, m_ref = gp.predict(Xs), ref.predict(Xs)
-    np.testing.assert_allclose(m, m_ref, rtol=1e-5, atol=1e-6)
+    if op == "replace":
+        gp.replace_point(3, X[10], y[10])
+        X2[3], y2[3] = X[10], y[10]
+    else:
+        gp.add_points(X[10:11], y[10:11])
+        X2, y2 = np.vstack([X, X[10]]), np.append(y, y[10])
+    ref = fixed_gp(X2, y2, sn=1e-9)
+    assert ref.jitter_ > 0 and gp.jitter_ == ref.jitter_
+    assert_same(gp, ref, Xs)
 
 
 def test_cannot_remove_last_point_and_index_checked(data):
