@@ -3,19 +3,29 @@
 With the SE-ARD kernel k(x, x_i) = sf^2 exp(-1/2 sum_j (x_j - x_ij)^2 / l_j^2) and an input
 x = [s, a] whose state part s is fixed, or Gaussian s ~ N(mu_s, Sigma_s) while a is
 deterministic (input covariance diag(Sigma_s, 0)), every quantity the action search needs
-factors into a per-point state weight times an action kernel e_i(a):
+factors into a per-point state weight u_i times an action kernel e_i(a):
 
   mean          m(a)    = sum_i w_i e_i(a),     w_i = alpha_i u_i
   expected mean E[m](a) = sum_i w_i e_i(a),     u_i = sf^2 |Sigma_s L_s^-1 + I|^(-1/2)
                                                       exp(-1/2 r_i^T (Sigma_s + L_s)^-1 r_i)
-  variance      v(a)    = sf^2 - e^T B e,       B = diag(u) K^-1 diag(u)   (fixed s only)
+  variance      v(a)    = sf^2 - k_V^T (K_VV + sn^2 I)^-1 k_V,   k_V = u_V * e_V(a)
 
 with e_i(a) = exp(-1/2 sum_j (a_j - A_ij)^2 / l_j^2), r_i = mu_s - S_i, L_s = diag(l_s^2)
-(the expected-kernel formula of Girard et al. 2003 / PILCO). The state part is computed
-once per state, so each evaluation at K actions costs O(K N) for the mean and O(K N'^2)
-for the variance. Points whose state weight u_i is below `prune` * sf^2 are dropped; their
-kernel values are at most that small for every action (the action factor is <= 1), so the
-dropped part of the mean is at most prune * sf^2 * sum |alpha_i| (documented bound).
+(the expected-kernel formula of Girard et al. 2003 / PILCO; for a fixed state Sigma_s = 0).
+The state part is computed once per state, so an evaluation at K actions costs O(K N) for
+the mean and O(K M^2) for the variance (products with the inverse Cholesky factor of K_VV,
+computed once per state in O(M^3 / 2)).
+
+Mean: points whose state weight u_i is below `prune` * sf^2 are dropped; their kernel value
+is at most that small for every action (the action factor is <= 1), so the dropped part of
+the mean is at most prune * sf^2 * sum |alpha_i|.
+
+Variance (fixed state only): V = the `max_variance_points` points with the largest state
+weights u_i (all points when there are no more than that). v(a) is then the exact
+posterior variance of the GP conditioned on V alone. With all points it is the full GP's
+variance; with a subset it can only be larger (conditioning on fewer observations never
+lowers the posterior variance), so a UCB that penalises uncertainty stays conservative.
+The dropped points are those least correlated with every action at this state.
 
 Gradients with respect to a are analytic: de_i/da_j = e_i (A_ij - a_j) / l_j^2.
 All inputs here are in the GP's own (scaled) coordinates.
@@ -26,6 +36,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import cholesky
+from scipy.linalg.lapack import dtrtri
 
 from drake_phri.learning.vectors import ACTION_DIM
 
@@ -35,10 +47,10 @@ class SEARDModel:
     """What the action search needs from a fitted zero-mean SE-ARD GP (scaled inputs)."""
 
     X: np.ndarray  # (N, D) training inputs, action in the last ACTION_DIM columns
-    alpha: np.ndarray  # (N,) K^-1 y
+    alpha: np.ndarray  # (N,) (K + noise_var I)^-1 y
     lengthscales: np.ndarray  # (D,)
     signal_std: float
-    K_inv: np.ndarray | None = None  # (N, N) (K + sn^2 I)^-1, needed for the variance
+    noise_var: float = 0.0  # sn^2 (+ the jitter the GP added), for the variance
 
 
 class ActionSlice:
@@ -51,6 +63,7 @@ class ActionSlice:
         state_cov: np.ndarray | None = None,
         with_variance: bool = False,
         prune: float = 1e-12,
+        max_variance_points: int = 256,
     ) -> None:
         X = model.X
         ns = X.shape[1] - ACTION_DIM
@@ -75,47 +88,62 @@ class ActionSlice:
         keep = u > prune * sf2
         self.n_total = X.shape[0]
         self.n_active = int(keep.sum())
-        self.A = np.ascontiguousarray(X[keep, ns:])  # (N', 3)
         self.inv_l2 = 1.0 / ls[ns:] ** 2
+        self.A = np.ascontiguousarray(X[keep, ns:])  # (N', 3)
+        self.A2 = np.sum(self.A * self.A * self.inv_l2, axis=1)
         self.w = np.asarray(model.alpha, dtype=float)[keep] * u[keep]
         self.sf2 = sf2
-        self.B = None
+        self.L_inv = None
+        self.n_variance = 0
         if with_variance:
-            if model.K_inv is None:
-                raise ValueError("the variance needs model.K_inv")
-            uk = u[keep]
-            idx = np.flatnonzero(keep)
-            self.B = (uk[:, None] * model.K_inv[np.ix_(idx, idx)]) * uk[None, :]
+            n = X.shape[0]
+            m = min(n, int(max_variance_points))
+            V = np.arange(n) if m == n else np.argpartition(-u, m - 1)[:m]
+            XV = X[V] / ls
+            sq = np.sum(XV * XV, axis=1)
+            K = sf2 * np.exp(-0.5 * np.maximum(sq[:, None] + sq[None, :] - 2.0 * XV @ XV.T, 0.0))
+            K[np.diag_indices_from(K)] += model.noise_var
+            L = cholesky(K, lower=True, check_finite=False)
+            self.L_inv, info = dtrtri(L, lower=1)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"inverting the Cholesky factor failed (info {info})")
+            self.uV = u[V]
+            self.AV = np.ascontiguousarray(X[V, ns:])
+            self.AV2 = np.sum(self.AV * self.AV * self.inv_l2, axis=1)
+            self.n_variance = m
 
-    def _e(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """e (K, N') and the differences D = A - a (K, N', 3)."""
-        D = self.A[None, :, :] - a[:, None, :]
-        e = np.exp(-0.5 * np.einsum("knj,j->kn", D * D, self.inv_l2))
-        return e, D
+    def _e(self, a: np.ndarray, A: np.ndarray, A2: np.ndarray) -> np.ndarray:
+        """e (K, n) for actions a (K, 3) and centres A (n, 3), by expanded squared distances."""
+        al = a * self.inv_l2
+        quad = A2[None, :] - 2.0 * (al @ A.T) + np.sum(a * al, axis=1)[:, None]
+        return np.exp(-0.5 * np.maximum(quad, 0.0))
 
     def mean(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """m(a) (K,) (or E[m](a) when built with state_cov) and dm/da (K, 3)."""
         a = np.atleast_2d(np.asarray(a, dtype=float))
-        e, D = self._e(a)
-        we = e * self.w
+        we = self._e(a, self.A, self.A2) * self.w
         m = we.sum(axis=1)
-        g = np.einsum("kn,knj->kj", we, D) * self.inv_l2
+        # dm/da_j = sum_i w_i e_i (A_ij - a_j) / l_j^2
+        g = (we @ self.A - m[:, None] * a) * self.inv_l2
         return m, g
 
     def mean_std(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """m (K,), sigma (K,), dm/da (K, 3), dsigma/da (K, 3); needs with_variance=True."""
-        if self.B is None:
+        if self.L_inv is None:
             raise ValueError("built without the variance (with_variance=False)")
         a = np.atleast_2d(np.asarray(a, dtype=float))
-        e, D = self._e(a)
-        we = e * self.w
+        we = self._e(a, self.A, self.A2) * self.w
         m = we.sum(axis=1)
-        gm = np.einsum("kn,knj->kj", we, D) * self.inv_l2
-        Be = e @ self.B  # (K, N'), B symmetric
-        var = self.sf2 - np.sum(Be * e, axis=1)
+        gm = (we @ self.A - m[:, None] * a) * self.inv_l2
+        k = self._e(a, self.AV, self.AV2) * self.uV  # k(x, X_V) (K, M)
+        v = k @ self.L_inv.T  # (L^-1 k)^T, (K, M)
+        beta = v @ self.L_inv  # (K^-1 k)^T
+        P = beta * k
+        p = P.sum(axis=1)
+        var = self.sf2 - p
         var_floor = 1e-12 * self.sf2
         sigma = np.sqrt(np.maximum(var, var_floor))
-        # dvar/da_j = -2 sum_i (B e)_i e_i (A_ij - a_j) / l_j^2
-        gvar = -2.0 * np.einsum("kn,knj->kj", Be * e, D) * self.inv_l2
+        # dvar/da_j = -2 sum_i (K^-1 k)_i k_i (A_ij - a_j) / l_j^2
+        gvar = -2.0 * (P @ self.AV - p[:, None] * a) * self.inv_l2
         gs = np.where((var > var_floor)[:, None], gvar / (2.0 * sigma[:, None]), 0.0)
         return m, sigma, gm, gs

@@ -43,7 +43,7 @@ def _sha(data: bytes) -> str:
 
 
 def _array_sha(a: np.ndarray) -> str:
-    return _sha(np.ascontiguousarray(a).tobytes())
+    return _sha(a.tobytes(order="C"))
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
@@ -73,7 +73,9 @@ def save_npz(
     for name, value in arrays.items():
         if name == _HEADER or not name.isidentifier():
             raise ArtifactError(f"{path}: bad array name {name!r}")
-        a = np.ascontiguousarray(value)
+        a = np.asarray(value)
+        if not a.flags.c_contiguous:  # (np.ascontiguousarray would turn 0-d into 1-d)
+            a = a.copy(order="C")
         if a.dtype.kind not in _ALLOWED_KINDS:
             raise ArtifactError(f"{path}: array {name!r} has non-numeric dtype {a.dtype}")
         entries[name] = a

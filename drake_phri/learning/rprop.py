@@ -3,7 +3,9 @@
 Each row of x is one independent minimisation; each parameter has its own step size.
 Settings as in the paper's implementation: eta+ = 1.2, eta- = 0.5, initial step 0.1,
 step bounds [1e-6, 50]. On a sign change of the gradient the step shrinks and, if the
-objective got worse, the previous move is undone (the "+" of iRprop+).
+objective got worse, the previous move is undone (the "+" of iRprop+). Stops after
+max_iter iterations or when every entry has converged (step below step_tol, or
+|gradient| * step below f_tol).
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ class RpropSettings:
     step_min: float = 1e-6
     step_max: float = 50.0
     max_iter: int = 30
-    step_tol: float = 1e-4  # stop when every step size of every row is below this
+    step_tol: float = 1e-4  # an entry has converged when its step size is below this
+    f_tol: float = 0.0  # ... or when |gradient| * step (the change a step makes) is below this
 
 
 @dataclass
@@ -75,6 +78,6 @@ def irprop_plus(
         better = f < best_f
         best_x[better] = x[better]
         best_f[better] = f[better]
-        if np.all(step < s.step_tol):
+        if np.all((step < s.step_tol) | (np.abs(g) * step < s.f_tol)):
             break
     return RpropResult(x=best_x, f=best_f, n_iter=it, n_evals=n_evals)

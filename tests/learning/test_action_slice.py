@@ -17,8 +17,9 @@ def _problem(seed=0, n=60, d=10):
     kern = ConstantKernel(sf**2, "fixed") * RBF(ls, "fixed")
     gpr = GaussianProcessRegressor(kern, alpha=sn**2, optimizer=None).fit(X, y)
     K = kern(X) + sn**2 * np.eye(n)
-    K_inv = np.linalg.inv(K)
-    model = SEARDModel(X=X, alpha=K_inv @ y, lengthscales=ls, signal_std=sf, K_inv=K_inv)
+    model = SEARDModel(
+        X=X, alpha=np.linalg.solve(K, y), lengthscales=ls, signal_std=sf, noise_var=sn**2
+    )
     return rng, X, gpr, model
 
 
@@ -93,6 +94,21 @@ def test_pruning_error_is_within_its_bound():
     ref = gpr.predict(np.hstack([np.tile(s, (5, 1)), a]))
     bound = prune * model.signal_std**2 * np.abs(model.alpha).sum()
     assert np.all(np.abs(m - ref) <= bound)
+
+
+def test_variance_on_nearest_points_is_an_upper_bound_that_tightens():
+    rng, X, gpr, model = _problem(seed=4, n=150)
+    s = X[10, :7] + 0.1 * rng.normal(size=7)
+    a = rng.normal(size=(20, 3))
+    _, ref_sd = gpr.predict(np.hstack([np.tile(s, (20, 1)), a]), return_std=True)
+    prev = None
+    for m in (10, 40, 100, 150):
+        _, sd, _, _ = ActionSlice(model, s, with_variance=True, max_variance_points=m).mean_std(a)
+        assert np.all(sd >= ref_sd - 1e-9)
+        if prev is not None:  # more points: never a larger variance
+            assert np.all(sd <= prev + 1e-9)
+        prev = sd
+    np.testing.assert_allclose(prev, ref_sd, rtol=1e-6, atol=1e-9)  # all points: exact
 
 
 def test_variance_needs_a_fixed_state():

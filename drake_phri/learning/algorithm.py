@@ -1,0 +1,172 @@
+"""Algorithm 1 of the paper: sensorimotor GP Q-learning.
+
+One iteration:
+  1. collect: run the current policy on the station for T control periods (the first
+     iteration runs the exploratory initial policy);
+  2. retrain the forward model on all data collected so far;
+  3. Q: in the first iteration, initialise Q at the data's state-action pairs with the
+     immediate expected cost E[c(s')]; later, pass each new data pair through the Q update
+     (novelty rule); then refit Q's hyperparameters (once per iteration);
+  4. E simulated episodes of H steps on the forward model from start states drawn from the
+     data: epsilon-greedy actions (greedy = argmin_a of the Q mean, random = uniform in the
+     bounds), s' ~ N(mu, Sigma) from the forward model, and after every step the update
+     Q(s, a) <- E[c(s')] + gamma min_a' E[Q(s', a')];
+  5. the new policy is argmin_a Q_UCB(s, a) (UCBPolicy).
+
+Every random draw comes from a generator seeded by (config.seed, iteration, purpose), so a
+run resumed from the artifacts of its last finished iteration repeats the uninterrupted run
+exactly. The state carried from one iteration to the next is exactly what is saved: the
+data, the forward model's hyperparameters and the Q points, targets and hyperparameters
+(the Q-function is rebuilt from its saved arrays at the end of each iteration).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_phri.learning.config import LearningConfig
+from drake_phri.learning.costs import QuadraticCost
+from drake_phri.learning.data import Transitions
+from drake_phri.learning.forward_model import ForwardModel
+from drake_phri.learning.policy import ExplorationPolicy, GreedyQPolicy, UCBPolicy
+from drake_phri.learning.q_function import GPQFunction
+from drake_phri.learning.station import Policy, Station
+
+_PURPOSES = {"collect": 1, "forward_model": 2, "q": 3, "episodes": 4, "exploration": 5}
+
+
+def iteration_seed(seed: int, iteration: int, purpose: str) -> int:
+    """A 32-bit seed for one purpose of one iteration (collect, forward_model, q, ...)."""
+    ss = np.random.SeedSequence([int(seed), int(iteration), _PURPOSES[purpose]])
+    return int(ss.generate_state(1)[0])
+
+
+@dataclass
+class LearnerState:
+    """Everything Algorithm 1 carries between iterations."""
+
+    iteration: int = 0  # number of finished iterations
+    data: list[Transitions] = field(default_factory=list)  # collected per iteration
+    forward_model: ForwardModel | None = None
+    q: GPQFunction | None = None
+    policy: Policy | None = None
+    initial_policy: UCBPolicy | None = None  # argmin Q_UCB of the initialised-only Q
+    curve: list[dict] = field(default_factory=list)  # one entry per iteration
+
+    @property
+    def all_data(self) -> Transitions:
+        return Transitions.concatenate(self.data)
+
+
+Progress = Callable[..., object]  # tqdm-like factory: progress(iterable, desc=..., total=...)
+
+
+def _no_progress(iterable, **_):
+    return iterable
+
+
+class Learner:
+    """Runs Algorithm 1 iterations against any Station."""
+
+    def __init__(self, config: LearningConfig, station: Station, progress: Progress | None = None):
+        config.validate()
+        self.config = config
+        self.station = station
+        self.cost = QuadraticCost(config.cost_weights)
+        self.xi = np.asarray(config.ucb.xi, dtype=float)
+        self.progress = progress or _no_progress
+
+    def exploration_policy(self, iteration: int) -> ExplorationPolicy:
+        return ExplorationPolicy(
+            self.config.exploration, iteration_seed(self.config.seed, iteration, "exploration")
+        )
+
+    def run_iteration(self, state: LearnerState) -> dict:
+        """Runs one iteration in place on `state`; returns its learning-curve entry."""
+        c = self.config
+        it = state.iteration
+        timings: dict[str, float] = {}
+
+        # 1. collect
+        t0 = time.perf_counter()
+        policy = state.policy if state.policy is not None else self.exploration_policy(it)
+        new = self.station.collect(
+            policy, c.samples_per_iteration, seed=iteration_seed(c.seed, it, "collect"), episode=it
+        )
+        if len(new) < 2:
+            raise RuntimeError(
+                f"iteration {it}: the station returned {len(new)} usable transitions"
+            )
+        state.data.append(new)
+        data = state.all_data
+        timings["collect"] = time.perf_counter() - t0
+
+        # 2. forward model
+        t0 = time.perf_counter()
+        fm = state.forward_model or ForwardModel(c.forward_model, c.seed)
+        fm.fit(data, seed=iteration_seed(c.seed, it, "forward_model"))
+        state.forward_model = fm
+        timings["forward_model"] = time.perf_counter() - t0
+
+        # 3. Q: initialise or pass the new data through the update, then refit
+        t0 = time.perf_counter()
+        q_seed = iteration_seed(c.seed, it, "q")
+        if state.q is None:
+            q = GPQFunction(c.q, c.seed)
+            mu, cov = fm.predict_batch(data.states, data.actions)
+            q.initialise(data.inputs, self.cost.expected(mu, cov), seed=q_seed)
+            state.initial_policy = UCBPolicy.from_q(q, c.ucb)
+        else:
+            q = state.q
+            mu, cov = fm.predict_batch(new.states, new.actions)
+            for k in range(len(new)):
+                v = q.backup(mu[k], cov[k], self.cost, c.gamma, self.xi, c.search)
+                q.update(new.inputs[k], v)
+            q.refit(seed=q_seed)
+        timings["q_fit"] = time.perf_counter() - t0
+
+        # 4. simulated episodes
+        t0 = time.perf_counter()
+        stats = self.simulate_episodes(q, fm, data, it)
+        timings["episodes"] = time.perf_counter() - t0
+
+        # 5. the new policy; canonicalise Q (rebuild from its saved arrays)
+        state.q = GPQFunction.from_arrays(q.to_arrays(), q.config, q.seed, q.counts)
+        state.policy = UCBPolicy.from_q(state.q, c.ucb)
+        state.iteration = it + 1
+        entry = {
+            "iteration": it,
+            "collected": len(new),
+            "total_data": len(data),
+            "collected_mean_cost": float(np.mean(self.cost(new.next_states))),
+            "q_points": state.q.size,
+            "q_counts": dict(q.counts),
+            "episode_mean_target": stats["mean_target"],
+            "timings": timings,
+        }
+        state.curve.append(entry)
+        return entry
+
+    def simulate_episodes(self, q: GPQFunction, fm: ForwardModel, data: Transitions, it: int):
+        """E epsilon-greedy episodes of H steps on the forward model, updating q."""
+        c = self.config
+        rng = np.random.default_rng(iteration_seed(c.seed, it, "episodes"))
+        greedy = GreedyQPolicy(q, self.xi, c.search)
+        targets = []
+        for _ in self.progress(range(c.episodes), desc=f"iteration {it}: episodes", leave=False):
+            s = data.states[rng.integers(len(data))].copy()
+            for _ in range(c.horizon):
+                if rng.random() < c.epsilon:
+                    a = rng.uniform(-self.xi, self.xi)
+                else:
+                    a = greedy.decide(s).action
+                mu, cov, s_next = fm.sample_next(s, a, rng)
+                v = q.backup(mu, cov, self.cost, c.gamma, self.xi, c.search)
+                q.update(np.concatenate([s, a]), v)
+                targets.append(v)
+                s = s_next
+        return {"mean_target": float(np.mean(targets)) if targets else float("nan")}

@@ -1,0 +1,136 @@
+"""LearningConfig: every setting of Algorithm 1 in one dataclass tree.
+
+`config_from_dict` builds it from a plain dict (e.g. loaded from YAML) and rejects unknown
+keys and wrongly typed values with a message naming the key path; `config_to_dict` is the
+inverse (for metadata JSON).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+from drake_phri.learning.costs import PAPER_WEIGHTS
+from drake_phri.learning.forward_model import ForwardModelConfig
+from drake_phri.learning.policy import ExplorationSettings, UCBSettings
+from drake_phri.learning.q_function import QConfig
+from drake_phri.learning.search import SearchSettings
+
+
+@dataclass
+class LearningConfig:
+    """Algorithm 1 settings; defaults are the paper's where it gives them."""
+
+    seed: int = 0
+    samples_per_iteration: int = 150  # T control periods collected per iteration
+    episodes: int = 30  # E simulated episodes per iteration
+    horizon: int = 10  # H steps per simulated episode
+    epsilon: float = 0.2  # epsilon-greedy exploration in the simulated episodes
+    gamma: float = 0.2
+    cost_weights: tuple[float, float, float] = PAPER_WEIGHTS
+    ucb: UCBSettings = field(default_factory=UCBSettings)
+    exploration: ExplorationSettings = field(default_factory=ExplorationSettings)
+    forward_model: ForwardModelConfig = field(default_factory=ForwardModelConfig)
+    q: QConfig = field(default_factory=QConfig)
+    search: SearchSettings = field(default_factory=SearchSettings)  # min_a' E[Q] and greedy
+
+    def validate(self) -> None:
+        def fail(key: str, why: str) -> None:
+            raise ValueError(f"learning config: key '{key}': {why}")
+
+        for key in ("samples_per_iteration", "episodes", "horizon"):
+            if getattr(self, key) < 0:
+                fail(key, "must be >= 0")
+        if self.samples_per_iteration < 2:
+            fail("samples_per_iteration", "must be >= 2")
+        if not 0.0 <= self.epsilon <= 1.0:
+            fail("epsilon", f"must be in [0, 1], got {self.epsilon}")
+        if not 0.0 <= self.gamma < 1.0:
+            fail("gamma", f"must be in [0, 1), got {self.gamma}")
+        if len(self.cost_weights) != 3 or any(w < 0 for w in self.cost_weights):
+            fail("cost_weights", "needs 3 values >= 0 for [delta_d, d_dot, tau]")
+        if len(self.ucb.xi) != 3 or any(v <= 0 for v in self.ucb.xi):
+            fail("ucb.xi", "needs 3 positive bounds")
+        if self.q.budget < 2:
+            fail("q.budget", "must be >= 2")
+
+
+def _convert(tp: Any, value: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ValueError(f"learning config: key '{where}' must be a mapping, got {value!r}")
+        return _build(tp, value, where)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(args[0], value, where)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"learning config: key '{where}' must be a list, got {value!r}")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{where}[{i}]") for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ValueError(
+                f"learning config: key '{where}' needs {len(args)} values, got {value!r}"
+            )
+        return tuple(
+            _convert(a, v, f"{where}[{i}]")
+            for i, (a, v) in enumerate(zip(args, value, strict=True))
+        )
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"learning config: key '{where}' must be true/false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"learning config: key '{where}' must be an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"learning config: key '{where}' must be a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"learning config: key '{where}' must be a string, got {value!r}")
+        return value
+    raise ValueError(f"learning config: key '{where}': unsupported type {tp}")
+
+
+def _build(cls: type, data: dict, prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        key = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        raise ValueError(f"learning config: unknown key '{key}'")
+    kwargs = {}
+    for name, value in data.items():
+        where = f"{prefix}.{name}" if prefix else name
+        kwargs[name] = _convert(hints[name], value, where)
+    return cls(**kwargs)
+
+
+def config_from_dict(data: dict | None) -> LearningConfig:
+    """A validated LearningConfig from a (possibly partial) plain dict."""
+    config = _build(LearningConfig, dict(data or {}), "")
+    config.validate()
+    return config
+
+
+def config_to_dict(config: LearningConfig) -> dict:
+    """A plain-dict copy (tuples as lists), for JSON and YAML."""
+
+    def plain(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        return v
+
+    return plain(dataclasses.asdict(config))

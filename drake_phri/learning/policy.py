@@ -1,0 +1,247 @@
+"""Policies: the UCB policy argmin_a Q_UCB(s, a) and the exploratory initial policy.
+
+Q_UCB(s, a) = m(s, a) - delta * sigma(s, a) with the Q GP's posterior mean m and latent
+std sigma; the default delta = -0.5 penalises uncertainty. sigma conditions on the
+`max_variance_points` Q points nearest the state (exact when Q has no more points, an upper
+bound otherwise; see action_slice.py), which bounds the decision time. The minimisation
+over a runs the iRprop+ action search (search.py) with analytic gradients of m and sigma
+with respect to a (ActionSlice), from the previous action, zero and the best points of a
+small grid.
+
+A UCBPolicy is built from a Q-function's points, targets and hyperparameters only; it
+factorises its own kernel matrix, so a policy saved and loaded decides bit-identically to
+the one built in memory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drake_phri.gp import GaussianProcess
+from drake_phri.learning import artifacts
+from drake_phri.learning.action_slice import ActionSlice, SEARDModel
+from drake_phri.learning.rprop import RpropSettings
+from drake_phri.learning.search import SearchSettings, minimise_over_actions
+from drake_phri.learning.station import Decision, Policy
+from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_XI, INPUT_DIM, STATE_DIM
+
+KIND = "policy"
+
+
+@dataclass
+class UCBSettings:
+    """The action choice: UCB weight, bounds xi and the search."""
+
+    delta: float = -0.5
+    xi: tuple[float, float, float] = DEFAULT_XI
+    prune: float = 1e-12  # ActionSlice: mean pruning level (relative kernel value)
+    max_variance_points: int = 256  # ActionSlice: points the variance conditions on
+    search: SearchSettings = field(default_factory=SearchSettings)
+
+
+class UCBPolicy(Policy):
+    """a = argmin_a m(s, a) - delta sigma(s, a) over |a_j| < xi_j."""
+
+    def __init__(
+        self,
+        Z: np.ndarray,
+        y: np.ndarray,
+        lengthscales: np.ndarray,
+        signal_std: float,
+        noise_std: float,
+        input_scale: np.ndarray,
+        target_scale: float,
+        settings: UCBSettings | None = None,
+    ) -> None:
+        self.settings = settings or UCBSettings()
+        self.xi = np.asarray(self.settings.xi, dtype=float)
+        gp = GaussianProcess(optimize=False)
+        gp.set_hyperparameters(lengthscales, signal_std, noise_std)
+        gp.set_data(Z, y)
+        self.gp = gp
+        self.input_scale = np.asarray(input_scale, dtype=float)
+        self.target_scale = float(target_scale)
+        noise_var = gp.noise_std_**2 + gp.jitter_
+        self.model = SEARDModel(gp.X_train_, gp.alpha_, gp.lengthscales_, gp.signal_std_, noise_var)
+        self.previous: np.ndarray | None = None
+        self.last_active = 0
+
+    @staticmethod
+    def from_q(q, settings: UCBSettings | None = None) -> UCBPolicy:
+        """The policy of a GPQFunction (its current points, targets and hyperparameters)."""
+        gp = q.gp
+        return UCBPolicy(
+            gp.X_train_,
+            gp.y_train_,
+            gp.lengthscales_,
+            gp.signal_std_,
+            gp.noise_std_,
+            q.input_scale,
+            q.target_scale,
+            settings,
+        )
+
+    @property
+    def size(self) -> int:
+        return int(self.model.X.shape[0])
+
+    def reset(self, seed: int | None = None) -> None:
+        self.previous = None
+
+    def ucb_over_actions(self, state: np.ndarray):
+        """f(a) -> (Q_UCB (K,), dQ_UCB/da (K, 3)) in the GP's scaled units (times
+        target_scale = cost units), plus the slice, for a fixed state (7,)."""
+        sl = ActionSlice(
+            self.model,
+            np.asarray(state, dtype=float) / self.input_scale[:STATE_DIM],
+            with_variance=True,
+            prune=self.settings.prune,
+            max_variance_points=self.settings.max_variance_points,
+        )
+        sa = self.input_scale[STATE_DIM:]
+        delta = self.settings.delta
+
+        def f(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            m, s, gm, gs = sl.mean_std(np.atleast_2d(a) / sa)
+            return m - delta * s, (gm - delta * gs) / sa
+
+        return f, sl
+
+    def q_ucb(self, state: np.ndarray, action: np.ndarray) -> tuple[float, float]:
+        """(m, sigma) of Q at one state-action pair, cost units."""
+        sl = ActionSlice(
+            self.model,
+            np.asarray(state, dtype=float) / self.input_scale[:STATE_DIM],
+            with_variance=True,
+            prune=self.settings.prune,
+            max_variance_points=self.settings.max_variance_points,
+        )
+        m, s, _, _ = sl.mean_std(np.reshape(action, (1, ACTION_DIM)) / self.input_scale[STATE_DIM:])
+        return float(m[0] * self.target_scale), float(s[0] * self.target_scale)
+
+    def decide(self, state: np.ndarray) -> Decision:
+        state = np.asarray(state, dtype=float)
+        if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
+            return Decision.invalid()
+        f, sl = self.ucb_over_actions(state)
+        self.last_active = sl.n_active
+        a, _ = minimise_over_actions(f, self.xi, self.settings.search, self.previous)
+        m, s, _, _ = sl.mean_std(a[None] / self.input_scale[STATE_DIM:])
+        self.previous = a
+        ts = self.target_scale
+        return Decision(a, float(m[0] * ts), float(s[0] * ts), True)
+
+    # ------------------------------------------------------------------ artifacts
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        gp = self.gp
+        return {
+            "Z": gp.X_train_,
+            "y": gp.y_train_,
+            "lengthscales": gp.lengthscales_,
+            "signal_std": np.array(gp.signal_std_),
+            "noise_std": np.array(gp.noise_std_),
+            "input_scale": self.input_scale,
+            "target_scale": np.array(self.target_scale),
+        }
+
+    def save(self, path: str | Path, meta: dict | None = None) -> None:
+        m = {"settings": asdict(self.settings), **(meta or {})}
+        artifacts.save_npz(path, KIND, self.to_arrays(), m)
+
+    @staticmethod
+    def load(path: str | Path) -> UCBPolicy:
+        """Loads a policy artifact; a bad file raises ArtifactError naming it."""
+        arrays, meta = artifacts.load_npz(path, KIND)
+        try:
+            settings = _settings_from_dict(meta["settings"])
+            Z, y = arrays["Z"], arrays["y"]
+            if Z.ndim != 2 or Z.shape[1] != INPUT_DIM or y.shape != (Z.shape[0],):
+                raise ValueError(f"arrays 'Z' {Z.shape} / 'y' {y.shape} must be (N, 10) / (N,)")
+            if arrays["input_scale"].shape != (INPUT_DIM,):
+                raise ValueError(f"array 'input_scale' must be ({INPUT_DIM},)")
+            return UCBPolicy(
+                Z,
+                y,
+                arrays["lengthscales"],
+                float(arrays["signal_std"]),
+                float(arrays["noise_std"]),
+                arrays["input_scale"],
+                float(arrays["target_scale"]),
+                settings,
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            if isinstance(err, artifacts.ArtifactError):
+                raise
+            raise artifacts.ArtifactError(f"{path}: bad policy content ({err})") from None
+
+
+def _settings_from_dict(d: dict) -> UCBSettings:
+    s = dict(d)
+    search = dict(s.pop("search"))
+    rprop = RpropSettings(**search.pop("rprop"))
+    search["grid_levels"] = tuple(search["grid_levels"])
+    s["xi"] = tuple(s["xi"])
+    return UCBSettings(search=SearchSettings(rprop=rprop, **search), **s)
+
+
+@dataclass
+class ExplorationSettings:
+    """The exploratory initial policy (see ExplorationPolicy)."""
+
+    xi: tuple[float, float, float] = DEFAULT_XI
+    noise_fraction: float = 1.0  # uniform noise amplitude as a fraction of xi
+    pose_gain: tuple[float, float, float] = (0.5, 0.5, 0.5)  # 1/s, pull back to the start pose
+    hold_periods: int = 2  # a new random draw every this many decisions
+
+
+class ExplorationPolicy(Policy):
+    """Random actions that keep the end effector near its starting pose.
+
+    a_j = clip(noise_fraction xi_j u_j - pose_gain_j (p_j - p0_j), -xi_j, xi_j) with
+    p = [x, z, theta], p0 = the pose at the first decision after reset, and u_j uniform in
+    [-1, 1], redrawn every `hold_periods` decisions (seeded by reset(seed)).
+    """
+
+    def __init__(self, settings: ExplorationSettings | None = None, seed: int = 0) -> None:
+        self.settings = settings or ExplorationSettings()
+        self.xi = np.asarray(self.settings.xi, dtype=float)
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(0 if seed is None else seed)
+        self.p0: np.ndarray | None = None
+        self.k = 0
+        self.u = np.zeros(ACTION_DIM)
+
+    def decide(self, state: np.ndarray) -> Decision:
+        state = np.asarray(state, dtype=float)
+        if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
+            return Decision.invalid()
+        p = state[:3]
+        if self.p0 is None:
+            self.p0 = p.copy()
+        if self.k % max(1, self.settings.hold_periods) == 0:
+            self.u = self.rng.uniform(-1.0, 1.0, ACTION_DIM)
+        self.k += 1
+        s = self.settings
+        a = s.noise_fraction * self.xi * self.u - np.asarray(s.pose_gain) * (p - self.p0)
+        return Decision(np.clip(a, -self.xi, self.xi))
+
+
+class GreedyQPolicy(Policy):
+    """argmin_a m(s, a) of a GPQFunction's mean (the greedy part of the simulated episodes)."""
+
+    def __init__(self, q, xi=DEFAULT_XI, search: SearchSettings | None = None) -> None:
+        self.q = q
+        self.xi = np.asarray(xi, dtype=float)
+        self.search = search
+
+    def decide(self, state: np.ndarray) -> Decision:
+        state = np.asarray(state, dtype=float)
+        if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
+            return Decision.invalid()
+        a, v = minimise_over_actions(self.q.mean_over_actions(state), self.xi, self.search)
+        return Decision(a, v, float("nan"))

@@ -1,0 +1,281 @@
+"""The GP Q-function: a zero-mean GP over [s, a] with a bounded budget of points.
+
+Coordinates: the GP sees inputs x / input_scale (per-column scale, refreshed at each
+hyperparameter refit from the current points' spread) and targets Q / target_scale (the
+RMS of the targets at the refit). Only scaling, no shift, so the prior mean stays zero.
+
+Update (model-based Q-learning, as in the paper):
+  Q(s, a) <- E[c(s')] + gamma min_a' E[Q(s', a')],  s' ~ N(mu, Sigma) from the forward model,
+with E[c] in closed form (QuadraticCost.expected) and E[Q(s', a')] in closed form (the
+expected SE kernel with input covariance diag(Sigma, 0), see action_slice.py), minimised
+over a' by the iRprop+ action search with analytic gradients.
+
+Budget and novelty rule (our improvement over refitting the GP after every update): a new
+(x, value) with predictive variance v(x) of the latent Q (relative to sf^2):
+  - v(x) / sf^2 > novelty_threshold and fewer than `budget` points: x joins (O(N^2)
+    Cholesky extension);
+  - v(x) / sf^2 > novelty_threshold and the budget is full: the nearest point (distance in
+    lengthscales) is replaced by (x, value) (O(N^2) Cholesky delete + insert);
+  - otherwise x is well covered: the nearest point's target becomes `value` (O(N^2)
+    triangular solves, no refactorisation).
+Hyperparameters are refit (marginal likelihood, O(N^3)) once per iteration by `refit`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drake_phri.gp import GaussianProcess
+from drake_phri.learning import artifacts
+from drake_phri.learning.action_slice import ActionSlice, SEARDModel
+from drake_phri.learning.costs import QuadraticCost
+from drake_phri.learning.search import SearchSettings, minimise_over_actions
+from drake_phri.learning.vectors import INPUT_DIM, STATE_DIM
+
+KIND = "q_function"
+
+
+@dataclass
+class QConfig:
+    """Settings of the GP Q-function (bounds in scaled units)."""
+
+    budget: int = 600
+    novelty_threshold: float = 0.05
+    n_restarts: int = 1
+    max_fit_points: int = 400  # hyperparameters from a seeded subset at most this big
+    max_iter: int = 200
+    lengthscale_bounds: tuple[float, float] = (0.1, 100.0)
+    signal_std_bounds: tuple[float, float] = (1e-2, 100.0)
+    noise_std_bounds: tuple[float, float] = (1e-3, 1.0)
+    prune: float = 1e-12  # ActionSlice pruning level (relative kernel value)
+
+
+def _safe_scale(X: np.ndarray) -> np.ndarray:
+    s = X.std(axis=0)
+    return np.where(s > 1e-9, s, 1.0)
+
+
+class GPQFunction:
+    """Q(s, a) as a zero-mean GP; see the module docstring for the update and the budget."""
+
+    def __init__(self, config: QConfig | None = None, seed: int = 0) -> None:
+        self.config = config or QConfig()
+        self.seed = int(seed)
+        self.gp: GaussianProcess | None = None
+        self.input_scale = np.ones(INPUT_DIM)
+        self.target_scale = 1.0
+        self.counts = {"joined": 0, "replaced": 0, "retargeted": 0}
+
+    # ------------------------------------------------------------------ set-up
+    def _new_gp(self, seed: int) -> GaussianProcess:
+        c = self.config
+        return GaussianProcess(
+            n_restarts=c.n_restarts,
+            seed=seed,
+            lengthscale_bounds=tuple(c.lengthscale_bounds),
+            signal_std_bounds=tuple(c.signal_std_bounds),
+            noise_std_bounds=tuple(c.noise_std_bounds),
+            optimize=True,
+            max_iter=c.max_iter,
+        )
+
+    @property
+    def size(self) -> int:
+        return 0 if self.gp is None else int(self.gp.X_train_.shape[0])
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """The Q points [s, a] (N, 10) in raw units."""
+        return self.gp.X_train_ * self.input_scale
+
+    @property
+    def targets(self) -> np.ndarray:
+        """The Q targets (N,) in cost units."""
+        return self.gp.y_train_ * self.target_scale
+
+    def initialise(self, inputs: np.ndarray, targets: np.ndarray, seed: int | None = None) -> None:
+        """Starts Q from points [s, a] (N, 10) and targets (N,) (at most `budget` of them:
+        a seeded random subset otherwise) and fits the hyperparameters."""
+        inputs = np.asarray(inputs, dtype=float)
+        targets = np.asarray(targets, dtype=float)
+        if inputs.ndim != 2 or inputs.shape[1] != INPUT_DIM or targets.shape != (inputs.shape[0],):
+            raise ValueError(
+                f"Q initialise: inputs must be (N, {INPUT_DIM}) and targets (N,), got "
+                f"{inputs.shape} and {targets.shape}"
+            )
+        seed = self.seed if seed is None else int(seed)
+        n = inputs.shape[0]
+        if n > self.config.budget:
+            keep = np.sort(np.random.default_rng(seed).choice(n, self.config.budget, replace=False))
+            inputs, targets = inputs[keep], targets[keep]
+        self.gp = None
+        self._fit(inputs, targets, seed)
+
+    def refit(self, seed: int | None = None) -> None:
+        """Refits the hyperparameters (and the scales) on the current points and targets."""
+        if self.gp is None:
+            raise RuntimeError("GPQFunction is empty: call initialise first")
+        self._fit(self.inputs, self.targets, self.seed if seed is None else int(seed))
+
+    def _fit(self, inputs: np.ndarray, targets: np.ndarray, seed: int) -> None:
+        old = self.gp
+        old_scale = self.input_scale
+        self.input_scale = _safe_scale(inputs)
+        rms = float(np.sqrt(np.mean(targets * targets)))
+        self.target_scale = rms if rms > 1e-12 else 1.0
+        Z = inputs / self.input_scale
+        y = targets / self.target_scale
+        gp = self._new_gp(seed)
+        if old is not None:  # warm start in the new coordinates
+            gp.set_hyperparameters(
+                old.lengthscales_ * old_scale / self.input_scale, old.signal_std_, old.noise_std_
+            )
+        n = Z.shape[0]
+        m = min(n, int(self.config.max_fit_points))
+        if m < n:
+            sub = np.sort(np.random.default_rng(seed + 1).choice(n, m, replace=False))
+            gp.fit(Z[sub], y[sub])
+            gp.set_data(Z, y)
+        else:
+            gp.fit(Z, y)
+        self.gp = gp
+
+    # ------------------------------------------------------------------ evaluation
+    def model(self) -> SEARDModel:
+        """The GP in scaled coordinates, for ActionSlice."""
+        gp = self.gp
+        noise_var = gp.noise_std_**2 + gp.jitter_
+        return SEARDModel(gp.X_train_, gp.alpha_, gp.lengthscales_, gp.signal_std_, noise_var)
+
+    def predict(self, inputs: np.ndarray, return_std: bool = False):
+        """Q mean (M,) (and latent std) at raw [s, a] (M, 10), in cost units."""
+        Z = np.atleast_2d(inputs) / self.input_scale
+        if return_std:
+            m, s = self.gp.predict(Z, return_std=True)
+            return m * self.target_scale, s * self.target_scale
+        return self.gp.predict(Z) * self.target_scale
+
+    def _slice(self, state_mean: np.ndarray, state_cov: np.ndarray | None) -> ActionSlice:
+        sc = self.input_scale[:STATE_DIM]
+        cov = None if state_cov is None else state_cov / np.outer(sc, sc)
+        return ActionSlice(self.model(), np.asarray(state_mean) / sc, cov, prune=self.config.prune)
+
+    def mean_over_actions(self, state_mean: np.ndarray, state_cov: np.ndarray | None = None):
+        """f(a) -> (E[Q(s, a)] (K,), gradient (K, 3)) for s ~ N(state_mean, state_cov)
+        (a fixed state when state_cov is None); a in raw units, Q in the GP's scaled units
+        (multiply by target_scale for cost units)."""
+        sl = self._slice(state_mean, state_cov)
+        sa = self.input_scale[STATE_DIM:]
+
+        def f(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            m, g = sl.mean(np.atleast_2d(a) / sa)
+            return m, g / sa
+
+        return f
+
+    def min_expected(
+        self, state_mean, state_cov, xi, search: SearchSettings | None = None
+    ) -> tuple[float, np.ndarray]:
+        """min_a' E[Q(s', a')] for s' ~ N(state_mean, state_cov): (value, a')."""
+        a, v = minimise_over_actions(self.mean_over_actions(state_mean, state_cov), xi, search)
+        return v * self.target_scale, a
+
+    def backup(
+        self,
+        state_mean: np.ndarray,
+        state_cov: np.ndarray,
+        cost: QuadraticCost,
+        gamma: float,
+        xi,
+        search: SearchSettings | None = None,
+    ) -> float:
+        """E[c(s')] + gamma min_a' E[Q(s', a')] for s' ~ N(state_mean, state_cov)."""
+        value = cost.expected(state_mean, state_cov)
+        if gamma != 0.0:
+            value += gamma * self.min_expected(state_mean, state_cov, xi, search)[0]
+        return float(value)
+
+    # ------------------------------------------------------------------ update
+    def update(self, x: np.ndarray, value: float) -> str:
+        """Applies the novelty rule to the new target `value` at raw [s, a] `x` (10,).
+
+        Returns "joined", "replaced" or "retargeted"."""
+        x = np.asarray(x, dtype=float).reshape(INPUT_DIM)
+        if not (np.all(np.isfinite(x)) and np.isfinite(value)):
+            raise ValueError(f"Q update: non-finite input {x} or value {value}")
+        gp = self.gp
+        z = x / self.input_scale
+        y = float(value) / self.target_scale
+        _, sd = gp.predict(z[None], return_std=True)
+        novel = sd[0] ** 2 > self.config.novelty_threshold * gp.signal_std_**2
+        if novel and self.size < self.config.budget:
+            gp.add_points(z[None], np.array([y]))
+            what = "joined"
+        else:
+            d2 = np.sum(((gp.X_train_ - z) / gp.lengthscales_) ** 2, axis=1)
+            i = int(np.argmin(d2))
+            if novel:
+                gp.replace_point(i, z, y)
+                what = "replaced"
+            else:
+                gp.update_target(i, y)
+                what = "retargeted"
+        self.counts[what] += 1
+        return what
+
+    # ------------------------------------------------------------------ artifacts
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        gp = self.gp
+        return {
+            "Z": gp.X_train_,
+            "y": gp.y_train_,
+            "input_scale": self.input_scale,
+            "target_scale": np.array(self.target_scale),
+            "lengthscales": gp.lengthscales_,
+            "signal_std": np.array(gp.signal_std_),
+            "noise_std": np.array(gp.noise_std_),
+        }
+
+    def save(self, path: str | Path) -> None:
+        meta = {"config": asdict(self.config), "seed": self.seed, "counts": self.counts}
+        artifacts.save_npz(path, KIND, self.to_arrays(), meta)
+
+    @staticmethod
+    def from_arrays(
+        arrays: dict, config: QConfig, seed: int, counts: dict | None = None
+    ) -> GPQFunction:
+        """Rebuilds a Q-function (fresh factorisation) from to_arrays() output."""
+        q = GPQFunction(config, seed)
+        if counts:
+            q.counts = {k: int(counts.get(k, 0)) for k in q.counts}
+        Z, y = np.asarray(arrays["Z"], float), np.asarray(arrays["y"], float)
+        if Z.ndim != 2 or Z.shape[1] != INPUT_DIM or y.shape != (Z.shape[0],):
+            raise ValueError(f"arrays 'Z' {Z.shape} / 'y' {y.shape} must be (N, 10) / (N,)")
+        q.input_scale = np.asarray(arrays["input_scale"], float)
+        if q.input_scale.shape != (INPUT_DIM,):
+            raise ValueError(
+                f"array 'input_scale' must be ({INPUT_DIM},), got {q.input_scale.shape}"
+            )
+        q.target_scale = float(arrays["target_scale"])
+        gp = q._new_gp(q.seed)
+        gp.set_hyperparameters(
+            arrays["lengthscales"], float(arrays["signal_std"]), float(arrays["noise_std"])
+        )
+        gp.set_data(Z, y)
+        q.gp = gp
+        return q
+
+    @staticmethod
+    def load(path: str | Path) -> GPQFunction:
+        arrays, meta = artifacts.load_npz(path, KIND)
+        try:
+            return GPQFunction.from_arrays(
+                arrays, QConfig(**meta["config"]), int(meta["seed"]), meta.get("counts")
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            if isinstance(err, artifacts.ArtifactError):
+                raise
+            raise artifacts.ArtifactError(f"{path}: bad Q-function content ({err})") from None

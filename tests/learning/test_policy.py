@@ -1,0 +1,119 @@
+"""UCBPolicy and the exploratory policy: bounds, bad states, optimality, round trip."""
+
+import numpy as np
+import pytest
+from _learning_toys import toy_data
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from drake_phri.gp import GaussianProcess
+from drake_phri.learning.artifacts import ArtifactError
+from drake_phri.learning.costs import QuadraticCost
+from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
+from drake_phri.learning.policy import ExplorationPolicy, UCBPolicy, UCBSettings
+from drake_phri.learning.q_function import GPQFunction, QConfig
+
+XI = np.array([0.1, 0.1, 0.2])
+
+
+@pytest.fixture(scope="module")
+def policy():
+    data = toy_data(150, seed=4)
+    fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
+    mu, cov = fm.predict_batch(data.states, data.actions)
+    q = GPQFunction(QConfig(n_restarts=0))
+    q.initialise(data.inputs, QuadraticCost().expected(mu, cov))
+    return UCBPolicy.from_q(q, UCBSettings(max_variance_points=1000)), data
+
+
+finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(finite, min_size=7, max_size=7))
+def test_action_within_bounds_for_any_finite_state(policy, s):
+    pol, _ = policy
+    d = pol.decide(np.array(s))
+    assert d.valid
+    assert d.action.shape == (3,)
+    assert np.all(np.isfinite(d.action)) and np.all(np.abs(d.action) <= XI)
+    assert np.isfinite(d.q_mean) and d.q_sigma >= 0
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_state_gives_zero_action_and_flag(policy, bad):
+    pol, data = policy
+    s = data.states[0].copy()
+    s[5] = bad
+    for p in (pol, ExplorationPolicy()):
+        d = p.decide(s)
+        assert not d.valid
+        np.testing.assert_array_equal(d.action, np.zeros(3))
+    assert not pol.decide(np.zeros(6)).valid  # wrong size counts as unusable too
+
+
+def _reference_ucb(pol, s, actions):
+    """Q_UCB by a plain GaussianProcess built from the policy's arrays."""
+    gp = GaussianProcess(optimize=False)
+    gp.set_hyperparameters(pol.gp.lengthscales_, pol.gp.signal_std_, pol.gp.noise_std_)
+    gp.set_data(pol.gp.X_train_, pol.gp.y_train_)
+    Z = np.hstack([np.tile(s, (len(actions), 1)), actions]) / pol.input_scale
+    m, sd = gp.predict(Z, return_std=True)
+    return pol.target_scale * (m - pol.settings.delta * sd)
+
+
+def test_decision_is_at_least_as_good_as_a_fine_grid(policy):
+    pol, data = policy
+    g = np.linspace(-1, 1, 9)
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * XI
+    for k in (0, 40, 80, 120):
+        pol.reset()
+        s = data.states[k]
+        d = pol.decide(s)
+        ref = _reference_ucb(pol, s, np.vstack([d.action, grid]))
+        assert ref[0] <= ref[1:].min() + 1e-3 * abs(ref[1:].min()) + 1e-9
+        # The reported mean and sigma are those of the plain GP at the chosen action.
+        assert d.q_mean - pol.settings.delta * d.q_sigma == pytest.approx(ref[0], rel=1e-6)
+
+
+def test_ucb_gradient_matches_finite_differences(policy):
+    pol, data = policy
+    f, _ = pol.ucb_over_actions(data.states[7])
+    a = np.array([[0.02, -0.03, 0.05], [-0.08, 0.01, -0.15]])
+    _, g = f(a)
+    h = 1e-6
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        fd = (f(a + e)[0] - f(a - e)[0]) / (2 * h)
+        np.testing.assert_allclose(g[:, j], fd, rtol=1e-4, atol=1e-6 * np.abs(g).max())
+
+
+def test_save_load_gives_identical_actions(policy, tmp_path):
+    pol, data = policy
+    pol.save(tmp_path / "policy.npz")
+    back = UCBPolicy.load(tmp_path / "policy.npz")
+    pol.reset()
+    back.reset()
+    for k in range(0, 150, 15):
+        a, b = pol.decide(data.states[k]), back.decide(data.states[k])
+        np.testing.assert_array_equal(a.action, b.action)
+        assert a.q_mean == b.q_mean and a.q_sigma == b.q_sigma
+    (tmp_path / "bad.npz").write_bytes((tmp_path / "policy.npz").read_bytes()[:500])
+    with pytest.raises(ArtifactError, match="bad.npz"):
+        UCBPolicy.load(tmp_path / "bad.npz")
+
+
+def test_exploration_policy_is_seeded_bounded_and_pulls_back():
+    s0 = np.array([0.6, 0.9, 0.0, -0.2, 0.3, 0.0, 2.0])
+    runs = []
+    for _ in range(2):
+        p = ExplorationPolicy(seed=5)
+        runs.append(np.array([p.decide(s0).action for _ in range(20)]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert np.all(np.abs(runs[0]) <= XI)
+    p = ExplorationPolicy(seed=5)
+    p.decide(s0)
+    far = s0.copy()
+    far[2] += 1.0  # pitched far up: the pull-back saturates downwards
+    assert p.decide(far).action[2] == pytest.approx(-0.2)

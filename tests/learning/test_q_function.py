@@ -1,0 +1,109 @@
+"""GPQFunction: the update against Monte Carlo, the novelty rule, incremental == refit."""
+
+import numpy as np
+import pytest
+from _learning_toys import toy_data
+
+from drake_phri.gp import GaussianProcess
+from drake_phri.learning.costs import FORCE_WEIGHTS, QuadraticCost
+from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
+from drake_phri.learning.q_function import GPQFunction, QConfig
+
+XI = np.array([0.1, 0.1, 0.2])
+
+
+@pytest.fixture(scope="module")
+def setup():
+    data = toy_data(160, seed=3)
+    fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
+    cost = QuadraticCost(FORCE_WEIGHTS)
+    mu, cov = fm.predict_batch(data.states, data.actions)
+    q = GPQFunction(QConfig(budget=200, n_restarts=0))
+    q.initialise(data.inputs, cost.expected(mu, cov))
+    return data, fm, cost, q
+
+
+def test_initial_targets_are_the_immediate_expected_costs(setup):
+    data, fm, cost, q = setup
+    mu, cov = fm.predict(data.states[7], data.actions[7])
+    assert q.size == len(data)
+    assert q.targets[7] == pytest.approx(cost.expected(mu, cov), rel=1e-12)
+
+
+def test_update_target_matches_monte_carlo(setup):
+    data, fm, cost, q = setup
+    rng = np.random.default_rng(0)
+    gamma = 0.5
+    s, a = data.states[11], data.actions[11]
+    mu, cov = fm.predict(s, a)
+    value = q.backup(mu, cov, cost, gamma, XI)
+    v_min, a_star = q.min_expected(mu, cov, XI)
+    # Monte Carlo over s' ~ N(mu, cov) (delta_d and d move together: cov is singular).
+    w, V = np.linalg.eigh(cov)
+    n = 20_000
+    sp = mu + rng.normal(size=(n, 7)) @ (V * np.sqrt(np.clip(w, 0, None))).T
+    c = cost(sp)
+    assert abs(c.mean() - cost.expected(mu, cov)) < 5 * c.std() / np.sqrt(n)
+
+    def mc_q(action):
+        vals = q.predict(np.hstack([sp, np.tile(action, (n, 1))]))
+        return vals.mean(), vals.std() / np.sqrt(n)
+
+    m_star, se_star = mc_q(a_star)
+    assert abs(m_star - v_min) < 5 * se_star + 1e-9
+    # The minimiser is at least as good as every action of a 5 x 5 x 5 grid.
+    grid = np.stack(np.meshgrid(*[np.linspace(-1, 1, 5)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    grid_vals = [mc_q(g * XI * 0.999)[0] for g in grid]
+    assert v_min <= min(grid_vals) + 5 * se_star + 1e-9
+    # And the full backup: E[c] + gamma min E[Q], both by Monte Carlo.
+    assert abs(value - (c.mean() + gamma * m_star)) < 5 * (c.std() / np.sqrt(n) + gamma * se_star)
+
+
+def _fresh_gp_predictions(q, X):
+    gp = GaussianProcess(optimize=False)
+    g = q.gp
+    gp.set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
+    gp.set_data(g.X_train_, g.y_train_)
+    return gp.predict(X / q.input_scale) * q.target_scale
+
+
+def test_novelty_rule_and_incremental_updates_match_a_refactorised_gp(setup):
+    data, _, _, q0 = setup
+    q = GPQFunction.from_arrays(q0.to_arrays(), QConfig(budget=170, novelty_threshold=0.05), 0)
+    far = data.inputs[0] + np.array([5, 5, 5, 5, 5, 5, 5, 0, 0, 0]) * q.input_scale
+    assert q.update(far, 0.3) == "joined"
+    assert q.size == 161
+    idx = np.argmin(np.sum((q.gp.X_train_ - data.inputs[20] / q.input_scale) ** 2, axis=1))
+    assert q.update(data.inputs[20], 0.7) == "retargeted"  # an existing point: not novel
+    assert q.targets[idx] == pytest.approx(0.7)
+    for k in range(1, 10):
+        q.update(far + k * 3 * q.input_scale * np.r_[np.ones(7), 0, 0, 0], 0.1 * k)
+    assert q.size == 170
+    assert q.update(far - 40 * q.input_scale * np.r_[np.ones(7), 0, 0, 0], 0.2) == "replaced"
+    assert q.size == 170
+    X = data.inputs[:30] + 0.01
+    np.testing.assert_allclose(q.predict(X), _fresh_gp_predictions(q, X), rtol=1e-7, atol=1e-9)
+    assert q.counts == {"joined": 10, "replaced": 1, "retargeted": 1}
+
+
+def test_refit_keeps_points_and_predicts_the_targets(setup):
+    data, _, _, q0 = setup
+    q = GPQFunction.from_arrays(q0.to_arrays(), QConfig(n_restarts=0), 0)
+    X_before = q.inputs.copy()
+    q.refit()
+    np.testing.assert_allclose(q.inputs, X_before, rtol=1e-12)
+    resid = q.predict(q.inputs) - q.targets
+    assert np.sqrt(np.mean(resid**2)) < 0.3 * np.sqrt(np.mean(q.targets**2))
+
+
+def test_save_load_round_trip(setup, tmp_path):
+    data, _, _, q = setup
+    q.save(tmp_path / "q.npz")
+    back = GPQFunction.load(tmp_path / "q.npz")
+    np.testing.assert_array_equal(back.predict(data.inputs[:10]), q.predict(data.inputs[:10]))
+
+
+def test_update_rejects_non_finite(setup):
+    _, _, _, q = setup
+    with pytest.raises(ValueError, match="non-finite"):
+        q.update(np.full(10, np.nan), 1.0)
