@@ -105,7 +105,7 @@ class VisionConfig:
     latency: float = 0.02
     # d_dot = smoothing * previous + (1 - smoothing) * finite difference of the last two
     # valid samples (0 = raw finite difference).
-    velocity_smoothing: float = 0.5
+    velocity_smoothing: float = 0.0
 
 
 @dataclass

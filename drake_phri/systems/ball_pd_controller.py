@@ -7,20 +7,28 @@ are the closed-form discrete LQR of the linearised, sampled ball-on-plank model
     d_ddot = c sin(theta) ~ c theta,   c = k_roll g / L_travel,
 
 with k_roll = 5/7 (solid ball) or 3/5 (hollow), zero-order hold over the control
-period T = 0.25 s (exact discretisation with the matrix exponential) and the weights
-Q = diag(1.0, 0.5, 1.0), R = 1.0. The weights were picked by a sweep over
-Q = diag(1, q_v, q_theta), q_v, q_theta in {0, 0.1, 0.2, 0.5, 1}, R in {0.1, 1, 10, 30},
-each candidate simulated on the nonlinear sampled model with theta_dot clipped to
-0.2 rad/s for goal steps of 0.1 and 0.4: the chosen one has no overshoot on either
-step and reaches the +-5 % band in about 2.5 s, inside the 3-5 s of the classic
-ball-on-beam designs, while the pitch loop gain k_theta T ~ 0.8 stays below 1 (no
-ringing when the arm lags the command). tests/systems/test_ball_pd_controller.py
-re-checks those numbers with an independent ODE simulation (scipy solve_ivp).
+period T = 0.25 s (exact discretisation with the matrix exponential). Only the
+weights Q = diag(1, 1, 1), R = 3 were tuned, in two steps:
+  1. on the model: a sweep over Q = diag(1, q_v, q_theta), q_v, q_theta in
+     {0, 0.1, 0.2, 0.5, 1, 2}, R in {0.1, 0.3, 1, 3, 10, 30}, each candidate simulated
+     on the nonlinear sampled model with the pitch rate clipped, for goal steps of
+     0.1 and 0.4, kept the candidates without overshoot beyond 5 % that reach the
+     +-5 % band in under 4 s;
+  2. on the simulated station with a `passive` partner (the robot alone; vision
+     noise 0.01, finite-difference d_dot), a goal step 0.3 -> 0.7: among those,
+     (Q, R) = (diag(1, 1, 1), 3) reaches +-0.05 in 2.5 s with 1.6 % overshoot; the
+     more aggressive R = 1 rang (6 s, 6 % overshoot), because the finite-difference
+     d_dot lags the true one by about half a period.
+On the model it has no overshoot and reaches the +-5 % band of the step in 3.5 s;
+tests/systems/test_ball_pd_controller.py re-checks that with an independent ODE
+simulation (scipy solve_ivp) and the closed-loop tests check the station runs.
 
-The height command moves the robot's end so that the plank turns about a pivot a
-fraction `pivot` of the plank's length from the robot's grip (0 = about the robot's
-grip, 1 = about the human's grip): z_dot = pivot L cos(theta) theta_dot, plus a slow
-pull back onto that geometric line; x is held at the first valid x.
+Geometry: the robot's end moves so that the plank turns about a pivot a fraction
+`pivot` of the plank's length from the robot's grip (default 1 = about the human's
+grip, who holds its height): z_dot = pivot L cos(theta) theta_dot, plus a pull
+(height_gain) back onto that line. The pitch rate is limited so that this z_dot
+fits its bound (0.1 rad/s for xi = [0.1, 0.1, 0.2], L = 1 m); x is held at the first
+valid x (position_gain).
 """
 
 from __future__ import annotations
@@ -50,7 +58,7 @@ def sampled_ball_model(c: float, period: float) -> tuple[np.ndarray, np.ndarray]
 
 
 def lqr_gains(
-    c: float, period: float, q: Sequence[float] = (1.0, 0.5, 1.0), r: float = 1.0
+    c: float, period: float, q: Sequence[float] = (1.0, 1.0, 1.0), r: float = 3.0
 ) -> np.ndarray:
     """K (3,) of the discrete LQR u = -K x on sampled_ball_model(c, period)."""
     ad, bd = sampled_ball_model(c, period)
@@ -82,10 +90,11 @@ class BallPDController(LeafSystem):
         plank_travel: float = 1.0,
         hollow_ball: bool = False,
         theta_level: float = 0.0,
-        pivot: float = 0.5,
-        q: Sequence[float] = (1.0, 0.5, 1.0),
-        r: float = 1.0,
+        pivot: float = 1.0,
+        q: Sequence[float] = (1.0, 1.0, 1.0),
+        r: float = 3.0,
         position_gain: float = 1.0,
+        height_gain: float = 1.0,
     ) -> None:
         super().__init__()
         if not control_period > 0:
@@ -101,6 +110,10 @@ class BallPDController(LeafSystem):
         self.theta_level = theta_level
         self.pivot = pivot
         self.position_gain = position_gain
+        self.height_gain = height_gain
+        # The pitch rate whose pivot motion pivot L theta_dot still fits the z_dot bound.
+        arm = pivot * plank_travel
+        self.max_pitch_rate = float(min(xi[2], xi[1] / arm)) if arm > 0 else float(xi[2])
         self.gains = lqr_gains(roll_gain(plank_travel, hollow_ball), control_period, q, r)
 
         self._state = self.DeclareVectorInputPort("state", 7)
@@ -131,8 +144,8 @@ class BallPDController(LeafSystem):
 
         xi = self.max_velocity
         theta_dot = float(-self.gains @ np.array([delta_d, d_dot, tilt]))
-        theta_dot = float(np.clip(theta_dot, -xi[2], xi[2]))
+        theta_dot = float(np.clip(theta_dot, -self.max_pitch_rate, self.max_pitch_rate))
         z_dot = arm * np.cos(tilt) * theta_dot
-        z_dot += self.position_gain * (z_line + arm * np.sin(tilt) - z)
+        z_dot += self.height_gain * (z_line + arm * np.sin(tilt) - z)
         x_dot = self.position_gain * (x0 - x)
         action.SetFromVector(np.clip([x_dot, z_dot, theta_dot], -xi, xi))

@@ -98,6 +98,9 @@ class HumanPartner(LeafSystem):
         self.plank_travel = float(plank_travel)
         self.support_force = float(support_force)
         self._delay_steps = int(round(config.delay / config.update_period))
+        self._body = int(self.body_index)
+        self._p_BG = np.array(self.X_BG.translation())
+        self._R_BG = self.X_BG.rotation().matrix()
 
         # Reaching filter h'' = w^2 (h* - h) - 2 w h', exact zero-order-hold discretisation.
         w = 4.744 / config.reach_time  # critically damped: 95 % of a step after reach_time
@@ -120,6 +123,8 @@ class HumanPartner(LeafSystem):
         # Hand reference [height offset h, h_dot, x_ref, x_ref_dot].
         p0 = self.X_WG_start.translation()
         self._hand = self.DeclareDiscreteState(np.array([0.0, 0.0, p0[0], 0.0]))
+        # The same reference as a pose: [p_ref (3), R_ref (9, row-major), v_ref (3)].
+        self._target = self.DeclareDiscreteState(self._reference(0.0, 0.0, p0[0], 0.0))
         self._count = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(config.update_period, 0.0, self._update)
 
@@ -128,14 +133,14 @@ class HumanPartner(LeafSystem):
             self.input_port_ticket(self._body_velocities.get_index()),
             self.xd_ticket(),
         }
+        self._wrench_port = self.DeclareVectorOutputPort(
+            "wrench", 6, self._calc_wrench, prerequisites_of_calc=force_tickets
+        )
         self.DeclareAbstractOutputPort(
             "spatial_force",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_spatial_force,
-            prerequisites_of_calc=force_tickets,
-        )
-        self.DeclareVectorOutputPort(
-            "wrench", 6, self._calc_wrench, prerequisites_of_calc=force_tickets
+            prerequisites_of_calc={self._wrench_port.cache_entry().ticket()},
         )
         self.DeclareVectorOutputPort(
             "reference", 3, self._calc_reference, prerequisites_of_calc={self.xd_ticket()}
@@ -186,57 +191,75 @@ class HumanPartner(LeafSystem):
                 x_ref_dot = (x_grip - x_ref) / cfg.follow_time_constant
                 x_ref += cfg.update_period * x_ref_dot
         discrete_state.get_mutable_vector(self._hand).SetFromVector([h, h_dot, x_ref, x_ref_dot])
+        discrete_state.get_mutable_vector(self._target).SetFromVector(
+            self._reference(h, h_dot, x_ref, x_ref_dot)
+        )
 
     def _grip_position(self, context: Context) -> np.ndarray:
-        X_WB = self._body_poses.Eval(context)[int(self.body_index)]
-        return (X_WB @ self.X_BG).translation()
+        X_WB = self._body_poses.Eval(context)[self._body]
+        return X_WB.translation() + X_WB.rotation().matrix() @ self._p_BG
 
     # --- the hand's impedance -------------------------------------------------------
-    def _reference_pose(self, context: Context) -> tuple[np.ndarray, RotationMatrix, np.ndarray]:
-        h, h_dot, x_ref, x_ref_dot = context.get_discrete_state(self._hand).CopyToVector()
+    def _reference(self, h: float, h_dot: float, x_ref: float, x_ref_dot: float) -> np.ndarray:
+        """[p_ref (3), R_ref (9, row-major), v_ref (3)] of the hand, world frame."""
         p0 = self.X_WG_start.translation()
         p_ref = np.array([x_ref, p0[1], p0[2] + h])
         alpha = float(np.arcsin(np.clip(h / self.plank_travel, -1.0, 1.0)))
         R_ref = RotationMatrix.MakeYRotation(-alpha) @ self.X_WG_start.rotation()
-        return p_ref, R_ref, np.array([x_ref_dot, 0.0, h_dot])
+        return np.concatenate([p_ref, R_ref.matrix().reshape(-1), [x_ref_dot, 0.0, h_dot]])
 
-    def _wrench(self, context: Context) -> np.ndarray:
+    def _calc_wrench(self, context: Context, output: BasicVector) -> None:
         """[tau, f] at G, world frame; zeros when the plant's pose or velocity is not finite."""
         cfg = self.config
-        X_WB = self._body_poses.Eval(context)[int(self.body_index)]
-        V_WB = self._body_velocities.Eval(context)[int(self.body_index)]
-        w_WB = np.asarray(V_WB.rotational())
-        v_WBo = np.asarray(V_WB.translational())
-        if not (
-            np.all(np.isfinite(X_WB.GetAsMatrix4()))
-            and np.all(np.isfinite(w_WB))
-            and np.all(np.isfinite(v_WBo))
-        ):
-            return np.zeros(6)
-        X_WG = X_WB @ self.X_BG
-        p_WG = X_WG.translation()
-        v_WG = v_WBo + np.cross(w_WB, X_WB.rotation() @ self.X_BG.translation())
-        p_ref, R_ref, v_ref = self._reference_pose(context)
+        X_WB = self._body_poses.Eval(context)[self._body]
+        V_WB = self._body_velocities.Eval(context)[self._body]
+        R_WB = X_WB.rotation().matrix()
+        p_WB = X_WB.translation()
+        w = V_WB.rotational()
+        v = V_WB.translational()
+        if not (np.isfinite(R_WB.sum() + p_WB.sum() + w.sum() + v.sum())):
+            output.SetZero()
+            return
+        target = context.get_discrete_state(self._target).get_value()
+        p_ref, R_ref, v_ref = target[:3], target[3:12].reshape(3, 3), target[12:]
+        r = R_WB @ self._p_BG
+        p_WG = p_WB + r
+        v_WG = v + _cross(w, r)
         force = cfg.stiffness * (p_ref - p_WG) + cfg.damping * (v_ref - v_WG)
         force[2] += self.support_force
-        error = (R_ref @ X_WG.rotation().inverse()).ToAngleAxis()
-        torque = cfg.rotational_stiffness * error.angle() * error.axis()
-        torque -= cfg.rotational_damping * w_WB
-        return np.concatenate([torque, force])
+        torque = cfg.rotational_stiffness * _rotation_vector(R_ref @ (R_WB @ self._R_BG).T)
+        torque -= cfg.rotational_damping * w
+        output.SetFromVector(np.concatenate([torque, force]))
 
     def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
-        wrench = self._wrench(context)
+        wrench = self._wrench_port.Eval(context)  # cached by the wrench output port
         force = ExternallyAppliedSpatialForce()
         force.body_index = self.body_index
-        force.p_BoBq_B = self.X_BG.translation()
+        force.p_BoBq_B = self._p_BG
         force.F_Bq_W = SpatialForce(tau=wrench[:3], f=wrench[3:])
         output.set_value([force])
 
-    def _calc_wrench(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._wrench(context))
-
     def _calc_reference(self, context: Context, output: BasicVector) -> None:
-        p_ref, _, _ = self._reference_pose(context)
+        target = context.get_discrete_state(self._target).get_value()
         h = context.get_discrete_state(self._hand).GetAtIndex(0)
         tilt = float(np.arcsin(np.clip(h / self.plank_travel, -1.0, 1.0)))
-        output.SetFromVector([p_ref[0], p_ref[2], tilt])
+        output.SetFromVector([target[0], target[2], tilt])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def _rotation_vector(R: np.ndarray) -> np.ndarray:
+    """angle * axis of the rotation matrix R (the log map), angle in [0, pi]."""
+    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    cos_angle = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    angle = float(np.arccos(cos_angle))
+    if angle < 1e-6:
+        return 0.5 * vee
+    if angle > np.pi - 1e-3:  # near a half turn the vee part vanishes: use Drake's
+        aa = RotationMatrix(R).ToAngleAxis()
+        return aa.angle() * np.asarray(aa.axis())
+    return angle / (2.0 * np.sin(angle)) * vee

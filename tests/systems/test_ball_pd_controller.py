@@ -33,13 +33,13 @@ def test_sampled_model_matches_ode_integration():
 
 
 def test_lqr_gains_match_riccati_value_iteration():
-    q, r = np.diag([1.0, 0.5, 1.0]), 1.0
+    q, r = np.diag([1.0, 1.0, 1.0]), 3.0
     ad, bd = sampled_ball_model(C, T)
     p = q.copy()
     for _ in range(5000):  # the Riccati difference equation, iterated to its fixed point
         k = np.linalg.solve(r + bd.T @ p @ bd, bd.T @ p @ ad)
         p = q + ad.T @ p @ (ad - bd @ k)
-    np.testing.assert_allclose(lqr_gains(C, T, (1.0, 0.5, 1.0), r), k[0], rtol=1e-6)
+    np.testing.assert_allclose(lqr_gains(C, T, (1.0, 1.0, 1.0), r), k[0], rtol=1e-6)
     assert np.max(np.abs(np.linalg.eigvals(ad - bd @ k))) < 1.0
 
 
@@ -52,7 +52,7 @@ def test_roll_gain_solid_and_hollow():
 
 @pytest.mark.parametrize("step", [0.1, 0.4])
 def test_tuning_claims_on_the_nonlinear_sampled_model(step):
-    """The docstring's numbers: no overshoot beyond 5 %, in the +-5 % band within 3.5 s."""
+    """The docstring's numbers: no overshoot, in the +-5 % band of the step within 3.5 s."""
     controller = BallPDController(control_period=T)
     context = controller.CreateDefaultContext()
     goal = 0.3 + step
@@ -62,7 +62,7 @@ def test_tuning_claims_on_the_nonlinear_sampled_model(step):
         s = [0.5, 1.0, y[2], y[0] - goal, y[0], y[1], 0.0]
         action, _ = _decide(controller, context, s)
         theta_dot = action[2]
-        assert abs(theta_dot) <= 0.2 + 1e-12
+        assert abs(theta_dot) <= 0.1 + 1e-12  # z_dot = L theta_dot must fit 0.1 m/s
         sol = solve_ivp(
             lambda t, y, u=theta_dot: [y[1], C * np.sin(y[2]), u], (0, T), y, rtol=1e-9, atol=1e-11
         )
@@ -73,7 +73,7 @@ def test_tuning_claims_on_the_nonlinear_sampled_model(step):
     overshoot = max(0.0, errors.max()) / step
     outside = np.flatnonzero(np.abs(errors) > 0.05 * step)
     settle = times[outside[-1]] if outside.size else 0.0
-    assert overshoot < 0.05
+    assert overshoot < 0.01
     assert settle <= 3.5
     assert abs(errors[-1]) < 1e-3
 
@@ -84,8 +84,12 @@ def test_signs_ball_beyond_goal_raises_the_human_end():
     action, invalid = _decide(controller, context, [0.5, 1.0, 0.0, 0.2, 0.7, 0.0, 0.0])
     assert invalid == 0.0
     assert action[2] < 0.0  # negative pitch about Y lifts the +x (human) end
-    # The plank turns about its middle (pivot 0.5): the robot's end goes down.
-    assert action[1] == pytest.approx(0.5 * action[2])
+    # The plank turns about the human's grip (pivot 1): the robot's end goes down.
+    assert action[1] == pytest.approx(1.0 * action[2])
+    controller = BallPDController(control_period=T, pivot=0.5)
+    context = controller.CreateDefaultContext()
+    half, _ = _decide(controller, context, [0.5, 1.0, 0.0, 0.2, 0.7, 0.0, 0.0])
+    assert half[1] == pytest.approx(0.5 * half[2])
     assert action[0] == 0.0
 
 
@@ -94,7 +98,12 @@ def test_clipped_to_xi_and_holds_the_latched_position():
     context = controller.CreateDefaultContext()
     _decide(controller, context, [0.5, 1.0, 0.0, 0.0, 0.5, 0.0, 0.0])  # latch x0, z0
     action, _ = _decide(controller, context, [0.9, 1.0, 0.0, -5.0, 0.5, -5.0, 0.0])
-    np.testing.assert_allclose(action, [-0.1, 0.1, 0.2])
+    np.testing.assert_allclose(action, [-0.1, 0.1, 0.1])  # pitch rate: 0.1 m/s / 1 m
+    controller = BallPDController(control_period=T, pivot=0.0)
+    context = controller.CreateDefaultContext()
+    _decide(controller, context, [0.5, 1.0, 0.0, 0.0, 0.5, 0.0, 0.0])
+    action, _ = _decide(controller, context, [0.5, 1.2, 0.0, -5.0, 0.5, -5.0, 0.0])
+    np.testing.assert_allclose(action, [0.0, -0.1, 0.2])  # no pivot motion: full xi
 
 
 @pytest.mark.parametrize("entry", range(7))
