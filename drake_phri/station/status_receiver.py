@@ -55,7 +55,7 @@ class _Channel:
     receipt_time: float = -math.inf  # context time at which they arrived
     ok: bool = True  # False while the latest message is invalid
     stale_reported: bool = False
-    ball_held: tuple = (0.0, 0.0)  # ball only: the latest valid [d, d_dot]
+    ball_held: tuple = (math.nan, math.nan)  # ball only: the latest valid [d, d_dot]
 
 
 @dataclass(frozen=True)
@@ -73,11 +73,13 @@ class PhriStatusReceiver(LeafSystem):
     ball_measurement_bytes.
     Output ports:
       ee_pose (3): [x, z, theta] (m, m, rad), base frame; the latest valid status
-        (zeros before the first).
-      wrist_wrench (6): [tx, ty, tz, fx, fy, fz] (N m, N), F/T sensor frame.
+        (NaN before the first: no measurement is not a zero pose, and a controller
+        reading NaN commands zero).
+      wrist_wrench (6): [tx, ty, tz, fx, fy, fz] (N m, N), F/T sensor frame (NaN
+        before the first).
       ball_measurement (3): [d, d_dot, valid]; valid = 0 on a vision dropout, on a bad
         ball message, or when no ball message came for `ball_timeout` s (d and d_dot
-        then hold the latest valid values).
+        then hold the latest valid values; NaN before the first).
       status_age (1): seconds since the older of the latest valid robot status and
         wrench messages; +inf before both arrived or while either channel's latest
         message is invalid.
@@ -177,7 +179,7 @@ class PhriStatusReceiver(LeafSystem):
 
     def _values(self, context: Context, i: int) -> np.ndarray:
         channel = self._state(context).channels[i]
-        return np.array(channel.values) if channel.values else np.zeros(_SIZES[i])
+        return np.array(channel.values) if channel.values else np.full(_SIZES[i], np.nan)
 
     def _calc_pose(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._values(context, 0))

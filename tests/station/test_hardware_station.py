@@ -101,6 +101,9 @@ def test_ports_are_exactly_the_design_ports_plus_status_age():
 def test_status_flows_to_the_ports_and_commands_are_resent_at_command_rate():
     rig = Rig()
     assert rig.out("status_age")[0] == math.inf  # nothing received yet
+    # No measurement is not a zero measurement.
+    assert np.all(np.isnan(rig.out("ee_pose"))) and np.all(np.isnan(rig.out("wrist_wrench")))
+    np.testing.assert_array_equal(rig.out("ball_measurement"), [np.nan, np.nan, 0.0])
     rig.advance(0.5)
     rig.publish(ball=m.encode_ball_measurement(1, [0.3, -0.1, 1]))
     rig.advance(0.1)
