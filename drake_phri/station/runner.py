@@ -107,11 +107,9 @@ def make_baseline_controller(scenario: Scenario, name: str) -> LeafSystem:
 
 def load_policy_controller(path: Path, scenario: Scenario) -> LeafSystem:
     """The exported policy as a LeafSystem (state -> action); raises ArtifactError."""
-    from drake_phri.learning.policy import UCBPolicy
     from drake_phri.systems.q_policy_system import QPolicySystem
 
-    policy = UCBPolicy.load(path)
-    return QPolicySystem(policy, scenario.control_period)
+    return QPolicySystem.from_artifact(path, scenario.control_period)
 
 
 @dataclass
@@ -250,6 +248,88 @@ class _EventCollector:
         self.log.add_row(row)
 
 
+@dataclass
+class RunResult:
+    """How a run on the robot ended."""
+
+    outcome: str  # done | robot_silent | no_robot | interrupted
+    t_end: float  # s, controller clock
+    decisions: int  # rows logged
+    log_path: Path
+    silent_at: float = float("nan")  # s, when the silence was noticed
+    silence: float = float("nan")  # s without a valid status at that time
+
+    def describe(self, scenario: Scenario) -> str:
+        lcm = scenario.lcm
+        logged = f"{self.decisions} decisions logged to {self.log_path}"
+        if self.outcome == "no_robot":
+            return (
+                f"no valid robot status on {lcm.status_channel} and {lcm.wrench_channel} "
+                f"within {lcm.first_status_timeout:g} s (lcm.first_status_timeout); is the "
+                f"robot (or emulate-robot) running on {lcm.url}?"
+            )
+        if self.outcome == "robot_silent":
+            return (
+                f"robot status went stale at t = {self.silent_at:.2f} s: no valid message on "
+                f"{lcm.status_channel}/{lcm.wrench_channel} for {self.silence:.2f} s "
+                f"(lcm.silence_timeout = {lcm.silence_timeout:g} s); zero twists sent; {logged}"
+            )
+        if self.outcome == "interrupted":
+            return f"interrupted at t = {self.t_end:.2f} s; zero twists sent; {logged}"
+        return f"done, {logged}"
+
+
+def run_on_robot(
+    scenario: Scenario,
+    controller: LeafSystem,
+    lcm: DrakeLcmInterface,
+    log: DecisionLog,
+    duration: float,
+) -> RunResult:
+    """Waits (bounded) for the robot, runs `controller` in real time for `duration` s
+    or until the robot is silent for lcm.silence_timeout s, sends zero twists, closes
+    `log`. Never raises for a robot problem: the RunResult says what happened."""
+    collector = _EventCollector(log)
+    loop = build_hardware_loop(scenario, controller, lcm, collector)
+    collector.loop = loop
+    if not wait_for_status(scenario, lcm, scenario.lcm.first_status_timeout):
+        log.close(exit="no_robot")
+        return RunResult("no_robot", 0.0, 0, log.path)
+    simulator = Simulator(loop.diagram)
+    context = simulator.get_mutable_context()
+    collector.root_context = context
+    silent = {}
+
+    def monitor(root_context) -> EventStatus:
+        silence = collector.silence()
+        if silence > scenario.lcm.silence_timeout:
+            silent["t"], silent["silence"] = root_context.get_time(), silence
+            return EventStatus.ReachedTermination(loop.diagram, "robot status went stale")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.set_target_realtime_rate(1.0)
+    outcome = "done"
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(duration)
+    except KeyboardInterrupt:
+        outcome = "interrupted"
+    t_end = context.get_time()
+    send_zero_twists(scenario, lcm, int(round(t_end * 1e6)) + 1)
+    if silent:
+        outcome = "robot_silent"
+    path = log.close(exit=outcome, t_end=t_end)
+    return RunResult(
+        outcome,
+        t_end,
+        len(log.rows),
+        path,
+        silent.get("t", float("nan")),
+        silent.get("silence", float("nan")),
+    )
+
+
 def _fail(message: str, code: int) -> int:
     print(f"drake-phri run-hardware: {message}", file=sys.stderr)
     return code
@@ -277,71 +357,27 @@ def main(args: argparse.Namespace) -> int:
         return _fail(f"cannot use policy {args.policy}: {err}; nothing was sent", EXIT_BAD_INPUT)
 
     lcm = DrakeLcm(scenario.lcm.url)
-    log = DecisionLog(
-        args.log,
-        {
-            "scenario": scenario.name,
-            "source": source,
-            "lcm_url": scenario.lcm.url,
-            "control_period": scenario.control_period,
-        },
-    )
-    collector = _EventCollector(log)
-    loop = build_hardware_loop(scenario, controller, lcm, collector)
-    collector.loop = loop
-
+    meta = {
+        "scenario": scenario.name,
+        "source": source,
+        "lcm_url": scenario.lcm.url,
+        "control_period": scenario.control_period,
+    }
+    log = DecisionLog(args.log, meta)
     print(
         f"run-hardware: waiting up to {scenario.lcm.first_status_timeout:g} s for the robot on "
-        f"{scenario.lcm.status_channel} ({scenario.lcm.url})",
+        f"{scenario.lcm.status_channel} ({scenario.lcm.url}), then {args.duration:g} s "
+        f"with {source}",
         flush=True,
     )
-    if not wait_for_status(scenario, lcm, scenario.lcm.first_status_timeout):
-        log.close(exit="no_robot")
-        return _fail(
-            f"no valid robot status on {scenario.lcm.status_channel} and "
-            f"{scenario.lcm.wrench_channel} within {scenario.lcm.first_status_timeout:g} s "
-            f"(lcm.first_status_timeout); is the robot (or emulate-robot) running on "
-            f"{scenario.lcm.url}?",
-            EXIT_NO_ROBOT,
-        )
-
-    simulator = Simulator(loop.diagram)
-    context = simulator.get_mutable_context()
-    collector.root_context = context
-    silent = {}
-
-    def monitor(root_context) -> EventStatus:
-        silence = collector.silence()
-        if silence > scenario.lcm.silence_timeout:
-            silent["t"], silent["silence"] = root_context.get_time(), silence
-            return EventStatus.ReachedTermination(loop.diagram, "robot status went stale")
-        return EventStatus.Succeeded()
-
-    simulator.set_monitor(monitor)
-    simulator.set_target_realtime_rate(1.0)
-    print(f"run-hardware: running {args.duration:g} s ({source})", flush=True)
-    code = EXIT_OK
-    try:
-        simulator.Initialize()
-        simulator.AdvanceTo(args.duration)
-    except KeyboardInterrupt:
-        code = EXIT_INTERRUPTED
-    t_end = context.get_time()
-    send_zero_twists(scenario, lcm, int(round(t_end * 1e6)) + 1)
-    if silent:
-        code = EXIT_SILENT
-    exit_reason = {EXIT_OK: "done", EXIT_SILENT: "robot_silent", EXIT_INTERRUPTED: "interrupted"}
-    path = log.close(exit=exit_reason[code], t_end=t_end)
-    n = len(log.rows)
-    if code == EXIT_SILENT:
-        return _fail(
-            f"robot status went stale at t = {silent['t']:.2f} s: no valid message on "
-            f"{scenario.lcm.status_channel}/{scenario.lcm.wrench_channel} for "
-            f"{silent['silence']:.2f} s (lcm.silence_timeout = {scenario.lcm.silence_timeout:g}"
-            f" s); zero twists sent; {n} decisions logged to {path}",
-            EXIT_SILENT,
-        )
-    if code == EXIT_INTERRUPTED:
-        return _fail(f"interrupted at t = {t_end:.2f} s; {n} decisions logged to {path}", code)
-    print(f"run-hardware: done, {n} decisions logged to {path}", flush=True)
+    result = run_on_robot(scenario, controller, lcm, log, args.duration)
+    codes = {
+        "done": EXIT_OK,
+        "robot_silent": EXIT_SILENT,
+        "no_robot": EXIT_NO_ROBOT,
+        "interrupted": EXIT_INTERRUPTED,
+    }
+    if result.outcome != "done":
+        return _fail(result.describe(scenario), codes[result.outcome])
+    print(f"run-hardware: {result.describe(scenario)}", flush=True)
     return EXIT_OK

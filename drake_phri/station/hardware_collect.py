@@ -1,0 +1,72 @@
+"""Algorithm 1's collection step on the robot: a learning.Station over the LCM protocol.
+
+`HardwareDataStation(scenario).collect(policy, num_steps)` runs the policy (inside a
+QPolicySystem, behind the SafetyFilter) against whatever answers on the scenario's
+LCM bus (the PR2, or `drake-phri emulate-robot`), in real time, exactly as
+`drake-phri run-hardware` does, and returns the transitions (s_k, a_k, s_k+1) with
+a_k = the command actually sent. Each collection run keeps its decision log.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from pydrake.lcm import DrakeLcm, DrakeLcmInterface
+
+from drake_phri.learning.data import Transitions
+from drake_phri.learning.station import Policy, Station
+from drake_phri.station.decision_log import DecisionLog, load_hardware_log, log_to_transitions
+from drake_phri.station.hardware_station import validate_lcm_config
+from drake_phri.station.runner import run_on_robot
+from drake_phri.station.scenario import Scenario
+
+
+class RobotUnavailableError(RuntimeError):
+    """The robot did not answer, or went silent, during a collection run."""
+
+
+class HardwareDataStation(Station):
+    """Collects on the robot behind scenario.lcm; logs under log_dir (None: a temp dir)."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        lcm: DrakeLcmInterface | None = None,
+        log_dir: str | Path | None = None,
+    ):
+        validate_lcm_config(scenario.lcm)
+        self.scenario = scenario
+        self.lcm = lcm if lcm is not None else DrakeLcm(scenario.lcm.url)
+        self.log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp())
+        self.log_paths: list[Path] = []
+
+    def collect(
+        self, policy: Policy, num_steps: int, *, seed: int = 0, episode: int = 0
+    ) -> Transitions:
+        """num_steps transitions (fewer when states were invalid, e.g. vision dropouts).
+
+        Runs (num_steps + 1) control periods plus a little: the first decision (t = 0)
+        comes before the first status is processed and has no valid state.
+        Raises RobotUnavailableError when the robot does not answer or goes silent.
+        """
+        from drake_phri.systems.q_policy_system import QPolicySystem
+
+        if num_steps < 1:
+            raise ValueError(f"collect: num_steps must be >= 1, got {num_steps}")
+        policy.reset(seed)
+        period = self.scenario.control_period
+        controller = QPolicySystem(policy, period)
+        path = self.log_dir / f"collect_episode{episode:03d}.npz"
+        meta = {"scenario": self.scenario.name, "episode": episode, "seed": seed}
+        log = DecisionLog(path, meta)
+        result = run_on_robot(
+            self.scenario, controller, self.lcm, log, (num_steps + 1) * period + 0.5 * period
+        )
+        self.log_paths.append(path)
+        if result.outcome in ("no_robot", "robot_silent"):
+            raise RobotUnavailableError(result.describe(self.scenario))
+        if result.outcome == "interrupted":
+            raise KeyboardInterrupt
+        arrays, _ = load_hardware_log(path)
+        return log_to_transitions(arrays, episode=episode)
