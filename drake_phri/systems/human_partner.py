@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import scipy.linalg
 from pydrake.common.value import AbstractValue
@@ -41,7 +43,8 @@ class HumanPartner(LeafSystem):
       body_poses (abstract, list of RigidTransform): the plant's X_WB per BodyIndex.
       body_spatial_velocities (abstract, list of SpatialVelocity): the plant's V_WB.
       ball_state (2): true [d, d_dot] (d scaled to [0, 1], d_dot in 1/s).
-      goal (1): the goal d* the human knows.
+      goal (1): the goal d* the human knows. Optional: left unconnected, the
+        human follows `goal_steps` ([[t, d*], ...], the first from t = 0).
 
     Output ports:
       spatial_force (abstract, list of one ExternallyAppliedSpatialForce): on the
@@ -77,6 +80,7 @@ class HumanPartner(LeafSystem):
         X_WG_start: RigidTransform,
         plank_travel: float = 1.0,
         support_force: float = 0.0,
+        goal_steps: Sequence[Sequence[float]] = ((0.0, 0.5),),
     ) -> None:
         super().__init__()
         self.kp, self.kd = role_gains(config)
@@ -91,6 +95,9 @@ class HumanPartner(LeafSystem):
         for i, interval in enumerate(config.look_away):
             if len(interval) != 2 or interval[1] < interval[0]:
                 raise ValueError(f"HumanPartner: look_away[{i}] needs [t_start, t_end]")
+        if not goal_steps or any(len(step) != 2 for step in goal_steps):
+            raise ValueError(f"HumanPartner: goal_steps needs [[t, d*], ...], got {goal_steps}")
+        self._goal_steps = [(float(t), float(g)) for t, g in goal_steps]
         self.config = config
         self.body_index = BodyIndex(int(plank_body_index))
         self.X_BG = RigidTransform(X_BG)
@@ -160,7 +167,7 @@ class HumanPartner(LeafSystem):
         noise = rng.standard_normal(2)
 
         ball = np.asarray(self._ball.Eval(context), dtype=float)
-        goal = float(self._goal.Eval(context)[0])
+        goal = self._goal_now(context, t)
         seen = bool(np.all(np.isfinite(ball)) and not self.looking_away(t))
         observation = np.array(
             [
@@ -194,6 +201,15 @@ class HumanPartner(LeafSystem):
         discrete_state.get_mutable_vector(self._target).SetFromVector(
             self._reference(h, h_dot, x_ref, x_ref_dot)
         )
+
+    def _goal_now(self, context: Context, t: float) -> float:
+        if self._goal.HasValue(context):
+            return float(self._goal.Eval(context)[0])
+        goal = self._goal_steps[0][1]
+        for t_step, d_star in self._goal_steps:
+            if t >= t_step:
+                goal = d_star
+        return float(goal)
 
     def _grip_position(self, context: Context) -> np.ndarray:
         X_WB = self._body_poses.Eval(context)[self._body]

@@ -193,3 +193,21 @@ def test_holds_a_free_body_against_gravity_in_a_multibody_plant():
     simulator.AdvanceTo(3.0)
     z = plant.EvalBodyPoseInWorld(plant_context, body).translation()[2]
     assert z == pytest.approx(1.0 - 9.81 / 600.0, abs=2e-4)
+
+
+def test_unconnected_goal_follows_the_goal_steps():
+    config = HumanPartnerConfig(role="equal", noise_std=0.0, velocity_noise_std=0.0)
+    partner = HumanPartner(config, BODY, X_BG, X_WG0, goal_steps=[[0.0, 0.5], [1.0, 0.9]])
+    context = partner.CreateDefaultContext()  # goal left unconnected
+    poses = [RigidTransform()] * BODY + [X_WB0]
+    partner.GetInputPort("body_poses").FixValue(context, poses)
+    partner.GetInputPort("body_spatial_velocities").FixValue(
+        context, [SpatialVelocity.Zero()] * (BODY + 1)
+    )
+    partner.GetInputPort("ball_state").FixValue(context, [0.7, 0.0])
+    _step(partner, context, 90)  # t = 0.9 s: goal 0.5, the ball is beyond it
+    assert partner.GetOutputPort("reference").Eval(context)[2] > 0.0
+    _step(partner, context, 400)  # goal 0.9 since t = 1: the ball is short of it
+    kp, _ = role_gains(config)
+    tilt = partner.GetOutputPort("reference").Eval(context)[2]
+    assert tilt == pytest.approx(kp * (0.7 - 0.9), rel=1e-6)
