@@ -354,7 +354,7 @@ def main(args: argparse.Namespace) -> int:
             controller = make_baseline_controller(scenario, args.controller)
             source = f"controller:{args.controller}"
     except (ArtifactError, ValueError, OSError) as err:
-        return _fail(f"cannot use policy {args.policy}: {err}; nothing was sent", EXIT_BAD_INPUT)
+        return _fail(f"{err}; the policy was not used, nothing was sent", EXIT_BAD_INPUT)
 
     lcm = DrakeLcm(scenario.lcm.url)
     meta = {

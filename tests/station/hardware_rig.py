@@ -68,9 +68,20 @@ class CommandListener(threading.Thread):
             return
         self.commands.append((d.utime, d.values))
 
+    def _poll(self, seconds: float) -> None:
+        """Handles the bus for `seconds`. DrakeLcm.HandleSubscriptions(timeout) holds the
+        GIL while it waits, so poll without a timeout and sleep (which releases it)."""
+        end = time.monotonic() + seconds
+        while True:
+            self.lcm.HandleSubscriptions(0)
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            time.sleep(min(left, 0.001))
+
     def run(self) -> None:
         while not self._halt.is_set():
-            self.lcm.HandleSubscriptions(10)
+            self._poll(0.01)
 
     def stop(self) -> None:
         self._halt.set()
@@ -144,9 +155,7 @@ class ScriptedRobot(CommandListener):
                 for channel, data in messages.items():
                     self.lcm.Publish(channel, data)
             tick += 1
-            while (left := next_time - time.monotonic()) > 0:
-                self.lcm.HandleSubscriptions(max(1, int(left * 1000)))
-            self.lcm.HandleSubscriptions(0)
+            self._poll(next_time - time.monotonic())
 
 
 def finish(process: subprocess.Popen, timeout: float) -> tuple[int, str, str]:
@@ -157,3 +166,35 @@ def finish(process: subprocess.Popen, timeout: float) -> tuple[int, str, str]:
         process.kill()
         out, err = process.communicate()
     return process.returncode, out, err
+
+
+def make_test_policy(path: Path, seed: int = 0) -> Path:
+    """A small UCBPolicy artifact whose choice depends on the state: Q points around the
+    hardware scenario's states with Q = (delta_d + 2 theta_dot)^2 + 0.1 d_dot^2
+    + 0.2 ((x_dot / 0.1)^2 + (z_dot / 0.1)^2)."""
+    from drake_phri.learning.policy import UCBPolicy
+
+    rng = np.random.default_rng(seed)
+    n = 80
+    states = np.column_stack(
+        [
+            rng.normal(0.82, 0.02, n),  # x
+            rng.normal(0.95, 0.03, n),  # z
+            rng.normal(0.0, 0.04, n),  # theta
+            rng.uniform(-0.4, 0.4, n),  # delta_d
+            rng.uniform(0.1, 0.9, n),  # d
+            rng.uniform(-0.3, 0.3, n),  # d_dot
+            rng.normal(7.5, 0.2, n),  # tau
+        ]
+    )
+    actions = rng.uniform(-1, 1, (n, 3)) * [0.1, 0.1, 0.2]
+    q = (
+        (states[:, 3] + 2 * actions[:, 2]) ** 2
+        + 0.1 * states[:, 5] ** 2
+        + 0.2 * ((actions[:, 0] / 0.1) ** 2 + (actions[:, 1] / 0.1) ** 2)
+    )
+    scale = np.array([0.05, 0.05, 0.05, 0.3, 0.3, 0.3, 0.5, 0.1, 0.1, 0.2])
+    Z = np.hstack([states, actions]) / scale
+    policy = UCBPolicy(Z, q / 0.1, np.full(10, 2.0), 1.0, 0.05, scale, 0.1)
+    policy.save(path)
+    return path

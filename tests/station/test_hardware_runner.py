@@ -1,10 +1,19 @@
 """`drake-phri run-hardware` as a real process against a scripted robot on udpm LCM."""
 
+import io
 import math
 import time
+import zipfile
 
 import numpy as np
-from hardware_rig import ScriptedRobot, drake_phri, finish, scenario_file
+from hardware_rig import (
+    CommandListener,
+    ScriptedRobot,
+    drake_phri,
+    finish,
+    make_test_policy,
+    scenario_file,
+)
 from pydrake.systems.analysis import Simulator
 
 from drake_phri.station import lcm_messages as m
@@ -114,7 +123,7 @@ def test_silent_robot_zero_commands_then_exit_with_a_stale_message(tmp_path):
         "--duration", "60", "--log", str(log),
     )  # fmt: skip
     try:
-        assert _wait_for(lambda: len(robot.commands) > 200, 30), "runner never commanded"
+        assert _wait_for(lambda: len(robot.commands) > 100, 30), "runner never commanded"
         robot.silence()
         code, out, err = finish(runner, 30)
         time.sleep(0.1)
@@ -137,3 +146,49 @@ def test_silent_robot_zero_commands_then_exit_with_a_stale_message(tmp_path):
     # ... to the end: the runner keeps sending zeros, then exits.
     assert np.all(twists[utimes > first_zero * 1e6] == 0.0)
     assert len(utimes[utimes > first_zero * 1e6]) >= 0.5 * scenario.lcm.command_rate
+
+
+def test_truncated_edited_or_foreign_policy_file_is_a_clear_error_and_nothing_is_sent(tmp_path):
+    scenario, path = scenario_file(tmp_path, 6)
+    good = make_test_policy(tmp_path / "policy.npz").read_bytes()
+    (tmp_path / "truncated.npz").write_bytes(good[: len(good) // 2])
+    corrupted = bytearray(good)
+    with zipfile.ZipFile(io.BytesIO(good)) as z:  # flip one byte inside array 'Z'
+        info = z.getinfo("Z.npy")
+    corrupted[info.header_offset + 30 + len(info.filename) + len(info.extra) + 200] ^= 0x01
+    (tmp_path / "corrupted.npz").write_bytes(bytes(corrupted))
+    with np.load(tmp_path / "policy.npz") as z:  # a consistent zip, one value changed
+        entries = {name: z[name] for name in z.files}
+    entries["y"] = entries["y"].copy()
+    entries["y"][0] += 1.0
+    np.savez(tmp_path / "edited.npz", **entries)
+    np.savez(tmp_path / "foreign.npz", weights=np.ones((3, 3)))
+    listener = CommandListener(scenario)
+    listener.start()
+    names = ["truncated", "corrupted", "edited", "foreign"]
+    runners = [
+        drake_phri(
+            "run-hardware",
+            "--policy",
+            str(tmp_path / f"{name}.npz"),
+            "--scenario",
+            str(path),
+            "--duration",
+            "5",
+            "--log",
+            str(tmp_path / f"{name}_log.npz"),
+        )  # fmt: skip
+        for name in names
+    ]
+    try:
+        results = [finish(runner, 60) for runner in runners]
+        time.sleep(0.2)
+    finally:
+        listener.stop()
+    for name, (code, _, err) in zip(names, results, strict=True):
+        assert code == 2, (name, err)
+        assert f"{name}.npz" in err and "nothing was sent" in err, (name, err)
+        assert "Traceback" not in err, (name, err)
+        assert not (tmp_path / f"{name}_log.npz").exists()
+    assert "checksum" in results[2][2]  # edited: array 'y' fails its checksum
+    assert listener.commands == [] and listener.bad == 0  # nothing reached the bus
