@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
@@ -21,9 +23,12 @@ class BallVisionEstimator(LeafSystem):
         exponentially smoothed finite difference of the last two valid samples
         (0 until two valid samples exist); valid = 1 on a good sample, 0 on a
         dropout (probability config.dropout_probability per sample), when the ball
-        is out of view (true d outside [0, 1]) or the input is not finite, and
-        before the first sample. On valid = 0, d and d_dot hold the last estimate
-        (NaN before any valid sample). Held between samples.
+        is out of view (true d outside [0, 1]) or the input is not finite. On
+        valid = 0, d and d_dot hold the last estimate (NaN before any valid
+        sample). Held between samples. Before the first sample (a context that has
+        not been initialized) it reports `initial_state` [d, d_dot] as valid when
+        one is given (the station passes the scenario's initial ball state, known
+        exactly), else [NaN, NaN, 0]; the t = 0 sample replaces it.
 
     Samples at t = 0 (initialization event) and at t = k period - latency, k >= 1
     (periodic discrete update), so a control decision at k period sees an image
@@ -32,7 +37,9 @@ class BallVisionEstimator(LeafSystem):
     sample index, never on how often the output is evaluated.
     """
 
-    def __init__(self, config: VisionConfig | None = None) -> None:
+    def __init__(
+        self, config: VisionConfig | None = None, initial_state: Sequence[float] | None = None
+    ) -> None:
         super().__init__()
         config = config or VisionConfig()
         if not config.period > 0:
@@ -50,7 +57,11 @@ class BallVisionEstimator(LeafSystem):
         self.config = config
 
         self._true = self.DeclareVectorInputPort("true_ball_state", 2)
-        self._measurement = self.DeclareDiscreteState(np.array([np.nan, np.nan, 0.0]))
+        if initial_state is None:
+            start = np.array([np.nan, np.nan, 0.0])
+        else:
+            start = np.array([float(initial_state[0]), float(initial_state[1]), 1.0])
+        self._measurement = self.DeclareDiscreteState(start)
         # [d of the last valid sample, its time, have one (0/1), samples taken]
         self._memory = self.DeclareDiscreteState(np.array([np.nan, np.nan, 0.0, 0.0]))
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)

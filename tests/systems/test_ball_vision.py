@@ -98,3 +98,24 @@ def test_bad_config_names_the_field():
         BallVisionEstimator(VisionConfig(latency=0.3))
     with pytest.raises(ValueError, match="dropout_probability"):
         BallVisionEstimator(VisionConfig(dropout_probability=1.5))
+
+
+def test_initial_state_is_reported_until_the_first_sample_replaces_it():
+    vision = BallVisionEstimator(VisionConfig(noise_std=0.05, seed=2), initial_state=[0.3, 0.0])
+    context = vision.CreateDefaultContext()
+    port = vision.GetOutputPort("ball_measurement")
+    np.testing.assert_array_equal(port.Eval(context), [0.3, 0.0, 1.0])
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource([0.3, 0.0]))
+    vision = builder.AddSystem(
+        BallVisionEstimator(VisionConfig(noise_std=0.05, seed=2), initial_state=[0.3, 0.0])
+    )
+    builder.Connect(source.get_output_port(), vision.GetInputPort("true_ball_state"))
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    sample = vision.GetOutputPort("ball_measurement").Eval(
+        vision.GetMyContextFromRoot(simulator.get_context())
+    )
+    assert sample[2] == 1.0 and sample[0] != 0.3  # the noisy t = 0 image
+    first = _run(VisionConfig(noise_std=0.05, seed=2), ConstantVectorSource([0.3, 0.0]), 1)
+    np.testing.assert_array_equal(sample, first[0])  # the prior does not change the samples
