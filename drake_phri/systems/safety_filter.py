@@ -36,7 +36,8 @@ class SafetyFilter(LeafSystem):
       safety_status (1): the SafetyStatus code of the command.
     State: a latch, set by a periodic update (every update_period s) when
     |[fx, fy, fz]| > max_wrist_force, cleared only by reset_latch(). Every change of
-    the status is logged (logger "drake_phri.safety") from that update.
+    the status is logged (logger "drake_phri.safety") from that update: a change to a
+    stop (NON_FINITE, STALE, FORCE_STOP) as a warning, others as info.
     """
 
     def __init__(
@@ -57,8 +58,8 @@ class SafetyFilter(LeafSystem):
         self._action = self.DeclareVectorInputPort("action", 3)
         self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
         self._age = self.DeclareVectorInputPort("status_age", 1)
-        # [latched (0/1), status code of the last update]
-        self._state = self.DeclareDiscreteState(2)
+        # [latched (0/1), status code of the last update (-1 before the first)]
+        self._state = self.DeclareDiscreteState([0.0, -1.0])
         self.DeclarePeriodicDiscreteUpdateEvent(update_period, 0.0, self._update)
         self.DeclareVectorOutputPort("ee_velocity_command", 3, self._calc_command)
         self.DeclareVectorOutputPort("safety_status", 1, self._calc_status)
@@ -102,10 +103,12 @@ class SafetyFilter(LeafSystem):
             latched = 1.0
         discrete_state.get_mutable_vector(self._state).SetAtIndex(0, latched)
         _, status = self.evaluate(context)
-        if status != int(last):
-            minor = {SafetyStatus.OK, SafetyStatus.CLAMPED}
+        if last < 0:
+            LOGGER.info("t=%.3f safety: starts %s", context.get_time(), status.name)
+        elif status != int(last):
+            stop = status in (SafetyStatus.NON_FINITE, SafetyStatus.STALE, SafetyStatus.FORCE_STOP)
             LOGGER.log(
-                logging.INFO if {status, SafetyStatus(int(last))} <= minor else logging.WARNING,
+                logging.WARNING if stop else logging.INFO,
                 "t=%.3f safety: %s -> %s",
                 context.get_time(),
                 SafetyStatus(int(last)).name,
