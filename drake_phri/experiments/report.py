@@ -1,0 +1,402 @@
+"""metrics.json and report.md of `drake-phri reproduce`.
+
+metrics.json holds every number of the run (the schema is METRIC_KEYS below, one entry per
+experiment plus `run` and `claims`); report.md presents them with the figures embedded.
+The verdicts on the paper's claims are computed here from the numbers (evaluate_claims),
+never written by hand, so a claim that does not reproduce is reported as such.
+
+Verdict rules (documented in the report too):
+- "overshoot improves with iterative Q training": reproduced when the mean overshoot of
+  the Q trained by Algorithm 1 is below that of the initialised-only Q by more than one
+  standard error of the difference (SE = sqrt(s1^2/n1 + s2^2/n2) over trials); "not
+  reproduced" otherwise (worse, or a difference within the noise); "not measurable" when
+  either mean is missing.
+- "force compensation lowers the interaction force and its variance": the variant with
+  the force term in W_c against the one without: the mean interaction force (over time
+  and trials) must be lower by more than one SE of the difference of the per-trial means,
+  and the across-trial std (averaged over time) must be lower. Both: reproduced; one:
+  partly reproduced; neither: not reproduced.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+METRIC_KEYS: dict[str, tuple[str, ...]] = {
+    "run": ("scale", "sizes", "seeds", "scenario", "wall_time_s"),
+    "forward_model": ("dims", "mean", "n_points", "held_out_seed"),
+    "ard": ("outputs", "inputs", "inverse_lengthscales", "most_relevant"),
+    "human_behaviour": ("state", "x_dot", "z_dot", "tau", "push_pull_range", "lift_lower_range"),
+    "step_response": ("goal_from", "goal_to", "step_time", "trials", "seeds", "policies"),
+    "interaction_force": ("trials", "seeds", "signal", "variants"),
+    "learning_curve": ("runs",),
+    "claims": ("overshoot_improves_with_training", "force_compensation_lowers_force"),
+}
+"""Top-level sections of metrics.json and the keys each must hold."""
+
+STEP_METRICS = ("overshoot", "settling_time", "steady_state_error", "return")
+FORCE_PERIODS = ("start", "middle", "end")
+
+FIGURES: dict[str, str] = {
+    "forward_model": "fig1_forward_model.png",
+    "ard": "fig2_ard_relevance.png",
+    "human_behaviour": "fig3_human_behaviour.png",
+    "step_response": "fig4_step_response.png",
+    "interaction_force": "fig5_interaction_force.png",
+    "learning_curve": "fig6_learning_curve.png",
+}
+"""The figure file of each experiment (in the report's folder)."""
+
+REPLAY = "replay.html"
+
+REPRODUCED = "reproduced"
+PARTLY = "partly reproduced"
+NOT_REPRODUCED = "not reproduced"
+NOT_MEASURABLE = "not measurable"
+
+
+# ---------------------------------------------------------------------- JSON
+def to_jsonable(obj: Any) -> Any:
+    """Plain JSON types: numpy arrays and scalars as lists and numbers, nan/inf as None."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"metrics: value of type {type(obj).__name__} is not JSON-able: {obj!r}")
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_metrics(path: str | Path, metrics: Mapping) -> Path:
+    """Writes metrics as JSON (nan -> null) atomically."""
+    path = Path(path)
+    text = json.dumps(to_jsonable(metrics), indent=2, sort_keys=False, allow_nan=False)
+    _atomic_write_text(path, text + "\n")
+    return path
+
+
+def missing_keys(metrics: Mapping) -> list[str]:
+    """The METRIC_KEYS entries absent from `metrics`, as 'section' or 'section.key'."""
+    out = []
+    for section, keys in METRIC_KEYS.items():
+        if section not in metrics:
+            out.append(section)
+            continue
+        out.extend(f"{section}.{k}" for k in keys if k not in metrics[section])
+    return out
+
+
+# ---------------------------------------------------------------------- statistics
+def summary(values) -> dict[str, Any]:
+    """{mean, std, n, values} of the finite entries of `values` (std with ddof = 1;
+    mean and std None when there are too few), plus `n_missing` non-finite entries."""
+    v = np.asarray(values, dtype=float).ravel()
+    ok = v[np.isfinite(v)]
+    return {
+        "mean": float(ok.mean()) if ok.size else None,
+        "std": float(ok.std(ddof=1)) if ok.size > 1 else (0.0 if ok.size == 1 else None),
+        "n": int(ok.size),
+        "n_missing": int(v.size - ok.size),
+        "values": [float(x) if math.isfinite(x) else None for x in v],
+    }
+
+
+def _se(s: Mapping) -> float | None:
+    if s.get("mean") is None or s.get("std") is None or not s.get("n"):
+        return None
+    return float(s["std"]) / math.sqrt(int(s["n"]))
+
+
+def compare_lower(candidate: Mapping, reference: Mapping) -> dict[str, Any]:
+    """Is candidate's mean below reference's by more than one SE of the difference?
+
+    Both are summary() dicts. Returns {lower: bool | None, difference: ref - cand, se}.
+    """
+    if candidate.get("mean") is None or reference.get("mean") is None:
+        return {"lower": None, "difference": None, "se": None}
+    diff = float(reference["mean"]) - float(candidate["mean"])
+    se_c, se_r = _se(candidate), _se(reference)
+    se = math.sqrt((se_c or 0.0) ** 2 + (se_r or 0.0) ** 2)
+    return {"lower": bool(diff > se), "difference": diff, "se": se}
+
+
+# ---------------------------------------------------------------------- claims
+def overshoot_claim(step_policies: Mapping, trained: str = "trained_q",
+                    initial: str = "initial_q") -> dict[str, Any]:
+    """Verdict on "overshoot improves with iterative Q training" (see module doc)."""
+    claim = "overshoot improves with iterative Q training (Algorithm 1 vs initialised-only Q)"
+    if trained not in step_policies or initial not in step_policies:
+        return {"claim": claim, "verdict": NOT_MEASURABLE,
+                "why": f"needs step-response metrics of '{trained}' and '{initial}'"}
+    t = step_policies[trained]["overshoot"]
+    i = step_policies[initial]["overshoot"]
+    cmp = compare_lower(t, i)
+    if cmp["lower"] is None:
+        return {"claim": claim, "verdict": NOT_MEASURABLE, "trained": t.get("mean"),
+                "initial": i.get("mean"), "why": "an overshoot mean is missing (no trial "
+                "measured: e.g. the ball never crossed the new goal)"}
+    if cmp["lower"]:
+        verdict, why = REPRODUCED, "the trained Q overshoots less, by more than one SE"
+    elif cmp["difference"] < -cmp["se"]:
+        verdict, why = NOT_REPRODUCED, "the trained Q overshoots MORE, by more than one SE"
+    else:
+        verdict, why = NOT_REPRODUCED, "the difference is within one SE (no clear change)"
+    return {"claim": claim, "verdict": verdict, "why": why, "trained": t["mean"],
+            "initial": i["mean"], "difference": cmp["difference"], "se": cmp["se"]}
+
+
+def force_claim(variants: Mapping, with_force: str = "with_force_term",
+                without_force: str = "without_force_term") -> dict[str, Any]:
+    """Verdict on "force compensation lowers the interaction force and its variance"."""
+    claim = ("force compensation (W_c with a tau term) lowers the interaction force and its "
+             "variance")
+    if with_force not in variants or without_force not in variants:
+        return {"claim": claim, "verdict": NOT_MEASURABLE,
+                "why": f"needs the variants '{with_force}' and '{without_force}'"}
+    w, wo = variants[with_force], variants[without_force]
+    cmp = compare_lower(w["trial_means"], wo["trial_means"])
+    std_w, std_wo = w.get("std"), wo.get("std")
+    if cmp["lower"] is None or std_w is None or std_wo is None:
+        return {"claim": claim, "verdict": NOT_MEASURABLE, "why": "a force mean or std is missing"}
+    mean_lower = bool(cmp["lower"])
+    std_lower = bool(std_w < std_wo)
+    if mean_lower and std_lower:
+        verdict = REPRODUCED
+    elif mean_lower or std_lower:
+        verdict = PARTLY
+    else:
+        verdict = NOT_REPRODUCED
+    parts = [
+        f"mean {'lower' if mean_lower else 'NOT lower'} ({w['mean']:.4g} vs {wo['mean']:.4g}, "
+        f"difference {cmp['difference']:.3g}, SE {cmp['se']:.3g})",
+        f"across-trial std {'lower' if std_lower else 'NOT lower'} ({std_w:.4g} vs {std_wo:.4g})",
+    ]
+    return {"claim": claim, "verdict": verdict, "why": "; ".join(parts),
+            "mean_lower": mean_lower, "std_lower": std_lower,
+            "mean_with": w["mean"], "mean_without": wo["mean"],
+            "std_with": std_w, "std_without": std_wo,
+            "difference": cmp["difference"], "se": cmp["se"]}
+
+
+def evaluate_claims(metrics: Mapping) -> dict[str, Any]:
+    """Both claims' verdicts from the step-response and interaction-force metrics."""
+    return {
+        "overshoot_improves_with_training": overshoot_claim(
+            metrics.get("step_response", {}).get("policies", {})
+        ),
+        "force_compensation_lowers_force": force_claim(
+            metrics.get("interaction_force", {}).get("variants", {})
+        ),
+    }
+
+
+# ---------------------------------------------------------------------- markdown
+def _f(x: Any, fmt: str = ".3g") -> str:
+    if x is None:
+        return "n/a"
+    if isinstance(x, float) and not math.isfinite(x):
+        return "n/a"
+    return format(x, fmt)
+
+
+def _pm(s: Mapping, fmt: str = ".3g") -> str:
+    if s.get("mean") is None:
+        return "n/a"
+    txt = f"{_f(s['mean'], fmt)} +- {_f(s.get('std'), fmt)}"
+    if s.get("n_missing"):
+        txt += f" ({s['n_missing']} of {s['n'] + s['n_missing']} n/a)"
+    return txt
+
+
+def _seeds(trials: Any) -> str:
+    """'0 (human 12, vision 34), 1 (...)' from a list of StepTrial dicts."""
+    if not isinstance(trials, list):
+        return str(trials)
+    parts = []
+    for t in trials:
+        if isinstance(t, Mapping) and {"index", "human_seed", "vision_seed"} <= set(t):
+            parts.append(f"{t['index']} (human {t['human_seed']}, vision {t['vision_seed']})")
+        else:
+            parts.append(str(t))
+    return ", ".join(parts)
+
+
+def _figure(name: str, caption: str) -> str:
+    return f"![{caption}]({FIGURES[name]})\n"
+
+
+def render_report(metrics: Mapping) -> str:
+    """report.md's text from metrics (which must hold every METRIC_KEYS entry)."""
+    missing = missing_keys(metrics)
+    if missing:
+        raise ValueError(f"report: metrics lack {', '.join(missing)}")
+    run = metrics["run"]
+    claims = metrics["claims"]
+    L: list[str] = []
+    add = L.append
+    add("# Reproduction of Ghadirzadeh et al., IROS 2016, in simulation\n")
+    add("\"A Sensorimotor Reinforcement Learning Framework for Physical Human-Robot "
+        "Interaction\": GP forward model + GP Q-learning (Algorithm 1) + UCB action choice, "
+        "on drake_phri's simulated PR2-like arm carrying a plank with a rolling ball "
+        "together with a simulated human partner.\n")
+    add("## What was run\n")
+    sizes = run["sizes"]
+    seeds = run["seeds"]
+    add(f"- scale `{run['scale']}`, scenario `{run['scenario']}`, wall time "
+        f"{_f(run['wall_time_s'], '.0f')} s" + (f", {run['n_jobs']} joblib workers"
+                                               if "n_jobs" in run else ""))
+    add("- sizes: " + ", ".join(f"{k} = {v}" for k, v in sizes.items()))
+    add("- seeds: " + ", ".join(f"{k} = {v}" for k, v in seeds.items()))
+    if run.get("resumed"):
+        add(f"- training resumed from existing artifacts: {run['resumed']}")
+    add("- everything is simulated (Drake MultibodyPlant, SAP); the numbers below are this "
+        "run's, not the paper's.\n")
+
+    add("## The paper's claims against this run\n")
+    add("| claim | verdict | why |")
+    add("|---|---|---|")
+    for c in claims.values():
+        add(f"| {c['claim']} | **{c['verdict']}** | {c.get('why', '')} |")
+    add("")
+    add("Rules: a claim counts as reproduced only when the difference exceeds one standard "
+        "error over trials (overshoot: trained vs initialised-only Q; force: mean over time and "
+        "trials with vs without the tau term in W_c, plus the across-trial std). The verdicts "
+        "are computed from the numbers in metrics.json by drake_phri/experiments/report.py.\n")
+
+    fm = metrics["forward_model"]
+    add("## 1. Forward-model prediction on a held-out trajectory\n")
+    add(f"The final forward model (trained on {fm.get('training_points', 'n/a')} transitions) "
+        f"predicts the change of each modelled state entry one control period ahead from "
+        f"the measured (s, a) of a trial it never saw (trial {_seeds([fm['held_out_seed']])}, "
+        f"{fm['n_points']} transitions, policy: {fm.get('policy', 'n/a')}). SMSE = MSE / "
+        "var(truth) (1 = no better than the mean), NLPD in nats per point (lower is better), "
+        "calibration = fraction of errors within 1 and 2 predicted sigma (a calibrated "
+        "Gaussian: 0.683 and 0.954).\n")
+    add(_figure("forward_model", "forward-model prediction"))
+    add("| predicted change | SMSE | NLPD | within 1 sigma | within 2 sigma |")
+    add("|---|---|---|---|---|")
+    for name, m in list(fm["dims"].items()) + [("mean over dims", fm["mean"])]:
+        add(f"| {name} | {_f(m['smse'])} | {_f(m['nlpd'])} | {_f(m['within_1_sigma'], '.2f')} "
+            f"| {_f(m['within_2_sigma'], '.2f')} |")
+    add("")
+
+    ard = metrics["ard"]
+    add("## 2. ARD relevance\n")
+    add("Inverse lengthscales of each output GP of the forward model (inputs standardised by "
+        "the data's std, so the values are comparable across inputs): a large value means the "
+        "prediction changes quickly with that input.\n")
+    add(_figure("ard", "ARD relevance heatmap"))
+    add("| output | most relevant input |")
+    add("|---|---|")
+    for out, inp in ard["most_relevant"].items():
+        add(f"| d {out} | {inp} |")
+    add("")
+
+    hb = metrics["human_behaviour"]
+    add("## 3. Human behaviour through the robot's model\n")
+    add("The forward model's predicted interaction force tau one period ahead over a grid of "
+        "actions (push/pull x_dot, lift/lower z_dot, theta_dot = 0) at a typical state (the "
+        "median of the training data). The paper reports that the human resists horizontal "
+        "pushing/pulling, which shows as a force that grows with |x_dot|.\n")
+    add(_figure("human_behaviour", "predicted interaction force over actions"))
+    add(f"- range of predicted tau along push/pull (z_dot = 0): {_f(hb['push_pull_range'])} N m")
+    add(f"- range of predicted tau along lift/lower (x_dot = 0): "
+        f"{_f(hb['lift_lower_range'])} N m")
+    if "horizontal_dominates" in hb:
+        verdict = "larger" if hb["horizontal_dominates"] else "NOT larger"
+        add(f"- the push/pull range is {verdict} than the lift/lower range in this run")
+    add("")
+
+    sr = metrics["step_response"]
+    add("## 4. Step responses of the ball position\n")
+    add(f"Goal step d* {sr['goal_from']} -> {sr['goal_to']} at t = {sr['step_time']} s, "
+        f"{sr['trials']} trials per policy on the same trials (seeds of the human's and the "
+        f"vision's noise): {_seeds(sr['seeds'])}. Overshoot in % of the step, settling time "
+        "to the 5 % band (s after the step; n/a when the ball is outside the band at the end), "
+        "steady-state error = mean |d - d*| over the last 3 s, return = sum of the task cost "
+        "c(s) with W_c = diag(1, 0.2, 0) over the control periods after the step (lower is "
+        "better). Mean +- std over trials; d is the true ball position.\n")
+    add(_figure("step_response", "step responses"))
+    add("| policy | overshoot | settling time (s) | steady-state error | return |")
+    add("|---|---|---|---|---|")
+    for name, m in sr["policies"].items():
+        add(f"| {name} | " + " | ".join(_pm(m[k]) for k in STEP_METRICS) + " |")
+    add("")
+    c = claims["overshoot_improves_with_training"]
+    add(f"Claim (overshoot improves with training): **{c['verdict']}**: {c.get('why', '')}.\n")
+
+    fo = metrics["interaction_force"]
+    add("## 5. Interaction force with and without the force term in W_c\n")
+    add(f"Signal: {fo['signal']}. {fo['trials']} trials per variant, {_seeds(fo['seeds'])}; "
+        "each variant's policy was trained by Algorithm 1 with its own W_c. Mean over time "
+        "and trials, the across-trial std (averaged over time), and the means over the "
+        "first, middle and last third of the trial.\n")
+    add(_figure("interaction_force", "interaction force mean +- std"))
+    add("| variant | W_c | mean | across-trial std | start | middle | end | human's force (N) |")
+    add("|---|---|---|---|---|---|---|---|")
+    for name, v in fo["variants"].items():
+        add(f"| {name} | diag{tuple(v.get('weights', ()))} | {_f(v['mean'])} | {_f(v['std'])} | "
+            + " | ".join(_f(v[p]) for p in FORCE_PERIODS)
+            + f" | {_pm(v.get('human_force', {}))} |")
+    add("")
+    c = claims["force_compensation_lowers_force"]
+    add(f"Claim (force compensation lowers the force and its variance): **{c['verdict']}**: "
+        f"{c.get('why', '')}.\n")
+
+    lc = metrics["learning_curve"]
+    add("## 6. Learning curve\n")
+    add("Mean task cost per control period while the robot ran each iteration's policy on "
+        "the station (the data collection of the next iteration; iteration 0 runs the "
+        "exploratory initial policy), against the seconds of robot data that policy was "
+        "trained on.\n")
+    add(_figure("learning_curve", "learning curve"))
+    add("| run | data (s) | task cost |")
+    add("|---|---|---|")
+    for name, r in lc["runs"].items():
+        xs = ", ".join(_f(x, ".0f") for x in r["data_seconds"])
+        ys = ", ".join(_f(y) for y in r["task_cost"])
+        add(f"| {name} | {xs} | {ys} |")
+    add("")
+    if metrics.get("replay"):
+        add("## Replay\n")
+        add(f"[{metrics['replay']}]({metrics['replay']}): a Meshcat recording of one trial of "
+            "the trained policy (open it in a browser).\n")
+    return "\n".join(L) + "\n"
+
+
+def write_report(out_dir: str | Path, metrics: Mapping) -> Path:
+    """Writes out_dir/report.md (atomically) and returns its path."""
+    path = Path(out_dir) / "report.md"
+    _atomic_write_text(path, render_report(metrics))
+    return path

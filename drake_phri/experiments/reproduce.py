@@ -1,0 +1,566 @@
+"""`drake-phri reproduce`: the paper's experiments from scratch, in simulation, seeded.
+
+  drake-phri reproduce --out out/report --scale demo      # what `make demo` runs
+  drake-phri reproduce --out out/report --scale smoke     # a minute or two
+  drake-phri reproduce --out out/report --scale paper     # the paper's T, E, H
+  drake-phri reproduce ... --n-jobs 2 --backend loky      # joblib workers / backend
+
+Steps:
+  A. Algorithm 1 twice (joblib, one job each), with W_c = diag(1, 0.2, 0) (the task cost,
+     "without_force_term") and diag(1, 0.2, 0.01) ("with_force_term"); artifacts in
+     OUT/train/<scale>/<variant> (drake-phri train's layout, so a rerun resumes them),
+     then one more collection run with each final policy for the learning curve.
+  B. Goal-step trials (joblib, one job per trial): the initialised-only Q, the trained
+     Q, the PD and the passive baselines on the same seeds, the force-term variant's
+     policy, and one Meshcat recording of a trained trial (OUT/replay.html).
+  C. The experiments, each a PNG + numbers in OUT/metrics.json, all in OUT/report.md:
+     1 forward-model prediction on a held-out trajectory (SMSE, NLPD, calibration),
+     2 ARD relevance, 3 predicted interaction force over actions, 4 step responses,
+     5 interaction force with / without the force term, 6 learning curve.
+
+Trials run through joblib.Parallel without a fixed backend: by default joblib's
+process-based `loky`; `--backend` (or an enclosing `joblib.parallel_config(backend=...)`,
+e.g. "dask" or "ray" with their joblib plug-ins registered) sends the same jobs elsewhere.
+Every job gets picklable inputs (scenario dataclasses, file paths, seeds) and builds its
+own Drake diagram.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drake_phri.learning.costs import FORCE_WEIGHTS, PAPER_WEIGHTS, QuadraticCost
+from drake_phri.learning.vectors import ACTION_NAMES, MODELLED, STATE_NAMES, TAU
+from drake_phri.station.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Sizes of one reproduce run."""
+
+    name: str
+    iterations: int  # Algorithm 1 iterations per W_c variant
+    samples_per_iteration: int  # T control periods collected per iteration
+    episodes: int  # E simulated episodes per iteration
+    horizon: int  # H steps per simulated episode
+    step_trials: int  # goal-step trials per policy (experiment 4)
+    force_trials: int  # trials per W_c variant (experiment 5)
+    trial_duration: float  # s per trial
+    step_time: float  # s, when the goal steps in a trial
+    max_fit_points: int = 300  # forward-model hyperparameter fit subset
+
+    def sizes(self) -> dict[str, Any]:
+        return {k: v for k, v in dataclasses.asdict(self).items() if k != "name"}
+
+
+SCALES: dict[str, Scale] = {
+    # Every piece runs, on tiny sizes (the test suite runs this).
+    "smoke": Scale("smoke", iterations=2, samples_per_iteration=30, episodes=2, horizon=3,
+                   step_trials=2, force_trials=2, trial_duration=6.0, step_time=1.0,
+                   max_fit_points=100),
+    # Under 10 minutes on 2 cores (`make demo`).
+    "demo": Scale("demo", iterations=3, samples_per_iteration=80, episodes=8, horizon=5,
+                  step_trials=5, force_trials=10, trial_duration=15.0, step_time=2.0,
+                  max_fit_points=200),
+    # The paper's T = 150 (about a minute of data per iteration), E = 30, H = 10 (the
+    # LearningConfig defaults); the iteration count and trial lengths are ours.
+    "paper": Scale("paper", iterations=6, samples_per_iteration=150, episodes=30, horizon=10,
+                   step_trials=10, force_trials=10, trial_duration=20.0, step_time=2.0),
+}
+
+VARIANTS: dict[str, tuple[float, float, float]] = {
+    "without_force_term": PAPER_WEIGHTS,
+    "with_force_term": FORCE_WEIGHTS,
+}
+"""The two W_c settings of the paper (experiment 5); the first is the task cost."""
+
+TASK_VARIANT = "without_force_term"
+POLICIES = ("initial_q", "trained_q", "pd", "passive")
+"""Experiment 4's policies: argmin Q_UCB of the initialised-only Q and of the trained Q
+(both of the task-cost run), and the two baselines."""
+
+DEFAULT_SCENARIO = "diagrams/sim_equal_partner.yaml"
+
+
+@dataclass
+class Options:
+    """What `reproduce` does; the CLI fills it."""
+
+    out: Path
+    scale: Scale
+    scenario_path: str = DEFAULT_SCENARIO
+    seed: int = 0
+    n_jobs: int = -1
+    backend: str | None = None
+    replay: bool = True
+    progress: bool = True
+
+
+# ---------------------------------------------------------------------- jobs (picklable)
+def _learning_config(scale: Scale, weights, seed: int):
+    from drake_phri.learning.config import config_from_dict
+
+    return config_from_dict(
+        {
+            "seed": int(seed),
+            "samples_per_iteration": scale.samples_per_iteration,
+            "episodes": scale.episodes,
+            "horizon": scale.horizon,
+            "cost_weights": list(weights),
+            "forward_model": {"max_fit_points": scale.max_fit_points},
+        }
+    )
+
+
+def train_variant(
+    out_dir: str, scenario: Scenario, scenario_path: str, scale: Scale, weights, seed: int
+) -> dict:
+    """Algorithm 1 for one W_c in out_dir (resumed if it holds this run), then one more
+    collection run with the final policy; returns {out, resumed_from, curve}."""
+    from drake_phri.experiments.train import TrainingRun
+    from drake_phri.learning.algorithm import iteration_seed
+    from drake_phri.learning.policy import UCBPolicy
+
+    config = _learning_config(scale, weights, seed)
+    out = Path(out_dir)
+    run = TrainingRun(out, scenario, scenario_path, config)
+    resume = (out / "metadata.json").exists()
+    state = run.start_or_resume(resume)
+    resumed_from = state.iteration
+    if state.iteration < scale.iterations:
+        state = run.run(scale.iterations, state)
+    final = out / "final_collection.npz"
+    if not final.exists():
+        policy = UCBPolicy.load(out / "policy.npz")
+        k = scale.iterations
+        data = run.station.collect(
+            policy, scale.samples_per_iteration, seed=iteration_seed(seed, k, "collect"), episode=k
+        )
+        data.save(final, {"iteration": k, "policy": "policy.npz"})
+    return {"out": str(out), "resumed_from": resumed_from, "curve": list(state.curve)}
+
+
+def run_trial(scenario: Scenario, controller: str, trial, scale: Scale) -> dict:
+    """One goal-step trial; controller is 'pd', 'passive' or a policy .npz path.
+    Returns {metrics (StepMetrics as dict), log (ClosedLoop.log arrays)}."""
+    from drake_phri.experiments.evaluate import run_step_trial
+    from drake_phri.learning.policy import UCBPolicy
+
+    ctrl: Any = controller
+    if controller not in ("pd", "passive"):
+        ctrl = UCBPolicy.load(controller)
+    m, log = run_step_trial(
+        scenario, ctrl, trial, QuadraticCost(PAPER_WEIGHTS), scale.trial_duration, scale.step_time
+    )
+    return {"metrics": m.as_dict(), "log": {k: np.asarray(v) for k, v in log.items()}}
+
+
+def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> str:
+    """A Meshcat recording (standalone HTML text) of one trial of the policy."""
+    from pydrake.geometry import Meshcat
+    from pydrake.systems.analysis import Simulator
+
+    from drake_phri.experiments.closed_loop import build_closed_loop
+    from drake_phri.experiments.evaluate import trial_scenario
+    from drake_phri.learning.policy import UCBPolicy
+    from drake_phri.systems.q_policy_system import QPolicySystem
+
+    sc = trial_scenario(scenario, trial, scale.step_time)
+    policy = UCBPolicy.load(policy_path)
+    policy.reset(trial.index)
+    meshcat = Meshcat()
+    try:
+        loop = build_closed_loop(sc, QPolicySystem(policy, sc.control_period), meshcat=meshcat)
+        visualizer = loop.station.GetSubsystemByName("meshcat_visualizer")
+        simulator = Simulator(loop.diagram)
+        visualizer.StartRecording()
+        simulator.Initialize()
+        simulator.AdvanceTo(scale.trial_duration)
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+        return meshcat.StaticHtml()
+    finally:
+        del meshcat
+
+
+# ---------------------------------------------------------------------- trials
+def make_step_trials(n: int, goal_from: float, goal_to: float, seed: int) -> list:
+    """n trials of the same goal step, differing in the human's and the vision's seeds."""
+    from drake_phri.experiments.evaluate import StepTrial
+
+    trials = []
+    for i in range(n):
+        ss = np.random.SeedSequence([int(seed), 7, i]).generate_state(2)
+        trials.append(StepTrial(i, float(goal_from), float(goal_to), int(ss[0] >> 1),
+                                int(ss[1] >> 1)))
+    return trials
+
+
+def goal_step_of(scenario: Scenario) -> tuple[float, float]:
+    """(from, to) of the scenario's goal schedule (first and last goal; with one goal,
+    from the ball's initial position to it)."""
+    goals = [float(g) for _, g in scenario.goal_steps]
+    if len(goals) >= 2 and abs(goals[-1] - goals[0]) > 1e-6:
+        return goals[0], goals[-1]
+    if abs(goals[-1] - scenario.ball.initial_d) < 1e-6:
+        raise ValueError(
+            "reproduce: the scenario's goal_steps give no goal step (first goal = last goal = "
+            "ball.initial_d); add a second [t, d_star] entry"
+        )
+    return float(scenario.ball.initial_d), goals[-1]
+
+
+# ---------------------------------------------------------------------- experiments
+def forward_model_experiment(fm, log: dict) -> tuple[dict, dict]:
+    """Experiment 1 on one held-out trial log: (metrics, arrays for the figure)."""
+    from drake_phri.experiments.forward_model_eval import evaluate_forward_model
+    from drake_phri.learning.data import Transitions
+
+    t, s, a = log["t"], log["s"], log["a"]
+    # row 0 (t = 0) is skipped: the wrist sensor reads 0 before the first step
+    s0, a0, s1, tt = s[1:-1], a[1:-1], s[2:], t[1:-1]
+    ok = np.all(np.isfinite(s0), 1) & np.all(np.isfinite(a0), 1) & np.all(np.isfinite(s1), 1)
+    held_out = Transitions(s0[ok], a0[ok], s1[ok])
+    ev = evaluate_forward_model(fm, held_out)
+    keys = ("smse", "nlpd", "within_1_sigma", "within_2_sigma")
+    mean = {
+        k: float(np.nanmean([m[k] if m[k] is not None else np.nan for m in ev.metrics.values()]))
+        for k in keys
+    }
+    metrics = {"dims": ev.metrics, "mean": mean, "n_points": int(ok.sum()),
+               "training_points": int(fm.X_raw.shape[0])}
+    return metrics, {"t": tt[ok], "names": ev.names, "truth": ev.truth, "mean": ev.mean,
+                     "std": ev.std}
+
+
+def ard_experiment(fm) -> dict:
+    """Experiment 2: inverse lengthscales (standardised inputs) of each output GP."""
+    rel = np.array([gp.relevance() for gp in fm.gps])
+    outputs = [STATE_NAMES[i] for i in MODELLED]
+    inputs = list(STATE_NAMES) + list(ACTION_NAMES)
+    return {
+        "outputs": outputs,
+        "inputs": inputs,
+        "inverse_lengthscales": rel,
+        "most_relevant": {o: inputs[int(np.argmax(rel[j]))] for j, o in enumerate(outputs)},
+    }
+
+
+def human_behaviour_experiment(fm, xi: Sequence[float], n: int = 11) -> dict:
+    """Experiment 3: predicted tau after one period over (x_dot, z_dot) at the median
+    training state (theta_dot = 0)."""
+    state = np.median(fm.X_raw[:, : len(STATE_NAMES)], axis=0)
+    x_dot = np.linspace(-xi[0], xi[0], n)
+    z_dot = np.linspace(-xi[1], xi[1], n)
+    Xg, Zg = np.meshgrid(x_dot, z_dot)  # [i, j] = (x_dot[j], z_dot[i])
+    actions = np.stack([Xg.ravel(), Zg.ravel(), np.zeros(Xg.size)], axis=1)
+    states = np.repeat(state[None], actions.shape[0], axis=0)
+    dm, _ = fm.predict_change(states, actions)
+    tau = (state[TAU] + dm[:, MODELLED.index(TAU)]).reshape(Xg.shape)
+    i0, j0 = n // 2, n // 2
+    push_pull = float(np.ptp(tau[i0, :]))
+    lift_lower = float(np.ptp(tau[:, j0]))
+    return {"state": state, "x_dot": x_dot, "z_dot": z_dot, "tau": tau,
+            "push_pull_range": push_pull, "lift_lower_range": lift_lower,
+            "horizontal_dominates": bool(push_pull > lift_lower)}
+
+
+def step_response_experiment(results: dict[str, list[dict]]) -> dict:
+    """Experiment 4: summaries of StepMetrics over trials, per policy."""
+    from drake_phri.experiments.report import summary
+
+    out = {}
+    for name, trials in results.items():
+        ms = [r["metrics"] for r in trials]
+        out[name] = {
+            "overshoot": summary([m["overshoot"] for m in ms]),
+            "settling_time": summary([m["settling_time"] for m in ms]),
+            "steady_state_error": summary([m["steady_state_error"] for m in ms]),
+            "return": summary([m["trial_return"] for m in ms]),
+            "human_force": summary([m["mean_force"] for m in ms]),
+        }
+    return out
+
+
+def force_statistics(t: np.ndarray, signals: np.ndarray) -> dict:
+    """Experiment 5 numbers of one variant; signals (n_trials, K) sampled at t (K,)."""
+    from drake_phri.experiments.report import summary
+
+    sig = np.asarray(signals, dtype=float)
+    if sig.ndim != 2 or sig.shape[1] != t.size or sig.shape[0] < 1:
+        raise ValueError(f"force statistics: signals must be (n, {t.size}), got {sig.shape}")
+    mean_t = sig.mean(axis=0)
+    std_t = sig.std(axis=0, ddof=1) if sig.shape[0] > 1 else np.zeros_like(mean_t)
+    thirds = np.array_split(np.arange(t.size), 3)
+    return {
+        "mean": float(sig.mean()),
+        "std": float(std_t.mean()),
+        "pooled_std": float(sig.std()),
+        "trial_means": summary(sig.mean(axis=1)),
+        **{p: float(mean_t[idx].mean()) for p, idx in zip(("start", "middle", "end"), thirds,
+                                                           strict=True)},
+        "t": t,
+        "mean_over_time": mean_t,
+        "std_over_time": std_t,
+    }
+
+
+def force_experiment(logs: dict[str, list[dict]]) -> dict:
+    """Experiment 5: tau (the wrist's sum of |torques|, the W_c force term) per variant."""
+    variants = {}
+    for name, trials in logs.items():
+        t = trials[0]["log"]["t"][1:]  # skip t = 0 (wrist not read yet)
+        tau = np.array([r["log"]["s"][1:, TAU] for r in trials])
+        v = force_statistics(t, tau)
+        v["weights"] = list(VARIANTS[name])
+        hf = [r["metrics"]["mean_force"] for r in trials]
+        from drake_phri.experiments.report import summary
+
+        v["human_force"] = summary(hf)
+        variants[name] = v
+    return variants
+
+
+def learning_curve(out_dir: Path, curve: list[dict], control_period: float) -> dict:
+    """Experiment 6 of one training run: the mean task cost (paper W_c) of each collection
+    run against the seconds of data the policy it ran was trained on."""
+    from drake_phri.learning.data import Transitions
+
+    task = QuadraticCost(PAPER_WEIGHTS)
+    cost, own, seconds = [], [], []
+    files = [out_dir / f"iter_{k:03d}" / "collected.npz" for k in range(len(curve))]
+    files.append(out_dir / "final_collection.npz")
+    used = 0
+    for k, f in enumerate(files):
+        data = Transitions.load(f)
+        cost.append(float(np.mean(task(data.next_states))))
+        if k < len(curve):
+            own.append(float(curve[k]["collected_mean_cost"]))
+        seconds.append(used * control_period)
+        used += len(data)
+    return {"iteration": list(range(len(files))), "data_seconds": seconds, "task_cost": cost,
+            "own_cost": own + [None]}
+
+
+# ---------------------------------------------------------------------- the run
+def _say(progress: bool, text: str) -> None:
+    if progress:
+        print(f"[reproduce] {text}", flush=True)
+
+
+def _parallel(jobs: list, n_jobs: int, progress: bool, desc: str) -> list:
+    from joblib import Parallel
+
+    parallel = Parallel(n_jobs=n_jobs, prefer="processes", return_as="generator")
+    gen = parallel(jobs)
+    if progress:
+        from tqdm import tqdm
+
+        gen = tqdm(gen, total=len(jobs), desc=desc)
+    return list(gen)
+
+
+def reproduce(options: Options) -> dict:
+    """Runs steps A-C into options.out; returns the metrics (also in metrics.json)."""
+    from joblib import delayed, effective_n_jobs, parallel_config
+
+    from drake_phri.experiments import figures
+    from drake_phri.experiments import report as rep
+    from drake_phri.learning.forward_model import ForwardModel
+    from drake_phri.station.scenario import load_scenario
+
+    t_start = time.perf_counter()
+    out = Path(options.out)
+    out.mkdir(parents=True, exist_ok=True)
+    scale = options.scale
+    scenario = load_scenario(options.scenario_path)
+    goal_from, goal_to = goal_step_of(scenario)
+    xi = list(scenario.command_limits.max_velocity)
+    train_root = out / "train" / scale.name
+
+    backend = {"backend": options.backend} if options.backend else {}
+    with parallel_config(**backend):
+        n_workers = effective_n_jobs(options.n_jobs)
+        # A. training
+        _say(options.progress, f"A: Algorithm 1 x {len(VARIANTS)} (scale {scale.name}: "
+             f"{scale.iterations} iterations, T = {scale.samples_per_iteration}, "
+             f"E = {scale.episodes}, H = {scale.horizon}) in {train_root}")
+        jobs = [
+            delayed(train_variant)(str(train_root / name), scenario, options.scenario_path,
+                                   scale, weights, options.seed)
+            for name, weights in VARIANTS.items()
+        ]
+        trained = dict(zip(VARIANTS, _parallel(jobs, options.n_jobs, options.progress,
+                                               "training"), strict=True))
+        t_train = time.perf_counter() - t_start
+
+        # B. trials
+        n = max(scale.step_trials, scale.force_trials)
+        trials = make_step_trials(n, goal_from, goal_to, options.seed)
+        task_dir = train_root / TASK_VARIANT
+        controllers = {
+            "initial_q": str(task_dir / "policy_init.npz"),
+            "trained_q": str(task_dir / "policy.npz"),
+            "pd": "pd",
+            "passive": "passive",
+            "with_force_term": str(train_root / "with_force_term" / "policy.npz"),
+        }
+        counts = {"initial_q": scale.step_trials, "trained_q": n, "pd": scale.step_trials,
+                  "passive": scale.step_trials, "with_force_term": scale.force_trials}
+        keys = [(name, i) for name, c in counts.items() for i in range(c)]
+        jobs = [delayed(run_trial)(scenario, controllers[name], trials[i], scale)
+                for name, i in keys]
+        if options.replay:
+            jobs.append(delayed(record_replay)(scenario, controllers["trained_q"], trials[0],
+                                               scale))
+        _say(options.progress, f"B: {len(keys)} goal-step trials ({goal_from} -> {goal_to} at "
+             f"{scale.step_time} s, {scale.trial_duration} s each)"
+             + (" + 1 Meshcat replay" if options.replay else ""))
+        results = _parallel(jobs, options.n_jobs, options.progress, "trials")
+    t_trials = time.perf_counter() - t_start - t_train
+    by_policy: dict[str, list[dict]] = {name: [] for name in counts}
+    for (name, _), r in zip(keys, results[: len(keys)], strict=True):
+        by_policy[name].append(r)
+    replay_name = None
+    if options.replay:
+        replay_name = rep.REPLAY
+        rep._atomic_write_text(out / replay_name, results[-1])
+
+    # C. experiments
+    _say(options.progress, "C: experiments, figures, report")
+    fm_path = task_dir / f"iter_{scale.iterations - 1:03d}" / "forward_model.npz"
+    fm = ForwardModel.load(fm_path)
+    m: dict[str, Any] = {}
+    fm_metrics, fm_arrays = forward_model_experiment(fm, by_policy["trained_q"][0]["log"])
+    m["forward_model"] = {**fm_metrics, "held_out_seed": dataclasses.asdict(trials[0]),
+                          "policy": "trained_q", "model": str(fm_path)}
+    figures.forward_model_prediction(out / rep.FIGURES["forward_model"], fm_arrays["t"],
+                                     fm_arrays["names"], fm_arrays["truth"], fm_arrays["mean"],
+                                     fm_arrays["std"])
+    m["ard"] = ard_experiment(fm)
+    figures.ard_heatmap(out / rep.FIGURES["ard"], m["ard"]["inverse_lengthscales"],
+                        m["ard"]["outputs"], m["ard"]["inputs"])
+    m["human_behaviour"] = human_behaviour_experiment(fm, xi)
+    hb = m["human_behaviour"]
+    figures.human_behaviour(out / rep.FIGURES["human_behaviour"], hb["x_dot"], hb["z_dot"],
+                            hb["tau"])
+
+    step_sets = {p: by_policy[p][: scale.step_trials] for p in POLICIES}
+    m["step_response"] = {
+        "goal_from": goal_from, "goal_to": goal_to, "step_time": scale.step_time,
+        "trials": scale.step_trials, "seeds": [dataclasses.asdict(t) for t in
+                                               trials[: scale.step_trials]],
+        "policies": step_response_experiment(step_sets),
+    }
+    responses = {p: [(r["log"]["t"], r["log"]["true_ball_state"][:, 0]) for r in rs]
+                 for p, rs in step_sets.items()}
+    figures.step_responses(out / rep.FIGURES["step_response"], responses,
+                           [0.0, scale.step_time], [goal_from, goal_to])
+
+    force_sets = {TASK_VARIANT: by_policy["trained_q"][: scale.force_trials],
+                  "with_force_term": by_policy["with_force_term"]}
+    variants = force_experiment(force_sets)
+    m["interaction_force"] = {
+        "trials": scale.force_trials,
+        "seeds": [dataclasses.asdict(t) for t in trials[: scale.force_trials]],
+        "signal": "tau = |tx| + |ty| + |tz| of the wrist F/T sensor (N m), the force term of "
+                  "W_c; the human's mean force on the plank (N) is reported beside it",
+        "variants": variants,
+    }
+    figures.interaction_force(
+        out / rep.FIGURES["interaction_force"], variants[TASK_VARIANT]["t"],
+        {f"{k} W_c = diag{tuple(VARIANTS[k])}": (v["mean_over_time"], v["std_over_time"])
+         for k, v in variants.items()},
+    )
+
+    curves = {name: learning_curve(train_root / name, trained[name]["curve"],
+                                   scenario.control_period) for name in VARIANTS}
+    m["learning_curve"] = {"runs": curves, "cost": "mean c(s') with W_c = diag(1, 0.2, 0) over "
+                           "each collection run's transitions"}
+    figures.learning_curve(out / rep.FIGURES["learning_curve"],
+                           {k: (c["data_seconds"], c["task_cost"]) for k, c in curves.items()})
+
+    m["claims"] = rep.evaluate_claims(m)
+    m["replay"] = replay_name
+    wall = time.perf_counter() - t_start
+    m["run"] = {
+        "scale": scale.name,
+        "sizes": scale.sizes(),
+        "seeds": {"training": options.seed, "trials": f"derived from seed {options.seed}: "
+                  "SeedSequence([seed, 7, i]) -> human and vision seeds of trial i"},
+        "scenario": options.scenario_path,
+        "wall_time_s": wall,
+        "timings_s": {"training": t_train, "trials": t_trials},
+        "n_jobs": n_workers,
+        "backend": options.backend or "joblib default (loky processes)",
+        "resumed": {k: v["resumed_from"] for k, v in trained.items() if v["resumed_from"]},
+        "versions": _versions(),
+    }
+    rep.write_metrics(out / "metrics.json", m)
+    rep.write_report(out, m)
+    _say(options.progress, f"done in {wall:.0f} s: {out / 'report.md'}")
+    return m
+
+
+def _versions() -> dict[str, str]:
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for name in ("drake_phri", "drake", "numpy", "scipy", "joblib"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "unknown"
+    return out
+
+
+# ---------------------------------------------------------------------- CLI
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="out/report", help="output folder")
+    parser.add_argument("--scale", choices=sorted(SCALES), default="demo",
+                        help="sizes: smoke (a minute or two), demo (< 10 min), paper")
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
+                        help="scenario YAML (needs a goal step and a human partner)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of training and trials")
+    parser.add_argument("--n-jobs", type=int, default=-1,
+                        help="joblib workers (-1 = one per CPU, 1 = no subprocesses)")
+    parser.add_argument("--backend", default=None,
+                        help="joblib backend (default loky; e.g. multiprocessing, dask, ray)")
+    parser.add_argument("--no-replay", action="store_true", help="skip the Meshcat replay")
+    parser.add_argument("--no-progress", action="store_true", help="no progress output")
+
+
+def main(args: argparse.Namespace) -> int:
+    from drake_phri.experiments.train import TrainingError
+    from drake_phri.learning.artifacts import ArtifactError
+    from drake_phri.station.scenario import ScenarioError
+
+    if args.n_jobs == 0:
+        print("drake-phri reproduce: --n-jobs must not be 0", file=sys.stderr)
+        return 2
+    options = Options(
+        out=Path(args.out),
+        scale=SCALES[args.scale],
+        scenario_path=args.scenario,
+        seed=args.seed,
+        n_jobs=args.n_jobs,
+        backend=args.backend,
+        replay=not args.no_replay,
+        progress=not args.no_progress,
+    )
+    try:
+        reproduce(options)
+    except (ScenarioError, TrainingError, ArtifactError, ValueError) as err:
+        print(f"drake-phri reproduce: {err}", file=sys.stderr)
+        return 2
+    return 0

@@ -1,0 +1,351 @@
+"""The reproduce run's metric functions, claim verdicts, report and figures on hand-made data.
+
+Forward-model metrics are checked against closed-form values and scipy / Monte Carlo;
+the claim verdicts and the report on synthetic metrics in which a claim does and does
+not hold (the verdict must follow the numbers).
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+from scipy import stats
+
+from drake_phri.experiments import figures
+from drake_phri.experiments import report as rep
+from drake_phri.experiments.forward_model_eval import (
+    GAUSSIAN_COVERAGE,
+    calibration,
+    evaluate_forward_model,
+    nlpd,
+    prediction_metrics,
+    smse,
+)
+from drake_phri.experiments.reproduce import (
+    SCALES,
+    force_statistics,
+    goal_step_of,
+    make_step_trials,
+)
+from drake_phri.learning.data import Transitions
+from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
+from drake_phri.learning.vectors import MODELLED
+from drake_phri.station.scenario import Scenario
+
+
+# ---------------------------------------------------------------------- SMSE, NLPD, calibration
+def test_smse_known_values():
+    y = np.array([1.0, 2.0, 3.0, 4.0])  # var = 1.25
+    assert smse(y, y) == 0.0
+    assert smse(y, np.full(4, 2.5)) == pytest.approx(1.0)  # predicting the mean
+    assert smse(y, y + 1.0) == pytest.approx(1.0 / 1.25)
+    assert smse(y, y - np.array([0.5, -0.5, 0.5, -0.5])) == pytest.approx(0.25 / 1.25)
+    assert math.isnan(smse(np.ones(3), np.zeros(3)))  # constant truth: undefined
+
+
+def test_nlpd_known_values_and_scipy():
+    assert nlpd([0.0], [0.0], [1.0]) == pytest.approx(0.5 * math.log(2 * math.pi))
+    # one point two sigma away with sigma 0.5: 0.5 log(2 pi 0.25) + 2
+    assert nlpd([1.0], [0.0], [0.5]) == pytest.approx(0.5 * math.log(2 * math.pi * 0.25) + 2.0)
+    rng = np.random.default_rng(0)
+    y, m, s = rng.normal(size=50), rng.normal(size=50), rng.uniform(0.1, 2.0, 50)
+    assert nlpd(y, m, s) == pytest.approx(-np.mean(stats.norm.logpdf(y, m, s)), rel=1e-12)
+
+
+def test_nlpd_of_a_calibrated_gaussian_is_its_entropy():
+    rng = np.random.default_rng(1)
+    sigma = 0.3
+    y = rng.normal(0.0, sigma, 200_000)
+    expected = 0.5 * math.log(2 * math.pi * sigma**2) + 0.5  # differential entropy
+    assert nlpd(y, np.zeros_like(y), np.full_like(y, sigma)) == pytest.approx(expected, abs=5e-3)
+    # an overconfident model (half the std) is penalised
+    assert nlpd(y, np.zeros_like(y), np.full_like(y, sigma / 2)) > expected + 0.5
+
+
+def test_calibration_hand_made():
+    errors = np.array([0.5, -0.9, 1.0, 1.5, -2.5])  # std 1: |e| <= 1 for 3, <= 2 for 4
+    y = errors + 3.0
+    mean, std = np.full(5, 3.0), np.ones(5)
+    assert calibration(y, mean, std, 1.0) == pytest.approx(3 / 5)
+    assert calibration(y, mean, std, 2.0) == pytest.approx(4 / 5)
+    assert calibration(y, mean, 2 * std, 1.0) == pytest.approx(4 / 5)  # wider bands cover more
+
+
+def test_calibration_monte_carlo_matches_gaussian_coverage():
+    rng = np.random.default_rng(2)
+    y = rng.normal(size=100_000)
+    z, one = np.zeros_like(y), np.ones_like(y)
+    assert calibration(y, z, one, 1) == pytest.approx(GAUSSIAN_COVERAGE[1], abs=0.005)
+    assert calibration(y, z, one, 2) == pytest.approx(GAUSSIAN_COVERAGE[2], abs=0.005)
+    # overconfident by 2x: within "1 sigma" is P(|e| <= 0.5) = erf(0.5 / sqrt 2)
+    assert calibration(y, z, one / 2, 1) == pytest.approx(math.erf(0.5 / math.sqrt(2)), abs=0.005)
+
+
+@pytest.mark.parametrize(
+    "args, word",
+    [
+        (([1.0, 2.0], [1.0]), "'mean'"),
+        (([1.0, np.nan], [1.0, 2.0]), "'y'"),
+        (([1.0, 2.0], [1.0, 2.0], [1.0, 0.0]), "'std'"),
+        (([1.0, 2.0], [1.0, 2.0], [1.0]), "'std'"),
+    ],
+)
+def test_metric_input_errors_name_the_array(args, word):
+    fn = nlpd if len(args) == 3 else smse
+    with pytest.raises(ValueError, match=word):
+        fn(*args)
+
+
+def test_prediction_metrics_per_column():
+    truth = np.array([[0.0, 1.0], [1.0, 3.0], [2.0, 5.0]])
+    out = prediction_metrics(truth, truth, np.ones_like(truth), ["a", "b"])
+    assert set(out) == {"a", "b"}
+    assert out["a"]["smse"] == 0.0 and out["b"]["within_1_sigma"] == 1.0
+    with pytest.raises(ValueError, match="names"):
+        prediction_metrics(truth, truth, np.ones_like(truth), ["a"])
+
+
+def _linear_transitions(n: int, seed: int) -> Transitions:
+    """s' = s + 0.25 [a_x, a_z, a_th, ., 0.5 th, 2 th, 0.1 z] + small noise."""
+    rng = np.random.default_rng(seed)
+    s = np.column_stack([rng.uniform(0.6, 0.9, n), rng.uniform(0.8, 1.0, n),
+                         rng.uniform(-0.1, 0.1, n), np.zeros(n), rng.uniform(0.2, 0.8, n),
+                         rng.uniform(-0.3, 0.3, n), rng.uniform(6, 8, n)])
+    s[:, 3] = s[:, 4] - 0.5
+    a = rng.uniform(-1, 1, (n, 3)) * [0.1, 0.1, 0.2]
+    s1 = s.copy()
+    s1[:, 0] += 0.25 * a[:, 0]
+    s1[:, 1] += 0.25 * a[:, 1]
+    s1[:, 2] += 0.25 * a[:, 2]
+    s1[:, 4] += 0.5 * s[:, 2]
+    s1[:, 5] += 2.0 * s[:, 2]
+    s1[:, 6] += 0.1 * a[:, 1] * 10
+    s1 += rng.normal(0, 1e-3, s1.shape)
+    s1[:, 3] = s1[:, 4] - 0.5
+    return Transitions(s, a, s1)
+
+
+def test_evaluate_forward_model_on_a_learnable_system():
+    train, test = _linear_transitions(80, 0), _linear_transitions(40, 1)
+    fm = ForwardModel(ForwardModelConfig(n_restarts=0, max_iter=80), seed=0).fit(train)
+    ev = evaluate_forward_model(fm, test)
+    idx = np.array(MODELLED)
+    np.testing.assert_allclose(ev.truth, test.next_states[:, idx] - test.states[:, idx])
+    assert ev.names == ("x", "z", "theta", "d", "d_dot", "tau")
+    assert ev.mean.shape == ev.std.shape == (40, 6)
+    for name in ev.names:  # a linear map with 1e-3 noise: near-perfect and not overconfident
+        assert ev.metrics[name]["smse"] < 0.05, (name, ev.metrics[name])
+        assert ev.metrics[name]["within_2_sigma"] >= 0.85, (name, ev.metrics[name])
+    # a model trained on unrelated data is worse on the same held-out set
+    shuffled = Transitions(train.states, train.actions[::-1], train.next_states)
+    bad = evaluate_forward_model(
+        ForwardModel(ForwardModelConfig(n_restarts=0, max_iter=80), seed=0).fit(shuffled), test
+    )
+    assert bad.metrics["x"]["smse"] > 10 * ev.metrics["x"]["smse"]
+
+
+# ---------------------------------------------------------------------- reproduce helpers
+def test_force_statistics_hand_made():
+    t = np.arange(9) * 0.25
+    sig = np.array([[1, 1, 1, 3, 3, 3, 5, 5, 5], [3, 3, 3, 5, 5, 5, 7, 7, 7]], dtype=float)
+    st = force_statistics(t, sig)
+    assert st["mean"] == pytest.approx(4.0)
+    assert (st["start"], st["middle"], st["end"]) == pytest.approx((2.0, 4.0, 6.0))
+    assert st["std"] == pytest.approx(math.sqrt(2.0))  # two trials 2 apart, ddof = 1
+    assert st["trial_means"]["values"] == pytest.approx([3.0, 5.0])
+    assert st["pooled_std"] == pytest.approx(np.std(sig))
+    np.testing.assert_allclose(st["mean_over_time"], sig.mean(axis=0))
+    with pytest.raises(ValueError, match="signals"):
+        force_statistics(t, sig[:, :5])
+
+
+def test_goal_step_and_trials():
+    sc = Scenario()
+    sc.goal_steps = [[0.0, 0.3], [10.0, 0.7]]
+    assert goal_step_of(sc) == (0.3, 0.7)
+    sc.goal_steps = [[0.0, 0.6]]
+    sc.ball.initial_d = 0.2
+    assert goal_step_of(sc) == (0.2, 0.6)
+    sc.ball.initial_d = 0.6
+    with pytest.raises(ValueError, match="goal_steps"):
+        goal_step_of(sc)
+    a, b = make_step_trials(4, 0.3, 0.7, seed=5), make_step_trials(4, 0.3, 0.7, seed=5)
+    assert a == b  # seeded
+    assert len({t.human_seed for t in a}) == 4 and all(t.goal == 0.7 for t in a)
+    assert make_step_trials(4, 0.3, 0.7, seed=6)[0].human_seed != a[0].human_seed
+
+
+def test_scales_grow():
+    s, d, p = SCALES["smoke"], SCALES["demo"], SCALES["paper"]
+    assert p.samples_per_iteration == 150 and p.episodes == 30 and p.horizon == 10
+    for key in ("iterations", "samples_per_iteration", "episodes", "horizon", "force_trials"):
+        assert getattr(s, key) <= getattr(d, key) <= getattr(p, key)
+    assert d.force_trials == 10
+
+
+# ---------------------------------------------------------------------- summaries and claims
+def test_summary_and_compare():
+    s = rep.summary([1.0, 2.0, np.nan, 3.0])
+    assert s["mean"] == 2.0 and s["std"] == pytest.approx(1.0) and s["n"] == 3
+    assert s["n_missing"] == 1 and s["values"][2] is None
+    assert rep.summary([np.nan])["mean"] is None
+    lo, hi = rep.summary([1.0, 1.2, 0.8]), rep.summary([5.0, 5.2, 4.8])
+    assert rep.compare_lower(lo, hi)["lower"] is True
+    assert rep.compare_lower(hi, lo)["lower"] is False
+    close = rep.summary([1.1, 1.3, 0.9])  # 0.1 lower, SE about 0.16: not clearly lower
+    assert rep.compare_lower(lo, close)["lower"] is False
+
+
+def _step(overshoots):
+    return {k: rep.summary(overshoots if k == "overshoot" else [1.0] * len(overshoots))
+            for k in rep.STEP_METRICS}
+
+
+def test_overshoot_claim_follows_the_numbers():
+    good = {"initial_q": _step([30, 35, 25]), "trained_q": _step([5, 6, 4])}
+    assert rep.overshoot_claim(good)["verdict"] == rep.REPRODUCED
+    worse = {"initial_q": _step([5, 6, 4]), "trained_q": _step([30, 35, 25])}
+    c = rep.overshoot_claim(worse)
+    assert c["verdict"] == rep.NOT_REPRODUCED and "MORE" in c["why"]
+    noisy = {"initial_q": _step([10, 30, 20]), "trained_q": _step([25, 5, 15])}
+    c = rep.overshoot_claim(noisy)
+    assert c["verdict"] == rep.NOT_REPRODUCED and "within" in c["why"]
+    missing = {"initial_q": _step([np.nan]), "trained_q": _step([5.0])}
+    assert rep.overshoot_claim(missing)["verdict"] == rep.NOT_MEASURABLE
+    assert rep.overshoot_claim({})["verdict"] == rep.NOT_MEASURABLE
+
+
+def _variant(trial_means, std):
+    s = rep.summary(trial_means)
+    return {"mean": s["mean"], "std": std, "trial_means": s, "start": 0.0, "middle": 0.0,
+            "end": 0.0, "weights": [1.0, 0.2, 0.0], "human_force": rep.summary([1.0])}
+
+
+@pytest.mark.parametrize(
+    "with_means, with_std, verdict",
+    [
+        ([5.0, 5.1, 4.9], 0.1, rep.REPRODUCED),
+        ([5.0, 5.1, 4.9], 0.5, rep.PARTLY),  # lower mean, larger spread
+        ([7.0, 7.1, 6.9], 0.1, rep.PARTLY),  # same mean, smaller spread
+        ([7.5, 7.6, 7.4], 0.5, rep.NOT_REPRODUCED),
+    ],
+)
+def test_force_claim_follows_the_numbers(with_means, with_std, verdict):
+    variants = {"without_force_term": _variant([7.0, 7.1, 6.9], 0.3),
+                "with_force_term": _variant(with_means, with_std)}
+    assert rep.force_claim(variants)["verdict"] == verdict
+
+
+def synthetic_metrics(trained_overshoot, with_force_means, with_force_std=0.1) -> dict:
+    """A complete metrics dict (every METRIC_KEYS entry) with chosen claim outcomes."""
+    names = ["x", "z", "theta", "d", "d_dot", "tau"]
+    dims = {n: {"smse": 0.1, "nlpd": -1.0, "within_1_sigma": 0.7, "within_2_sigma": 0.95}
+            for n in names}
+    m = {
+        "run": {"scale": "smoke", "sizes": {"iterations": 2}, "seeds": {"training": 0},
+                "scenario": "diagrams/sim_equal_partner.yaml", "wall_time_s": 1.0},
+        "forward_model": {"dims": dims, "mean": dims["x"], "n_points": 20, "held_out_seed":
+                          {"index": 0, "human_seed": 11, "vision_seed": 12}},
+        "ard": {"outputs": names, "inputs": names, "inverse_lengthscales": np.eye(6) + 0.1,
+                "most_relevant": {n: n for n in names}},
+        "human_behaviour": {"state": np.zeros(7), "x_dot": [-0.1, 0, 0.1], "z_dot": [-0.1, 0, 0.1],
+                            "tau": np.ones((3, 3)), "push_pull_range": 0.5,
+                            "lift_lower_range": 0.1, "horizontal_dominates": True},
+        "step_response": {"goal_from": 0.3, "goal_to": 0.7, "step_time": 1.0, "trials": 3,
+                          "seeds": [{"index": i, "human_seed": i, "vision_seed": i}
+                                    for i in range(3)],
+                          "policies": {"initial_q": _step([30, 35, 25]),
+                                       "trained_q": _step(trained_overshoot),
+                                       "pd": _step([5, 5, 5]), "passive": _step([0, 0, 0])}},
+        "interaction_force": {"trials": 3, "seeds": [], "signal": "tau",
+                              "variants": {"without_force_term": _variant([7.0, 7.1, 6.9], 0.3),
+                                           "with_force_term": _variant(with_force_means,
+                                                                              with_force_std)}},
+        "learning_curve": {"runs": {"without_force_term": {"data_seconds": [0, 10],
+                                                           "task_cost": [0.3, 0.1]}}},
+    }
+    m["claims"] = rep.evaluate_claims(m)
+    return m
+
+
+def test_report_reports_a_claim_that_does_not_reproduce():
+    ok = rep.render_report(synthetic_metrics([5, 6, 4], [5.0, 5.1, 4.9]))
+    bad = rep.render_report(synthetic_metrics([40, 45, 50], [7.5, 7.6, 7.4], 0.5))
+    assert ok.count(f"**{rep.REPRODUCED}**") == 4  # table + section line, both claims
+    assert f"**{rep.NOT_REPRODUCED}**" not in ok
+    assert bad.count(f"**{rep.NOT_REPRODUCED}**") == 4
+    assert "overshoots MORE" in bad
+    for text in (ok, bad):
+        for name in rep.FIGURES.values():
+            assert f"]({name})" in text
+        assert "human 11, vision 12" in text  # the held-out trial's seeds are stated
+
+
+def test_report_and_metrics_files(tmp_path):
+    m = synthetic_metrics([5, 6, 4], [5.0, 5.1, 4.9])
+    m["forward_model"]["dims"]["x"]["smse"] = float("nan")  # -> null in JSON, n/a in report
+    rep.write_metrics(tmp_path / "metrics.json", m)
+    back = json.loads((tmp_path / "metrics.json").read_text())
+    assert back["forward_model"]["dims"]["x"]["smse"] is None
+    assert back["ard"]["inverse_lengthscales"][0][0] == pytest.approx(1.1)
+    assert rep.missing_keys(back) == []
+    path = rep.write_report(tmp_path, m)
+    assert "| x | n/a |" in path.read_text()
+    assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temporaries
+    del m["ard"]["most_relevant"], m["learning_curve"]
+    assert rep.missing_keys(m) == ["ard.most_relevant", "learning_curve"]
+    with pytest.raises(ValueError, match="ard.most_relevant"):
+        rep.render_report(m)
+
+
+def test_to_jsonable():
+    out = rep.to_jsonable({"a": np.float32(1.5), "b": np.arange(3), "c": (np.nan, np.inf),
+                           "d": np.bool_(True), "e": None})
+    assert out == {"a": 1.5, "b": [0, 1, 2], "c": [None, None], "d": True, "e": None}
+    with pytest.raises(TypeError, match="object"):
+        rep.to_jsonable({"x": object()})
+
+
+# ---------------------------------------------------------------------- figures
+def _png(path):
+    img = imread(path)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+    assert float(img[..., :3].std()) > 0.01  # something was drawn
+    return img
+
+
+def test_figures_on_synthetic_data(tmp_path):
+    rng = np.random.default_rng(0)
+    t = np.arange(40) * 0.25
+    truth = rng.normal(size=(40, 6))
+    names = ["x", "z", "theta", "d", "d_dot", "tau"]
+    _png(figures.forward_model_prediction(tmp_path / "f1.png", t, names, truth, truth + 0.1,
+                                          np.full((40, 6), 0.2)))
+    _png(figures.ard_heatmap(tmp_path / "f2.png", rng.uniform(0.01, 5, (6, 10)), names,
+                             [f"in{i}" for i in range(10)]))
+    xd = np.linspace(-0.1, 0.1, 7)
+    _png(figures.human_behaviour(tmp_path / "f3.png", xd, xd, 7 + np.add.outer(xd**2, xd)))
+    d = 0.3 + 0.4 * (1 - np.exp(-t))
+    _png(figures.step_responses(tmp_path / "f4.png", {"pd": [(t, d), (t, d + 0.01)],
+                                                      "passive": [(t, 0 * d + 0.3)]},
+                                [0.0, 1.0], [0.3, 0.7]))
+    _png(figures.interaction_force(tmp_path / "f5.png", t, {"a": (np.ones(40), 0.1 * np.ones(40)),
+                                                            "b": (2 * np.ones(40), np.ones(40))}))
+    _png(figures.learning_curve(tmp_path / "f6.png", {"run": ([0, 10, 20], [0.3, 0.2, 0.1])}))
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"f{i}.png" for i in range(1, 7)]
+
+
+def test_figure_input_errors(tmp_path):
+    t = np.arange(5.0)
+    with pytest.raises(ValueError, match="truth/mean/std"):
+        figures.forward_model_prediction(tmp_path / "x.png", t, ["a"], np.zeros((5, 2)),
+                                         np.zeros((5, 2)), np.ones((5, 2)))
+    with pytest.raises(ValueError, match="inverse_lengthscales"):
+        figures.ard_heatmap(tmp_path / "x.png", np.zeros((2, 2)), ["a", "b"], ["c", "d"])
+    with pytest.raises(ValueError, match="tau"):
+        figures.human_behaviour(tmp_path / "x.png", t, t[:3], np.zeros((5, 5)))
+    with pytest.raises(ValueError, match="responses"):
+        figures.step_responses(tmp_path / "x.png", {}, [0.0], [0.5])
+    assert not (tmp_path / "x.png").exists()

@@ -1,0 +1,101 @@
+"""`drake-phri reproduce --scale smoke`: every figure, every metric key, a report that
+references them and states the verdicts computed from metrics.json; a rerun resumes the
+training artifacts."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from drake_phri.experiments import report as rep
+from drake_phri.experiments.reproduce import POLICIES, SCALES, VARIANTS
+
+SMOKE = SCALES["smoke"]
+
+
+def _reproduce(out, *extra, timeout=420):
+    env = dict(os.environ, DRAKE_ALLOW_NETWORK="lcm:meshcat", MPLBACKEND="Agg")
+    cmd = [sys.executable, "-m", "drake_phri.cli", "reproduce", "--scale", "smoke", "--out",
+           str(out), "--no-progress", "--n-jobs", "2", *extra]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    proc = _reproduce(out)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out
+
+
+@pytest.mark.slow
+def test_smoke_writes_every_figure_metric_and_report(smoke_run):
+    out = smoke_run
+    for name in rep.FIGURES.values():
+        img = imread(out / name)
+        assert img.shape[0] > 200 and float(img[..., :3].std()) > 0.01, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert rep.missing_keys(metrics) == []
+    text = (out / "report.md").read_text()
+    for name in rep.FIGURES.values():
+        assert f"]({name})" in text
+    assert f"]({rep.REPLAY})" in text
+    html = (out / rep.REPLAY).read_text()
+    assert "<html" in html.lower() and "meshcat" in html.lower() and len(html) > 10_000
+
+    # the verdicts in the report are the ones computed from the numbers in metrics.json
+    recomputed = rep.evaluate_claims(metrics)
+    for key, claim in metrics["claims"].items():
+        assert claim["verdict"] == recomputed[key]["verdict"]
+        assert f"| {claim['claim']} | **{claim['verdict']}** |" in text
+
+    # sizes as the scale says
+    sr = metrics["step_response"]
+    assert set(sr["policies"]) == set(POLICIES)
+    for p in POLICIES:
+        assert len(sr["policies"][p]["overshoot"]["values"]) == SMOKE.step_trials
+    fo = metrics["interaction_force"]["variants"]
+    assert set(fo) == set(VARIANTS)
+    for v in fo.values():
+        assert len(v["trial_means"]["values"]) == SMOKE.force_trials
+        assert v["mean"] > 0 and len(v["mean_over_time"]) == len(v["t"])
+        # start/middle/end are the thirds of the mean curve
+        thirds = np.array_split(np.asarray(v["mean_over_time"]), 3)
+        assert v["end"] == pytest.approx(float(np.mean(thirds[2])))
+    for run in metrics["learning_curve"]["runs"].values():
+        assert len(run["task_cost"]) == SMOKE.iterations + 1
+        assert run["data_seconds"][0] == 0 and np.all(np.diff(run["data_seconds"]) > 0)
+    fm = metrics["forward_model"]
+    assert set(fm["dims"]) == {"x", "z", "theta", "d", "d_dot", "tau"}
+    assert fm["n_points"] >= 10
+    for m in fm["dims"].values():
+        assert 0.0 <= m["within_1_sigma"] <= m["within_2_sigma"] <= 1.0
+    ard = np.asarray(metrics["ard"]["inverse_lengthscales"])
+    assert ard.shape == (6, 10) and np.all(ard > 0)
+    assert np.asarray(metrics["human_behaviour"]["tau"]).shape == (11, 11)
+    assert metrics["run"]["scale"] == "smoke"
+    # training artifacts where a rerun finds them
+    for name in VARIANTS:
+        assert (out / "train" / "smoke" / name / "policy.npz").is_file()
+
+
+@pytest.mark.slow
+def test_rerun_resumes_the_training(smoke_run):
+    before = json.loads((smoke_run / "metrics.json").read_text())
+    proc = _reproduce(smoke_run, "--no-replay")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    after = json.loads((smoke_run / "metrics.json").read_text())
+    assert after["run"]["resumed"] == {name: SMOKE.iterations for name in VARIANTS}
+    # the same artifacts and seeds: the same learning curve and forward-model numbers
+    assert after["learning_curve"] == before["learning_curve"]
+    assert after["forward_model"]["dims"] == before["forward_model"]["dims"]
+
+
+def test_bad_scenario_is_a_clear_error(tmp_path):
+    proc = _reproduce(tmp_path / "r", "--scenario", str(tmp_path / "nope.yaml"), timeout=120)
+    assert proc.returncode == 2
+    assert "nope.yaml" in proc.stderr and "Traceback" not in proc.stderr
