@@ -76,7 +76,9 @@ class HumanPartnerConfig:
     stiffness: float = 600.0  # N/m, two-handed grip, per translational axis
     damping: float = 40.0  # N s/m
     rotational_stiffness: float = 20.0  # N m/rad
-    rotational_damping: float = 2.0  # N m s/rad
+    # N m s/rad; applied explicitly (held over a plant step): above about
+    # 0.5 it destabilises the plank's low-inertia roll at time_step 0.01
+    rotational_damping: float = 0.5
     delay: float = 0.2  # s, latency of the human's ball-vision loop
     noise_std: float = 0.01  # scaled d units, noise of what the human sees
     kp: float = 0.0  # 0 = the role's default gain

@@ -69,7 +69,15 @@ def test_rotational_impedance_and_grip_point_velocity():
     X_WB = RigidTransform(R, X_WG0.translation() - R @ X_BG.translation())
     _fix(partner, context, X_WB=X_WB, V_WB=SpatialVelocity(w=w, v=np.zeros(3)))
     wrench = partner.GetOutputPort("wrench").Eval(context)
-    np.testing.assert_allclose(wrench[:3], [-20.0 * angle, -2.0 * 0.3, 0.0], atol=1e-9)
+    np.testing.assert_allclose(
+        wrench[:3],
+        [
+            -partner.config.rotational_stiffness * angle,
+            -partner.config.rotational_damping * 0.3,
+            0.0,
+        ],
+        atol=1e-9,
+    )
     # G moves at w x r, r = R [0.5, 0, 0] from the body origin: damping acts on that.
     v_G = np.cross(w, R @ X_BG.translation())
     np.testing.assert_allclose(wrench[3:], -40.0 * v_G, atol=1e-9)
