@@ -1,0 +1,222 @@
+"""The closed loop: station + goal source + SensorimotorState + controller + SafetyFilter.
+
+    goal source --goal--> SensorimotorState --state--> controller --action-->
+        SafetyFilter --ee_velocity_command--> station
+    station: ee_pose, wrist_wrench, ball_measurement --> SensorimotorState
+    goal source --> station `sim_goal` (the goal the simulated human knows, if any)
+
+The controller connects by port names only (input `state`, output `action`), so a
+baseline (PassiveRobot, BallPDController) and the learned QPolicySystem plug in the
+same way, on the simulated or the hardware station.
+
+Logging: one VectorLogSink per signal, all publishing every control period. A
+logger at t_k reads the values the controller decides on at t_k; the decision
+itself shows up at the next tick, so `ClosedLoop.log` shifts the action by one
+period: row k of the log is (t_k, s_k, a_k = the decision made from s_k, the true
+ball state and the human's wrench at t_k).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import TrajectorySource, VectorLogSink
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_phri.station.scenario import Scenario
+from drake_phri.systems.ball_pd_controller import BallPDController
+from drake_phri.systems.passive_robot import PassiveRobot
+from drake_phri.systems.safety_filter import SafetyFilter
+from drake_phri.systems.sensorimotor_state import SensorimotorState
+
+CONTROLLERS = ("passive", "pd")
+
+LOG_FIELDS = ("t", "s", "a", "true_ball_state", "human_force", "safety_status")
+"""The arrays of a closed-loop log (see ClosedLoop.log)."""
+
+
+def parse_goal_steps(text: str) -> list[list[float]]:
+    """'0:0.3,10:0.7' -> [[0.0, 0.3], [10.0, 0.7]]; errors name the bad entry."""
+    steps = []
+    for i, item in enumerate(text.split(",")):
+        parts = item.strip().split(":")
+        try:
+            if len(parts) != 2:
+                raise ValueError
+            t, goal = float(parts[0]), float(parts[1])
+        except ValueError:
+            raise ValueError(
+                f"--goal-steps entry {i} '{item.strip()}': expected t:d_star, e.g. 0:0.3"
+            ) from None
+        steps.append([t, goal])
+    check_goal_steps(steps, "--goal-steps")
+    return steps
+
+
+def check_goal_steps(steps: Sequence[Sequence[float]], what: str = "goal_steps") -> None:
+    """Times finite and strictly increasing, goals in [0, 1]; errors name the entry."""
+    if not steps:
+        raise ValueError(f"{what}: needs at least one [t, d_star] entry")
+    for i, step in enumerate(steps):
+        if len(step) != 2 or not np.isfinite(step[0]) or not 0.0 <= step[1] <= 1.0:
+            raise ValueError(f"{what}[{i}]: needs [t, d_star] with d_star in [0, 1], got {step}")
+        if i and not step[0] > steps[i - 1][0]:
+            raise ValueError(
+                f"{what}[{i}]: times must increase, got {step[0]} after {steps[i - 1][0]}"
+            )
+
+
+def goal_trajectory(steps: Sequence[Sequence[float]]) -> PiecewisePolynomial:
+    """The piecewise-constant goal d*(t); the first goal holds from t = 0 (and before)."""
+    check_goal_steps(steps)
+    times = [min(0.0, steps[0][0])] + [float(t) for t, _ in steps[1:]]
+    goals = [float(g) for _, g in steps]
+    times.append(times[-1] + 1.0)  # ZeroOrderHold drops the last sample: repeat it
+    goals.append(goals[-1])
+    return PiecewisePolynomial.ZeroOrderHold(times, np.array([goals]))
+
+
+def make_controller(name: str, scenario: Scenario) -> LeafSystem:
+    """A baseline controller by name: 'passive' or 'pd', set up from the scenario."""
+    if name == "passive":
+        return PassiveRobot(control_period=scenario.control_period)
+    if name == "pd":
+        return BallPDController(
+            control_period=scenario.control_period,
+            max_velocity=scenario.command_limits.max_velocity,
+            plank_travel=scenario.plank.length,
+            hollow_ball=scenario.ball.hollow,
+        )
+    raise ValueError(f"controller '{name}' is not one of {', '.join(CONTROLLERS)}")
+
+
+@dataclass
+class ClosedLoop:
+    """The built closed-loop diagram and handles to its parts."""
+
+    diagram: Diagram
+    station: Diagram
+    controller: LeafSystem
+    sensorimotor_state: SensorimotorState
+    safety_filter: SafetyFilter
+    control_period: float
+    loggers: dict[str, VectorLogSink] = field(default_factory=dict)
+    scenario: Scenario | None = None
+
+    def log(self, root_context: Context) -> dict[str, np.ndarray]:
+        """Row k: t_k, s_k (7), a_k (3, decided from s_k), true_ball_state (2),
+        human_force (6: [tx, ty, tz, fx, fy, fz] on the plank at the human's grip,
+        world frame), safety_status (1) at t_k. The last logged tick, whose decision
+        is not made yet, is left out."""
+        logs = {name: logger.FindLog(root_context) for name, logger in self.loggers.items()}
+        t = logs["s"].sample_times()
+        n = max(len(t) - 1, 0)
+        out = {"t": np.asarray(t[:n], dtype=float)}
+        for name, log in logs.items():
+            data = np.asarray(log.data(), dtype=float).T
+            out[name] = data[1 : n + 1] if name == "a" else data[:n]
+        return out
+
+
+def build_closed_loop(
+    scenario: Scenario,
+    controller: str | LeafSystem = "pd",
+    goal_steps: Sequence[Sequence[float]] | None = None,
+    meshcat: Meshcat | None = None,
+) -> ClosedLoop:
+    """Station (sim or hardware, by scenario.hardware) wired to a controller.
+
+    goal_steps overrides scenario.goal_steps. controller is 'passive', 'pd' or any
+    LeafSystem with an input `state` (7) and an output `action` (3).
+    """
+    from drake_phri.station.make_station import make_station
+
+    steps = scenario.goal_steps if goal_steps is None else goal_steps
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_station(scenario, meshcat=meshcat))
+    goal = builder.AddNamedSystem("goal_source", TrajectorySource(goal_trajectory(steps)))
+    state = builder.AddNamedSystem("sensorimotor_state", SensorimotorState())
+    if isinstance(controller, str):
+        controller = make_controller(controller, scenario)
+    controller = builder.AddNamedSystem("controller", controller)
+    safety = builder.AddNamedSystem(
+        "safety_filter",
+        SafetyFilter(
+            max_velocity=scenario.command_limits.max_velocity,
+            control_period=scenario.control_period,
+            max_wrist_force=scenario.lcm.max_wrist_force,
+        ),
+    )
+
+    for name in ("ee_pose", "wrist_wrench", "ball_measurement"):
+        builder.Connect(station.GetOutputPort(name), state.GetInputPort(name))
+    builder.Connect(goal.get_output_port(), state.GetInputPort("goal"))
+    builder.Connect(state.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("action"), safety.GetInputPort("action"))
+    builder.Connect(station.GetOutputPort("wrist_wrench"), safety.GetInputPort("wrist_wrench"))
+    if station.HasOutputPort("status_age"):
+        builder.Connect(station.GetOutputPort("status_age"), safety.GetInputPort("status_age"))
+    builder.Connect(
+        safety.GetOutputPort("ee_velocity_command"), station.GetInputPort("ee_velocity_command")
+    )
+    if station.HasInputPort("sim_goal"):
+        builder.Connect(goal.get_output_port(), station.GetInputPort("sim_goal"))
+
+    period = scenario.control_period
+    sources = {
+        "s": state.GetOutputPort("state"),
+        "a": controller.GetOutputPort("action"),
+        "safety_status": safety.GetOutputPort("safety_status"),
+    }
+    if station.HasOutputPort("true_ball_state"):
+        sources["true_ball_state"] = station.GetOutputPort("true_ball_state")
+    if station.HasOutputPort("sim_human_wrench"):
+        sources["human_force"] = station.GetOutputPort("sim_human_wrench")
+    loggers = {}
+    for name, port in sources.items():
+        logger = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
+        builder.Connect(port, logger.get_input_port())
+        loggers[name] = logger
+    diagram = builder.Build()
+    diagram.set_name("closed_loop")
+    return ClosedLoop(diagram, station, controller, state, safety, period, loggers, scenario)
+
+
+def simulate_closed_loop(
+    loop: ClosedLoop, duration: float, realtime_rate: float = 0.0
+) -> tuple[Simulator, dict[str, np.ndarray]]:
+    """Runs the loop for `duration` s from the default context; returns it and its log."""
+    if not duration > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    simulator = Simulator(loop.diagram)
+    simulator.set_target_realtime_rate(realtime_rate)
+    if loop.scenario is not None and not loop.scenario.hardware:
+        from drake_phri.station.sim_station import set_initial_ball_velocity
+
+        context = loop.station.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+        set_initial_ball_velocity(loop.station, context, loop.scenario)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    return simulator, loop.log(simulator.get_context())
+
+
+def save_log(log: dict[str, np.ndarray], path: str | Path) -> None:
+    """np.savez of the log's arrays (no pickles), written atomically (tmp + os.replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **{k: np.asarray(v, dtype=float) for k, v in log.items()})
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
