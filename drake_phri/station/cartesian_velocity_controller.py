@@ -1,0 +1,150 @@
+"""CartesianVelocityController: [x_dot, z_dot, theta_dot] -> joint targets via differential IK."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsParameters,
+    DifferentialInverseKinematicsStatus,
+    DoDifferentialInverseKinematics,
+)
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem
+
+_SOLVED = DifferentialInverseKinematicsStatus.kSolutionFound
+_KV = JacobianWrtVariable.kV
+_ORIGIN = np.zeros(3)
+
+
+def _pose_vector(X: RigidTransform) -> np.ndarray:
+    return np.concatenate([X.translation(), RollPitchYaw(X.rotation()).vector()])
+
+
+class CartesianVelocityController(LeafSystem):
+    """Tracks an end-effector velocity command with Drake's DoDifferentialInverseKinematics.
+
+    Every `period` seconds the (held) command is clamped to +-max_velocity (a
+    non-finite command counts as zero), and the tool-frame pose of the current joint
+    target q_d is moved by one period of it: x += x_dot h, z += z_dot h, pitch +=
+    theta_dot h, while y, roll and yaw are set back to their initial values (so they
+    are held with no drift). Drake's differential IK (joint position and velocity
+    limits, joint centering toward q0 in the nullspace) turns that pose step into a
+    joint velocity v_d, and q_d += v_d h. When the IK finds no solution the target
+    holds still. The joint-level controller tracks [q_d, v_d].
+
+    Input ports:
+      ee_velocity_command (3): [x_dot (m/s), z_dot (m/s), theta_dot (rad/s)], world
+        axes; theta is the pitch about world +Y.
+    Output ports:
+      desired_state (2n): [q_d (rad), v_d (rad/s)], the control plant's joint order.
+      desired_ee_pose (6): tool frame at q_d in world: [x, y, z (m), roll, pitch, yaw (rad)].
+      clamped_command (3): the command after clamping (what the IK was asked for).
+    """
+
+    def __init__(
+        self,
+        control_plant: MultibodyPlant,
+        tool_frame: Frame,
+        q0: np.ndarray,
+        max_velocity: np.ndarray,
+        period: float,
+        centering_gain: float = 1.0,
+    ) -> None:
+        super().__init__()
+        self._plant = control_plant
+        self._frame = tool_frame
+        self._context = control_plant.CreateDefaultContext()
+        n = control_plant.num_positions()
+        if control_plant.num_velocities() != n:
+            raise ValueError("CartesianVelocityController needs a plant with v = q_dot")
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (n,):
+            raise ValueError(f"q0 has shape {q0.shape}, expected ({n},)")
+        self._n = n
+        self._zeros = np.zeros(n)
+        self._h = float(period)
+        self._max = np.asarray(max_velocity, dtype=float)
+        if self._max.shape != (3,) or np.any(self._max <= 0):
+            raise ValueError(f"max_velocity needs 3 positive values, got {max_velocity}")
+
+        control_plant.SetPositions(self._context, q0)
+        X0 = tool_frame.CalcPoseInWorld(self._context)
+        self._pose0 = _pose_vector(X0)  # y, roll, yaw are held at these values
+
+        p = DifferentialInverseKinematicsParameters(n, n)
+        p.set_time_step(self._h)
+        p.set_nominal_joint_position(q0)
+        p.set_joint_centering_gain(centering_gain * np.eye(n))
+        p.set_joint_position_limits(
+            (control_plant.GetPositionLowerLimits(), control_plant.GetPositionUpperLimits())
+        )
+        p.set_joint_velocity_limits(
+            (control_plant.GetVelocityLowerLimits(), control_plant.GetVelocityUpperLimits())
+        )
+        self._params = p
+
+        self.DeclareVectorInputPort("ee_velocity_command", 3)
+        self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(n)]))
+        self._pose = self.DeclareDiscreteState(self._pose0.copy())
+        self._cmd = self.DeclareDiscreteState(np.zeros(3))
+        self.DeclareStateOutputPort("desired_state", self._xd)
+        self.DeclareStateOutputPort("desired_ee_pose", self._pose)
+        self.DeclareStateOutputPort("clamped_command", self._cmd)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._update)
+
+    def control_plant(self) -> MultibodyPlant:
+        """The arm model the IK runs on (kept alive by this system)."""
+        return self._plant
+
+    def clamp(self, command: np.ndarray) -> np.ndarray:
+        """The command the controller tracks: clipped to the limits, zero if not finite."""
+        u = np.asarray(command, dtype=float).reshape(-1)
+        if u.shape != (3,) or not math.isfinite(u[0] + u[1] + u[2]):
+            return np.zeros(3)
+        return np.minimum(np.maximum(u, -self._max), self._max)
+
+    def _desired_velocity(self, pose: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """V_WE = [w; v] (world) that moves `pose` by the command in one period and
+        brings y, roll and yaw back to their held values."""
+        h = self._h
+        _, y0, _, roll0, _, yaw0 = self._pose0
+        roll_dot = (roll0 - pose[3]) / h
+        pitch_dot = u[2]
+        yaw_dot = (yaw0 - pose[5]) / h
+        # Angular velocity of R = Rz(yaw) Ry(pitch) Rx(roll) from the angle rates.
+        sp, cp = math.sin(pose[4]), math.cos(pose[4])
+        sy, cy = math.sin(pose[5]), math.cos(pose[5])
+        w = (
+            cy * cp * roll_dot - sy * pitch_dot,
+            sy * cp * roll_dot + cy * pitch_dot,
+            -sp * roll_dot + yaw_dot,
+        )
+        return np.array([*w, u[0], (y0 - pose[1]) / h, u[1]])
+
+    def _update(self, context, discrete_state) -> None:
+        u = self.clamp(self.get_input_port(0).Eval(context))
+        n, h = self._n, self._h
+        q = context.get_discrete_state(self._xd).get_value()[:n]
+        pose = context.get_discrete_state(self._pose).get_value()  # tool pose at q
+        V = self._desired_velocity(pose, u)
+        plant, ctx, frame = self._plant, self._context, self._frame
+        plant.SetPositions(ctx, q)
+        J = plant.CalcJacobianSpatialVelocity(
+            ctx, _KV, frame, _ORIGIN, plant.world_frame(), plant.world_frame()
+        )
+        result = DoDifferentialInverseKinematics(q, self._zeros, V, J, self._params)
+        if result.status == _SOLVED and result.joint_velocities is not None:
+            v = np.asarray(result.joint_velocities).reshape(-1)
+        else:
+            v = self._zeros
+        q_next = q + h * v
+        plant.SetPositions(ctx, q_next)
+        discrete_state.get_mutable_vector(self._xd).SetFromVector(np.concatenate([q_next, v]))
+        discrete_state.get_mutable_vector(self._pose).SetFromVector(
+            _pose_vector(frame.CalcPoseInWorld(ctx))
+        )
+        discrete_state.get_mutable_vector(self._cmd).SetFromVector(u)
