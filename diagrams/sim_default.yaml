@@ -1,7 +1,7 @@
 # The default simulated station: the arm holds the plank, the far end rests in a
 # stiff fixture (no human partner), the ball starts at d = 0.3.
 name: sim_default
-time_step: 0.002
+time_step: 0.01
 control_period: 0.25
 fixture:
   enabled: true

@@ -48,6 +48,7 @@ class ArmConfig:
     torso_lift: float = 0.0  # m, fixed prismatic torso height in [0, 0.33]
     kp: float = 400.0  # joint-level stiffness gain (1/s^2 after inverse dynamics)
     kd: float = 40.0  # joint-level damping gain (1/s)
+    diff_ik_period: float = 0.01  # s, differential IK rate (the command is held between)
 
 
 @dataclass
@@ -138,7 +139,7 @@ class Scenario:
 
     name: str = "sim_default"
     hardware: bool = False  # True: make_station builds the LCM hardware interface
-    time_step: float = 0.002  # s, MultibodyPlant discrete step
+    time_step: float = 0.01  # s, MultibodyPlant discrete step (SAP)
     control_period: float = 0.25  # s, 4 Hz decisions
     plank: PlankConfig = field(default_factory=PlankConfig)
     ball: BallConfig = field(default_factory=BallConfig)
@@ -203,6 +204,9 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> None:
         fail("command_limits.max_velocity", "needs 3 positive values [x_dot, z_dot, theta_dot]")
     if scenario.arm.initial_q and len(scenario.arm.initial_q) != 7:
         fail("arm.initial_q", f"needs 7 joint angles, got {len(scenario.arm.initial_q)}")
+    if not 0.0 < scenario.arm.diff_ik_period <= scenario.control_period:
+        period = scenario.arm.diff_ik_period
+        fail("arm.diff_ik_period", f"must be in (0, control_period], got {period}")
     if not 0.0 <= scenario.arm.torso_lift <= 0.33:
         fail("arm.torso_lift", f"must be in [0, 0.33] m, got {scenario.arm.torso_lift}")
     for key in ("length", "width", "thickness", "mass"):
