@@ -1,0 +1,61 @@
+"""`drake-phri render-diagram`: draw the simulated station's Diagram as SVG (graphviz).
+
+  drake-phri render-diagram                       # -> diagrams/sim_station.svg
+  drake-phri render-diagram --max-depth 2 --output /tmp/station.svg
+
+Needs graphviz's `dot` on the PATH (apt-get install -y graphviz).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+
+def render_svg(dot_source: str, output: str | Path) -> Path:
+    """Runs `dot -Tsvg` on a graphviz source and writes the SVG atomically."""
+    dot = shutil.which("dot")
+    if dot is None:
+        raise RuntimeError(
+            "graphviz 'dot' not found on PATH; install it (apt-get install -y graphviz)"
+        )
+    result = subprocess.run(
+        [dot, "-Tsvg"], input=dot_source.encode(), capture_output=True, check=False
+    )
+    if result.returncode != 0:
+        raise RuntimeError(f"dot failed: {result.stderr.decode(errors='replace').strip()}")
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = output.with_name(output.name + ".tmp")
+    tmp.write_bytes(result.stdout)
+    os.replace(tmp, output)
+    return output
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="diagrams/sim_default.yaml", help="scenario YAML")
+    parser.add_argument("--output", default="diagrams/sim_station.svg", help="SVG file to write")
+    parser.add_argument("--max-depth", type=int, default=1, help="nesting depth drawn")
+
+
+def main(args: argparse.Namespace) -> int:
+    from drake_phri.station.scenario import ScenarioError, load_scenario
+    from drake_phri.station.sim_station import make_sim_station
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as err:
+        print(f"drake-phri render-diagram: {err}", file=sys.stderr)
+        return 2
+    station = make_sim_station(scenario)
+    try:
+        path = render_svg(station.GetGraphvizString(max_depth=args.max_depth), args.output)
+    except RuntimeError as err:
+        print(f"drake-phri render-diagram: {err}", file=sys.stderr)
+        return 1
+    print(f"wrote {path}")
+    return 0
