@@ -1,0 +1,113 @@
+"""make_sim_station / make_station: the DESIGN.md ports, scenario-sized models, the
+fixture, and the scenario YAML (defaults load, a bad key names itself)."""
+
+import numpy as np
+import pytest
+from _sim_helpers import run_station, window_velocities
+from pydrake.systems.analysis import Simulator
+
+from drake_phri.station import models
+from drake_phri.station.make_station import make_station
+from drake_phri.station.scenario import Scenario, ScenarioError, load_scenario
+from drake_phri.station.sim_station import make_sim_station
+
+DEFAULT_YAML = "diagrams/sim_default.yaml"
+
+
+def test_ports_match_the_design_contract():
+    station = make_station(Scenario())
+    assert station.num_input_ports() == 1
+    assert station.GetInputPort("ee_velocity_command").size() == 3
+    sizes = {"ee_pose": 3, "wrist_wrench": 6, "ball_measurement": 3, "true_ball_state": 2}
+    for name, size in sizes.items():
+        assert station.GetOutputPort(name).size() == size, name
+    plant = station.GetSubsystemByName("plant")
+    assert station.GetOutputPort("sim_plant_state").size() == plant.num_multibody_states()
+    for name in ("sim_body_poses", "sim_body_spatial_velocities"):
+        assert station.HasOutputPort(name)
+
+
+def test_initial_outputs():
+    scenario = Scenario()
+    station = make_sim_station(scenario)
+    context = station.CreateDefaultContext()
+    station.GetInputPort("ee_velocity_command").FixValue(context, np.zeros(3))
+    d0 = scenario.ball.initial_d
+    np.testing.assert_allclose(station.GetOutputPort("true_ball_state").Eval(context), [d0, 0])
+    np.testing.assert_allclose(
+        station.GetOutputPort("ball_measurement").Eval(context), [d0, 0.0, 1.0]
+    )
+    x, z, theta = station.GetOutputPort("ee_pose").Eval(context)
+    assert 0.9 <= z <= 1.0 and abs(theta) < 1e-9 and x > 0.6
+
+
+def test_scenario_sizes_the_plank_and_ball():
+    scenario = Scenario()
+    scenario.plank.length = 0.8
+    scenario.ball.radius = 0.025
+    scenario.ball.initial_d = 0.5
+    scenario.fixture.enabled = False
+    station = make_sim_station(scenario)
+    plant = station.GetSubsystemByName("plant")
+    context = station.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(context)
+    robot = plant.GetFrameByName(models.ROBOT_GRIP_FRAME)
+    human = plant.GetFrameByName(models.HUMAN_GRIP_FRAME)
+    assert human.CalcPose(plant_context, robot).translation() == pytest.approx([0.8, 0, 0])
+    slide = plant.GetJointByName(models.BALL_SLIDE_JOINT)
+    assert slide.get_translation(plant_context) == pytest.approx(0.4)
+    assert slide.position_upper_limits()[0] == pytest.approx(0.8 - models.RIM_THICKNESS - 0.025)
+    station.GetInputPort("ee_velocity_command").FixValue(context, np.zeros(3))
+    assert station.GetOutputPort("true_ball_state").Eval(context)[0] == pytest.approx(0.5)
+
+
+def far_end_sag(scenario: Scenario, duration: float = 2.0) -> np.ndarray:
+    """Displacement (m) of the plank's far end after `duration` s at zero command."""
+    station = make_sim_station(scenario)
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    station.GetInputPort("ee_velocity_command").FixValue(context, np.zeros(3))
+    plant = station.GetSubsystemByName("plant")
+    human = plant.GetFrameByName(models.HUMAN_GRIP_FRAME)
+    plant_context = plant.GetMyContextFromRoot(context)
+    p0 = human.CalcPoseInWorld(plant_context).translation()
+    simulator.AdvanceTo(duration)
+    return human.CalcPoseInWorld(plant_context).translation() - p0
+
+
+def test_fixture_holds_the_far_end_and_yields_to_commands():
+    scenario = Scenario()  # fixture on, no human partner
+    scenario.ball.initial_d = 0.9  # a load the arm's control model does not expect
+    assert make_sim_station(scenario).HasSubsystemNamed("fixture")
+    held = far_end_sag(scenario)
+    scenario.fixture.enabled = False
+    free = far_end_sag(scenario)
+    assert abs(free[2]) > 1e-3  # the arm alone gives a little under the ball
+    assert np.linalg.norm(held) < 0.1 * np.linalg.norm(free)
+    # A commanded motion is tracked with the fixture on, too (it moves with it).
+    scenario.fixture.enabled = True
+    command = np.array([0.03, 0.02, -0.08])
+    out = run_station(scenario, command, duration=1.5)
+    v = window_velocities(out["t"], out["ee_pose"], start=0.5, window=1.0)[0]
+    assert np.all(np.abs(v - command) <= 0.05 * np.abs(command)), v
+    # No fixture when a human partner holds the far end.
+    scenario.human.role = "equal"
+    assert not make_sim_station(scenario).HasSubsystemNamed("fixture")
+
+
+def test_default_scenario_loads():
+    scenario = load_scenario(DEFAULT_YAML)
+    assert scenario.name == "sim_default"
+    assert scenario.time_step == Scenario().time_step
+    assert scenario.plank == Scenario().plank and scenario.arm == Scenario().arm
+    assert scenario.fixture.enabled and scenario.human.role == "none"
+
+
+def test_a_mistyped_key_is_named(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("plank:\n  lenght: 1.2\n")
+    with pytest.raises(ScenarioError, match="lenght"):
+        load_scenario(path)
+    path.write_text("arm:\n  diff_ik_period: 0.0\n")
+    with pytest.raises(ScenarioError, match="arm.diff_ik_period"):
+        load_scenario(path)
