@@ -9,6 +9,8 @@ export MPLBACKEND ?= Agg
 .PHONY: demo test lint bench figures clean
 
 $(STAMP): pyproject.toml
+	command -v dot >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq graphviz; } \
+	  || echo "warning: graphviz not installed (drake-phri render-diagram needs dot)" >&2
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'

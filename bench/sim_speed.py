@@ -1,0 +1,118 @@
+"""Simulation speed: the simulated station vs a bare plant, 20 s simulated, same run.
+
+Rows (each the median wall time of --repeats runs; diagram build time not counted):
+  bare plant        the station's MultibodyPlant alone (arm, plank, ball, coupler, SAP,
+                    same time step), arm held by constant counterbalance torques: no
+                    controllers, no Python systems (the peer)
+  station, no fixture   make_sim_station, fixture off, constant command
+  station (default)     make_sim_station(sim_default.yaml): fixture on, constant command
+  station, dt 0.002     the default station at the old 2 ms plant step
+Prints the real-time factor (simulated s / wall s), the wall-time ratio to the bare
+plant, and the same from this process's CPU time (less sensitive to other processes
+sharing the cores). Target: the default station >= 10x real time.
+
+Usage: .venv/bin/python bench/sim_speed.py [--duration 20] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import statistics
+import time
+
+import numpy as np
+
+os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
+
+from pydrake.systems.analysis import Simulator  # noqa: E402
+from pydrake.systems.framework import DiagramBuilder  # noqa: E402
+
+from drake_phri.station.scenario import Scenario, load_scenario  # noqa: E402
+from drake_phri.station.sim_station import add_plant_and_models, make_sim_station  # noqa: E402
+
+# x +0.08 m, z -0.04 m, theta +0.2 rad over 20 s: stays in the arm's workspace.
+COMMAND = np.array([0.004, -0.002, 0.01])
+TARGET_RTF = 10.0
+
+
+def bare_plant(scenario: Scenario):
+    builder = DiagramBuilder()
+    sim = add_plant_and_models(builder, scenario)
+    diagram = builder.Build()
+
+    def prepare(context):
+        plant_context = sim.plant.GetMyMutableContextFromRoot(context)
+        sim.plant.get_actuation_input_port(sim.arm).FixValue(plant_context, np.zeros(7))
+        tau_g = sim.plant.CalcGravityGeneralizedForces(plant_context)
+        tau = np.zeros_like(tau_g)
+        tau[:7] = -tau_g[:7]  # the arm joints come first in the velocity vector
+        sim.plant.get_applied_generalized_force_input_port().FixValue(plant_context, tau)
+
+    return diagram, prepare
+
+
+def station(scenario: Scenario):
+    diagram = make_sim_station(scenario)
+
+    def prepare(context):
+        diagram.GetInputPort("ee_velocity_command").FixValue(context, COMMAND)
+
+    return diagram, prepare
+
+
+def time_run(build, scenario: Scenario, duration: float) -> tuple[float, float]:
+    """(wall s, CPU s of this process) to simulate `duration` s."""
+    diagram, prepare = build(scenario)
+    simulator = Simulator(diagram)
+    prepare(simulator.get_mutable_context())
+    simulator.Initialize()
+    wall, cpu = time.perf_counter(), time.process_time()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="diagrams/sim_default.yaml")
+    parser.add_argument("--duration", type=float, default=20.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+
+    default = load_scenario(args.scenario)
+    no_fixture = copy.deepcopy(default)
+    no_fixture.fixture.enabled = False
+    fine_step = copy.deepcopy(default)
+    fine_step.time_step = 0.002
+    rows = [
+        ("bare plant (peer)", bare_plant, default),
+        ("station, no fixture", station, no_fixture),
+        ("station (default)", station, default),
+        ("station, dt 0.002", station, fine_step),
+    ]
+    print(
+        f"simulated {args.duration:g} s, plant step {default.time_step:g} s, "
+        f"diff IK {default.arm.diff_ik_period:g} s, median of {args.repeats}, "
+        f"command {COMMAND.tolist()}"
+    )
+    header = ["configuration", "wall s", "x real time", "wall/peer", "CPU s", "x (CPU)"]
+    print(f"{header[0]:22s}" + "".join(f"{h:>12s}" for h in header[1:]))
+    peer = None
+    results = {}
+    for name, build, scenario in rows:
+        runs = [time_run(build, scenario, args.duration) for _ in range(args.repeats)]
+        wall = statistics.median(r[0] for r in runs)
+        cpu = statistics.median(r[1] for r in runs)
+        peer = peer or wall
+        results[name] = wall
+        cells = [wall, args.duration / wall, wall / peer, cpu, args.duration / cpu]
+        print(f"{name:22s}" + "".join(f"{c:12.2f}" for c in cells))
+    rtf = args.duration / results["station (default)"]
+    verdict = "met" if rtf >= TARGET_RTF else "NOT met"
+    print(f"target: default station >= {TARGET_RTF:g}x real time (wall): {verdict} ({rtf:.1f}x)")
+    print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+
+
+if __name__ == "__main__":
+    main()
