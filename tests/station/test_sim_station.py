@@ -111,3 +111,21 @@ def test_a_mistyped_key_is_named(tmp_path):
     path.write_text("arm:\n  diff_ik_period: 0.0\n")
     with pytest.raises(ScenarioError, match="arm.diff_ik_period"):
         load_scenario(path)
+
+
+def test_torso_lift_raises_the_plant_and_the_control_model_alike():
+    poses = []
+    for lift in (0.0, 0.1):
+        scenario = Scenario()
+        scenario.arm.torso_lift = lift
+        station = make_sim_station(scenario)
+        context = station.CreateDefaultContext()
+        station.GetInputPort("ee_velocity_command").FixValue(context, np.zeros(3))
+        controller = station.GetSubsystemByName("arm_controller")
+        desired = controller.GetOutputPort("desired_ee_pose").Eval(
+            controller.GetMyContextFromRoot(context)
+        )
+        measured = station.GetOutputPort("ee_pose").Eval(context)
+        assert desired[[0, 2, 4]] == pytest.approx(measured, abs=1e-9)
+        poses.append(measured)
+    assert poses[1] - poses[0] == pytest.approx([0.0, 0.1, 0.0], abs=1e-9)
