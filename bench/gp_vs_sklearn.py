@@ -8,14 +8,23 @@ Prints: N, fit time ours / sklearn / ratio, both log marginal likelihoods, test 
 negative log predictive density (NLPD, noisy predictive) for both.
 Target: ratio <= 0.25 at N >= 500 with LML(ours) >= LML(sklearn) - 0.5.
 
+Both libraries run with the same number of restarts: --restarts (2) below N = --large-n (2000)
+and --large-restarts (0) from there on, so that the whole bench stays under about 10 minutes
+on 2 cores (scikit-learn needs several minutes per optimiser run at N = 2000). BLAS runs with
+--blas-threads (1) threads for both libraries (threadpoolctl), which on a small shared machine
+is faster and much steadier than letting NumPy's and SciPy's separate OpenBLAS pools compete.
+
 Usage: .venv/bin/python bench/gp_vs_sklearn.py [--sizes 150 500 1000 2000] [--restarts 2]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import platform
 import time
 import warnings
+from datetime import datetime, timezone
 
 import numpy as np
 from sklearn.datasets import load_diabetes
@@ -23,6 +32,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
+from threadpoolctl import threadpool_limits
 
 from drake_phri.gp import GaussianProcess
 
@@ -93,6 +103,7 @@ def run_case(name, Xtr, ytr, Xte, yte, restarts):
     row = {
         "case": name,
         "N": Xtr.shape[0],
+        "restarts": restarts,
         "t_ours": t_ours,
         "t_sk": t_sk,
         "ratio": t_ours / t_sk,
@@ -111,7 +122,7 @@ def run_case(name, Xtr, ytr, Xte, yte, restarts):
 
 
 HEADER = (
-    "| data | N | fit ours (s) | fit sklearn (s) | ratio | LML ours | LML sklearn "
+    "| data | N | restarts | fit ours (s) | fit sklearn (s) | ratio | LML ours | LML sklearn "
     "| RMSE ours | RMSE sklearn | NLPD ours | NLPD sklearn | target |"
 )
 
@@ -119,7 +130,8 @@ HEADER = (
 def format_row(r) -> str:
     target = "-" if r["N"] < 500 else ("met" if r["ok"] else "MISSED")
     return (
-        f"| {r['case']} | {r['N']} | {r['t_ours']:.2f} | {r['t_sk']:.2f} | {r['ratio']:.3f} "
+        f"| {r['case']} | {r['N']} | {r['restarts']} | {r['t_ours']:.2f} | {r['t_sk']:.2f} "
+        f"| {r['ratio']:.3f} "
         f"| {r['lml_ours']:.2f} | {r['lml_sk']:.2f} | {r['rmse_ours']:.4f} "
         f"| {r['rmse_sk']:.4f} | {r['nlpd_ours']:.3f} | {r['nlpd_sk']:.3f} | {target} |"
     )
@@ -129,12 +141,22 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="*", default=[150, 500, 1000, 2000])
     parser.add_argument("--restarts", type=int, default=2)
+    parser.add_argument("--large-n", type=int, default=2000)
+    parser.add_argument("--large-restarts", type=int, default=0)
+    parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--no-diabetes", action="store_true")
     args = parser.parse_args()
+    with threadpool_limits(limits=args.blas_threads):
+        return run(args)
 
-    print(f"restarts: {args.restarts} (both libraries; {args.restarts + 1} optimiser runs each)")
+
+def run(args) -> int:
+    print(f"date: {datetime.now(timezone.utc).isoformat(timespec='seconds')}")
+    print(f"machine: {' '.join(platform.uname())}; nproc {os.cpu_count()}")
+    print(f"load average at start: {os.getloadavg()}; BLAS threads: {args.blas_threads}")
+    print("restarts = extra optimiser runs after the first, the same for both libraries")
     print(HEADER)
-    print("|" + "---|" * 12)
+    print("|" + "---|" * 13)
     rows = []
     if not args.no_diabetes:
         X, y = load_diabetes(return_X_y=True)
@@ -146,10 +168,12 @@ def main() -> int:
     for n in args.sizes:
         Xtr, ytr = synthetic_dynamics(n, seed=n)
         Xte, yte = synthetic_dynamics(500, seed=10_000 + n)
-        rows.append(run_case("synthetic", Xtr, ytr, Xte, yte, args.restarts))
+        restarts = args.restarts if n < args.large_n else args.large_restarts
+        rows.append(run_case("synthetic", Xtr, ytr, Xte, yte, restarts))
         print(format_row(rows[-1]), flush=True)
     missed = [r for r in rows if not r["ok"]]
     print(f"target met for {len(rows) - len(missed)} of {len(rows)} rows")
+    print(f"load average at end: {os.getloadavg()}")
     return 0
 
 
