@@ -179,12 +179,8 @@ class GaussianProcess:
         hi = np.array([b[1] for b in bounds])
         base = self._initial_log_theta(X, y)
         if self._hyper_set:
-            ell = self.lengthscales_
-            ell = np.full(d, ell[0]) if ell.shape[0] == 1 else ell
-            if ell.shape[0] == d:
-                first = np.log(np.concatenate([ell, [self.signal_std_, self.noise_std_]]))
-            else:
-                first = base
+            ell, sf, sn = self._hyper_for(d)
+            first = np.log(np.concatenate([ell, [sf, sn]]))
         else:
             first = base
         rng = np.random.default_rng(self.seed)

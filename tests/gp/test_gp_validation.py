@@ -73,6 +73,10 @@ def test_bad_hyperparameters_and_settings():
     gp.set_hyperparameters([1.0, 2.0], 1.0, 0.1)
     with pytest.raises(ValueError, match="lengthscales has 2 entries but X has 3 columns"):
         gp.fit(*smooth_data(10, 3))
+    warm = GaussianProcess(optimize=True)
+    warm.set_hyperparameters([1.0, 2.0], 1.0, 0.1)
+    with pytest.raises(ValueError, match="lengthscales has 2 entries but X has 3 columns"):
+        warm.fit(*smooth_data(10, 3))
     with pytest.raises(ValueError, match="noise_std_bounds must satisfy 0 < low <= high"):
         GaussianProcess(noise_std_bounds=(0.0, 1.0))
     with pytest.raises(ValueError, match="n_restarts must be a non-negative integer"):
