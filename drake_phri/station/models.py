@@ -193,12 +193,12 @@ def plank_and_ball_sdf(plank: PlankConfig, ball: BallConfig) -> str:
         <material><diffuse>0.95 0.95 0.95 1</diffuse></material>
       </visual>
     </link>
-    <joint name="{BALL_SPIN_JOINT}" type="revolute">
+    <joint name="{BALL_SPIN_JOINT}" type="continuous">
       <parent>ball_carrier</parent>
       <child>{BALL_BODY}</child>
       <axis>
         <xyz expressed_in="{PLANK_BODY}">0 1 0</xyz>
-        <limit><lower>-1e30</lower><upper>1e30</upper><effort>0</effort></limit>
+        <limit><effort>0</effort></limit>
         <dynamics><damping>0</damping></dynamics>
       </axis>
     </joint>
