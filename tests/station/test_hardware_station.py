@@ -247,3 +247,21 @@ def test_a_garbage_future_utime_is_rejected_and_does_not_lock_the_channel_out():
     assert rig.events()[-1].reason == "recovered"
     assert rig.out("status_age")[0] < 0.02
     np.testing.assert_allclose(rig.commands[-1][1], ACTION, atol=1e-7)
+
+
+def test_the_closed_loop_on_the_hardware_station_wires_status_age_into_the_safety_filter():
+    from drake_phri.experiments.closed_loop import build_closed_loop
+
+    scenario = Scenario()
+    scenario.hardware = True
+    scenario.lcm.url = "memq://"  # a bus of its own: no robot ever answers
+    loop = build_closed_loop(scenario, "pd")
+    assert loop.station.HasOutputPort("status_age")  # make_station built the LCM interface
+    simulator = Simulator(loop.diagram)
+    simulator.AdvanceTo(0.6)
+    context = loop.safety_filter.GetMyContextFromRoot(simulator.get_context())
+    # STALE (not NON_FINITE): the filter sees the station's status_age.
+    assert loop.safety_filter.GetOutputPort("safety_status").Eval(context)[0] == 3
+    np.testing.assert_array_equal(
+        loop.safety_filter.GetOutputPort("ee_velocity_command").Eval(context), 0.0
+    )
