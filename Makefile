@@ -17,8 +17,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/drake-phri simulate --scenario diagrams/sim_default.yaml --duration 20 \
-	  --controller passive --record out/sim.html
+	$(VENV)/bin/drake-phri reproduce --out out/report --scale demo
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check drake_phri tests bench
