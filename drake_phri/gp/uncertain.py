@@ -3,6 +3,8 @@
 Girard et al. 2003 / Kuss & Rasmussen for one GP, Deisenroth's PILCO (exact moment matching)
 for several GPs sharing the training inputs. S may be singular, e.g. diag(S_state, 0) for a
 deterministic action block: only S + Lambda and I + S Lambda^-1 are inverted.
+The D x D algebra and the products here use NumPy only (no SciPy calls between them), see
+linalg.matmul for why the two BLAS pools should not alternate.
 """
 
 from __future__ import annotations
@@ -11,10 +13,8 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg import cholesky, solve
 
 from ._validation import check_mu_S
-from .linalg import cho_solve_lower, matmul
 
 if TYPE_CHECKING:  # pragma: no cover
     from .gaussian_process import GaussianProcess
@@ -36,7 +36,7 @@ def _mean_terms(gp: GaussianProcess, inp: np.ndarray, S: np.ndarray):
     """q (N,) with E[k(x, x_i)] = q_i and t = (x_i - mu)^T (S + Lambda)^-1 rows (N, D)."""
     ell2 = gp.lengthscales_**2
     B = S + np.diag(ell2)
-    t = cho_solve_lower(cholesky(B, lower=True, check_finite=False), inp.T).T
+    t = inp @ np.linalg.inv(B)  # D x D inverse, then one small product
     il = 1.0 / gp.lengthscales_
     _, logdet = np.linalg.slogdet(np.eye(S.shape[0]) + il[:, None] * S * il[None, :])
     q = gp.signal_std_**2 * np.exp(-0.5 * logdet - 0.5 * np.einsum("ij,ij->i", inp, t))
@@ -90,13 +90,13 @@ def predict_uncertain_multi(
             # R = S diag(ia + ib) + I; its determinant from the symmetric form.
             _, logdet_r = np.linalg.slogdet(eye + s[:, None] * S * s[None, :])
             R = S * (ia + ib)[None, :] + eye
-            T = solve(R, S, check_finite=False)
+            T = np.linalg.solve(R, S)
             T = 0.25 * (T + T.T)  # R^-1 S / 2, symmetrised
-            zaT = matmul(za, T)
+            zaT = za @ T
             maha = (
                 np.einsum("ij,ij->i", zaT, za)[:, None]
-                + np.einsum("ij,ij->i", matmul(zb, T), zb)[None, :]
-                + 2.0 * matmul(zaT, zb.T)
+                + np.einsum("ij,ij->i", zb @ T, zb)[None, :]
+                + 2.0 * (zaT @ zb.T)
             )
             Q = np.exp(logk[a][:, None] + logk[b][None, :] + maha - 0.5 * logdet_r)
             c = ga.alpha_ @ Q @ gb.alpha_ - mean[a] * mean[b]
