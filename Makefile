@@ -5,6 +5,9 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export DRAKE_ALLOW_NETWORK ?= lcm:meshcat
 export MPLBACKEND ?= Agg
+# NumPy and SciPy ship separate OpenBLAS thread pools; switching between them costs
+# ~10 ms per call on 2 cores. One thread each keeps the GP math fast and steady.
+export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: demo test lint bench figures clean
 
