@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# Before NumPy loads: NumPy and SciPy ship separate OpenBLAS thread pools, and switching
+# between them costs ~10 ms per call; our matrices are small, so one thread is faster.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
