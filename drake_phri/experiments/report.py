@@ -14,8 +14,10 @@ Verdict rules (documented in the report too):
 - "force compensation lowers the interaction force and its variance": the variant with
   the force term in W_c against the one without: the mean interaction force (over time
   and trials) must be lower by more than one SE of the difference of the per-trial means,
-  and the across-trial std (averaged over time) must be lower. Both: reproduced; one:
-  partly reproduced; neither: not reproduced.
+  and the across-trial std (averaged over time) must be lower by more than one SE of the
+  difference (SE of a std ~ std / sqrt(2 (n - 1))). Both: reproduced; one: partly
+  reproduced; neither: not reproduced. A difference within 1e-9 (relative) of zero, as
+  between identical deterministic runs, is no difference.
 """
 
 from __future__ import annotations
@@ -148,7 +150,27 @@ def compare_lower(candidate: Mapping, reference: Mapping) -> dict[str, Any]:
     diff = float(reference["mean"]) - float(candidate["mean"])
     se_c, se_r = _se(candidate), _se(reference)
     se = math.sqrt((se_c or 0.0) ** 2 + (se_r or 0.0) ** 2)
-    return {"lower": bool(diff > se), "difference": diff, "se": se}
+    return {"lower": _clearly_positive(diff, se, float(reference["mean"])), "difference": diff,
+            "se": se}
+
+
+def _clearly_positive(diff: float, se: float, scale: float) -> bool:
+    """diff > se, and beyond rounding (1e-9 relative), so identical runs are no change."""
+    return bool(diff > se and diff > 1e-9 * max(1.0, abs(scale)))
+
+
+def std_lower(candidate_std: float, candidate_n: int, reference_std: float,
+              reference_n: int) -> dict[str, Any]:
+    """Is candidate's std below reference's by more than one SE of the difference?
+
+    The SE of a sample std from n samples is about std / sqrt(2 (n - 1)) (Gaussian data).
+    """
+    def se(s: float, n: int) -> float:
+        return s / math.sqrt(2 * (n - 1)) if n > 1 else float("inf")
+
+    diff = float(reference_std) - float(candidate_std)
+    err = math.sqrt(se(candidate_std, candidate_n) ** 2 + se(reference_std, reference_n) ** 2)
+    return {"lower": _clearly_positive(diff, err, reference_std), "difference": diff, "se": err}
 
 
 # ---------------------------------------------------------------------- claims
@@ -190,20 +212,22 @@ def force_claim(variants: Mapping, with_force: str = "with_force_term",
     if cmp["lower"] is None or std_w is None or std_wo is None:
         return {"claim": claim, "verdict": NOT_MEASURABLE, "why": "a force mean or std is missing"}
     mean_lower = bool(cmp["lower"])
-    std_lower = bool(std_w < std_wo)
-    if mean_lower and std_lower:
+    std_cmp = std_lower(std_w, w["trial_means"]["n"], std_wo, wo["trial_means"]["n"])
+    std_is_lower = bool(std_cmp["lower"])
+    if mean_lower and std_is_lower:
         verdict = REPRODUCED
-    elif mean_lower or std_lower:
+    elif mean_lower or std_is_lower:
         verdict = PARTLY
     else:
         verdict = NOT_REPRODUCED
     parts = [
         f"mean {'lower' if mean_lower else 'NOT lower'} ({w['mean']:.4g} vs {wo['mean']:.4g}, "
         f"difference {cmp['difference']:.3g}, SE {cmp['se']:.3g})",
-        f"across-trial std {'lower' if std_lower else 'NOT lower'} ({std_w:.4g} vs {std_wo:.4g})",
+        f"across-trial std {'lower' if std_is_lower else 'NOT lower'} ({std_w:.4g} vs "
+        f"{std_wo:.4g}, SE {std_cmp['se']:.3g})",
     ]
     return {"claim": claim, "verdict": verdict, "why": "; ".join(parts),
-            "mean_lower": mean_lower, "std_lower": std_lower,
+            "mean_lower": mean_lower, "std_lower": std_is_lower,
             "mean_with": w["mean"], "mean_without": wo["mean"],
             "std_with": std_w, "std_without": std_wo,
             "difference": cmp["difference"], "se": cmp["se"]}
@@ -279,7 +303,12 @@ def render_report(metrics: Mapping) -> str:
     add("- sizes: " + ", ".join(f"{k} = {v}" for k, v in sizes.items()))
     add("- seeds: " + ", ".join(f"{k} = {v}" for k, v in seeds.items()))
     if run.get("resumed"):
-        add(f"- training resumed from existing artifacts: {run['resumed']}")
+        add(f"- training resumed from existing artifacts (iterations found): {run['resumed']}")
+    if run.get("cached_trials"):
+        add(f"- {run['cached_trials']} trial logs reused from an earlier run with identical "
+            "inputs")
+    if run.get("artifacts"):
+        add("- artifacts: " + ", ".join(f"{k} in `{v}`" for k, v in run["artifacts"].items()))
     add("- everything is simulated (Drake MultibodyPlant, SAP); the numbers below are this "
         "run's, not the paper's.\n")
 
@@ -291,15 +320,18 @@ def render_report(metrics: Mapping) -> str:
     add("")
     add("Rules: a claim counts as reproduced only when the difference exceeds one standard "
         "error over trials (overshoot: trained vs initialised-only Q; force: mean over time and "
-        "trials with vs without the tau term in W_c, plus the across-trial std). The verdicts "
-        "are computed from the numbers in metrics.json by drake_phri/experiments/report.py.\n")
+        "trials with vs without the tau term in W_c, and the across-trial std, whose SE is "
+        "taken as std / sqrt(2 (n - 1))). The verdicts are computed from the numbers in "
+        "metrics.json by drake_phri/experiments/report.py; with few trials (small scales) "
+        "they say little either way.\n")
 
     fm = metrics["forward_model"]
     add("## 1. Forward-model prediction on a held-out trajectory\n")
     add(f"The final forward model (trained on {fm.get('training_points', 'n/a')} transitions) "
         f"predicts the change of each modelled state entry one control period ahead from "
-        f"the measured (s, a) of a trial it never saw (trial {_seeds([fm['held_out_seed']])}, "
-        f"{fm['n_points']} transitions, policy: {fm.get('policy', 'n/a')}). SMSE = MSE / "
+        f"the measured (s, a) of a run it was not trained on: {fm.get('held_out', 'n/a')} "
+        f"(collection seed {fm['held_out_seed']}, {fm['n_points']} transitions, policy: "
+        f"{fm.get('policy', 'n/a')}). SMSE = MSE / "
         "var(truth) (1 = no better than the mean), NLPD in nats per point (lower is better), "
         "calibration = fraction of errors within 1 and 2 predicted sigma (a calibrated "
         "Gaussian: 0.683 and 0.954).\n")

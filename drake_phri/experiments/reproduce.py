@@ -149,19 +149,64 @@ def train_variant(
     return {"out": str(out), "resumed_from": resumed_from, "curve": list(state.curve)}
 
 
-def run_trial(scenario: Scenario, controller: str, trial, scale: Scale) -> dict:
-    """One goal-step trial; controller is 'pd', 'passive' or a policy .npz path.
-    Returns {metrics (StepMetrics as dict), log (ClosedLoop.log arrays)}."""
-    from drake_phri.experiments.evaluate import run_step_trial
+def run_trial(scenario: Scenario, controller: str, trial, scale: Scale,
+              cache: str | None = None) -> dict:
+    """One goal-step trial's log (ClosedLoop.log arrays); controller is 'pd', 'passive' or
+    a policy .npz path. With `cache` (a .npz path) a log saved there by the same trial
+    (same scenario, trial, sizes and policy file contents) is reused, else it is saved."""
+    from drake_phri.experiments.closed_loop import build_closed_loop, simulate_closed_loop
+    from drake_phri.experiments.evaluate import trial_scenario
+    from drake_phri.learning import artifacts
     from drake_phri.learning.policy import UCBPolicy
+    from drake_phri.systems.q_policy_system import QPolicySystem
 
-    ctrl: Any = controller
+    sc = trial_scenario(scenario, trial, scale.step_time)
+    key = _trial_key(sc, controller, trial, scale)
+    if cache is not None and Path(cache).is_file():
+        try:
+            arrays, meta = artifacts.load_npz(cache, TRIAL_KIND)
+            if meta.get("key") == key:
+                return {"log": arrays, "cached": True}
+        except artifacts.ArtifactError:
+            pass  # unreadable: run it again
+    if controller in ("pd", "passive"):
+        ctrl: Any = controller
+    else:
+        policy = UCBPolicy.load(controller)
+        policy.reset(trial.index)
+        ctrl = QPolicySystem(policy, sc.control_period)
+    _, log = simulate_closed_loop(build_closed_loop(sc, ctrl), scale.trial_duration)
+    log = {k: np.asarray(v, dtype=float) for k, v in log.items()}
+    if cache is not None:
+        artifacts.save_npz(cache, TRIAL_KIND, log, {"key": key, "controller": controller,
+                                                    "trial": dataclasses.asdict(trial)})
+    return {"log": log, "cached": False}
+
+
+TRIAL_KIND = "reproduce_trial"
+
+
+def _trial_key(sc: Scenario, controller: str, trial, scale: Scale) -> str:
+    """A hash of everything a trial's log depends on (the policy by its file contents)."""
+    import hashlib
+    import json
+
+    from drake_phri.station.scenario import scenario_to_dict
+
+    policy = "baseline"
     if controller not in ("pd", "passive"):
-        ctrl = UCBPolicy.load(controller)
-    m, log = run_step_trial(
-        scenario, ctrl, trial, QuadraticCost(PAPER_WEIGHTS), scale.trial_duration, scale.step_time
-    )
-    return {"metrics": m.as_dict(), "log": {k: np.asarray(v) for k, v in log.items()}}
+        policy = hashlib.sha256(Path(controller).read_bytes()).hexdigest()
+    body = {"scenario": scenario_to_dict(sc), "controller": Path(controller).name,
+            "policy": policy, "trial": dataclasses.asdict(trial),
+            "duration": scale.trial_duration, "step_time": scale.step_time}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def trial_metrics(log: dict, trial, scale: Scale) -> dict:
+    """StepMetrics (experiments/metrics.py) of one trial log, task cost W_c = PAPER."""
+    from drake_phri.experiments.metrics import step_metrics
+
+    return step_metrics(log, trial.goal, scale.step_time, QuadraticCost(PAPER_WEIGHTS)).as_dict()
 
 
 def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> str:
@@ -220,25 +265,18 @@ def goal_step_of(scenario: Scenario) -> tuple[float, float]:
 
 
 # ---------------------------------------------------------------------- experiments
-def forward_model_experiment(fm, log: dict) -> tuple[dict, dict]:
-    """Experiment 1 on one held-out trial log: (metrics, arrays for the figure)."""
+def forward_model_experiment(fm, held_out, control_period: float) -> tuple[dict, dict]:
+    """Experiment 1 on held-out Transitions: (metrics, arrays for the figure)."""
     from drake_phri.experiments.forward_model_eval import evaluate_forward_model
-    from drake_phri.learning.data import Transitions
 
-    t, s, a = log["t"], log["s"], log["a"]
-    # row 0 (t = 0) is skipped: the wrist sensor reads 0 before the first step
-    s0, a0, s1, tt = s[1:-1], a[1:-1], s[2:], t[1:-1]
-    ok = np.all(np.isfinite(s0), 1) & np.all(np.isfinite(a0), 1) & np.all(np.isfinite(s1), 1)
-    held_out = Transitions(s0[ok], a0[ok], s1[ok])
     ev = evaluate_forward_model(fm, held_out)
     keys = ("smse", "nlpd", "within_1_sigma", "within_2_sigma")
-    mean = {
-        k: float(np.nanmean([m[k] if m[k] is not None else np.nan for m in ev.metrics.values()]))
-        for k in keys
-    }
-    metrics = {"dims": ev.metrics, "mean": mean, "n_points": int(ok.sum()),
+    mean = {k: float(np.nanmean([np.nan if m[k] is None else m[k] for m in ev.metrics.values()]))
+            for k in keys}
+    metrics = {"dims": ev.metrics, "mean": mean, "n_points": len(held_out),
                "training_points": int(fm.X_raw.shape[0])}
-    return metrics, {"t": tt[ok], "names": ev.names, "truth": ev.truth, "mean": ev.mean,
+    t = np.arange(len(held_out)) * control_period
+    return metrics, {"t": t, "names": ev.names, "truth": ev.truth, "mean": ev.mean,
                      "std": ev.std}
 
 
@@ -330,25 +368,25 @@ def force_experiment(logs: dict[str, list[dict]]) -> dict:
     return variants
 
 
-def learning_curve(out_dir: Path, curve: list[dict], control_period: float) -> dict:
-    """Experiment 6 of one training run: the mean task cost (paper W_c) of each collection
-    run against the seconds of data the policy it ran was trained on."""
+def learning_curve(out_dir: Path, iterations: int, control_period: float, weights) -> dict:
+    """Experiment 6 of one training run: the mean cost of each collection run (iteration
+    k ran the policy of iteration k - 1; k = 0 the exploratory one; the last is the final
+    policy's extra run) against the seconds of data that policy was trained on. task_cost
+    uses W_c = diag(1, 0.2, 0) for every run (comparable); own_cost the run's own W_c."""
     from drake_phri.learning.data import Transitions
 
-    task = QuadraticCost(PAPER_WEIGHTS)
-    cost, own, seconds = [], [], []
-    files = [out_dir / f"iter_{k:03d}" / "collected.npz" for k in range(len(curve))]
+    task, own_cost = QuadraticCost(PAPER_WEIGHTS), QuadraticCost(weights)
+    files = [out_dir / f"iter_{k:03d}" / "collected.npz" for k in range(iterations)]
     files.append(out_dir / "final_collection.npz")
-    used = 0
-    for k, f in enumerate(files):
+    cost, own, seconds, used = [], [], [], 0
+    for f in files:
         data = Transitions.load(f)
         cost.append(float(np.mean(task(data.next_states))))
-        if k < len(curve):
-            own.append(float(curve[k]["collected_mean_cost"]))
+        own.append(float(np.mean(own_cost(data.next_states))))
         seconds.append(used * control_period)
         used += len(data)
     return {"iteration": list(range(len(files))), "data_seconds": seconds, "task_cost": cost,
-            "own_cost": own + [None]}
+            "own_cost": own, "weights": list(weights)}
 
 
 # ---------------------------------------------------------------------- the run
@@ -375,6 +413,8 @@ def reproduce(options: Options) -> dict:
 
     from drake_phri.experiments import figures
     from drake_phri.experiments import report as rep
+    from drake_phri.learning.algorithm import iteration_seed
+    from drake_phri.learning.data import Transitions
     from drake_phri.learning.forward_model import ForwardModel
     from drake_phri.station.scenario import load_scenario
 
@@ -417,7 +457,9 @@ def reproduce(options: Options) -> dict:
         counts = {"initial_q": scale.step_trials, "trained_q": n, "pd": scale.step_trials,
                   "passive": scale.step_trials, "with_force_term": scale.force_trials}
         keys = [(name, i) for name, c in counts.items() for i in range(c)]
-        jobs = [delayed(run_trial)(scenario, controllers[name], trials[i], scale)
+        trial_dir = out / "trials" / scale.name
+        jobs = [delayed(run_trial)(scenario, controllers[name], trials[i], scale,
+                                   str(trial_dir / f"{name}_{i:02d}.npz"))
                 for name, i in keys]
         if options.replay:
             jobs.append(delayed(record_replay)(scenario, controllers["trained_q"], trials[0],
@@ -428,8 +470,10 @@ def reproduce(options: Options) -> dict:
         results = _parallel(jobs, options.n_jobs, options.progress, "trials")
     t_trials = time.perf_counter() - t_start - t_train
     by_policy: dict[str, list[dict]] = {name: [] for name in counts}
-    for (name, _), r in zip(keys, results[: len(keys)], strict=True):
+    for (name, i), r in zip(keys, results[: len(keys)], strict=True):
+        r["metrics"] = trial_metrics(r["log"], trials[i], scale)
         by_policy[name].append(r)
+    cached = sum(bool(r["cached"]) for r in results[: len(keys)])
     replay_name = None
     if options.replay:
         replay_name = rep.REPLAY
@@ -440,9 +484,15 @@ def reproduce(options: Options) -> dict:
     fm_path = task_dir / f"iter_{scale.iterations - 1:03d}" / "forward_model.npz"
     fm = ForwardModel.load(fm_path)
     m: dict[str, Any] = {}
-    fm_metrics, fm_arrays = forward_model_experiment(fm, by_policy["trained_q"][0]["log"])
-    m["forward_model"] = {**fm_metrics, "held_out_seed": dataclasses.asdict(trials[0]),
-                          "policy": "trained_q", "model": str(fm_path)}
+    held_out = Transitions.load(task_dir / "final_collection.npz")
+    fm_metrics, fm_arrays = forward_model_experiment(fm, held_out, scenario.control_period)
+    m["forward_model"] = {
+        **fm_metrics,
+        "held_out_seed": iteration_seed(options.seed, scale.iterations, "collect"),
+        "held_out": f"{task_dir / 'final_collection.npz'}: the final policy's collection run "
+                    "(random start and goals as in training), not used to fit the model",
+        "policy": "trained_q", "model": str(fm_path),
+    }
     figures.forward_model_prediction(out / rep.FIGURES["forward_model"], fm_arrays["t"],
                                      fm_arrays["names"], fm_arrays["truth"], fm_arrays["mean"],
                                      fm_arrays["std"])
@@ -482,8 +532,8 @@ def reproduce(options: Options) -> dict:
          for k, v in variants.items()},
     )
 
-    curves = {name: learning_curve(train_root / name, trained[name]["curve"],
-                                   scenario.control_period) for name in VARIANTS}
+    curves = {name: learning_curve(train_root / name, scale.iterations, scenario.control_period,
+                                   VARIANTS[name]) for name in VARIANTS}
     m["learning_curve"] = {"runs": curves, "cost": "mean c(s') with W_c = diag(1, 0.2, 0) over "
                            "each collection run's transitions"}
     figures.learning_curve(out / rep.FIGURES["learning_curve"],
@@ -503,6 +553,8 @@ def reproduce(options: Options) -> dict:
         "n_jobs": n_workers,
         "backend": options.backend or "joblib default (loky processes)",
         "resumed": {k: v["resumed_from"] for k, v in trained.items() if v["resumed_from"]},
+        "cached_trials": cached,
+        "artifacts": {"training": str(train_root), "trials": str(trial_dir)},
         "versions": _versions(),
     }
     rep.write_metrics(out / "metrics.json", m)

@@ -196,6 +196,20 @@ def test_summary_and_compare():
     assert rep.compare_lower(hi, lo)["lower"] is False
     close = rep.summary([1.1, 1.3, 0.9])  # 0.1 lower, SE about 0.16: not clearly lower
     assert rep.compare_lower(lo, close)["lower"] is False
+    # deterministic runs (SE 0): a real difference counts, rounding noise does not
+    same = rep.summary([2.0, 2.0])
+    assert rep.compare_lower(rep.summary([1.9, 1.9]), same)["lower"] is True
+    assert rep.compare_lower(rep.summary([2.0 - 1e-14] * 2), same)["lower"] is False
+
+
+def test_std_lower_uses_the_standard_error_of_a_std():
+    # n = 10: SE of a std ~ std / sqrt(18); 0.5 vs 1.0 -> diff 0.5 > SE 0.26
+    assert rep.std_lower(0.5, 10, 1.0, 10)["lower"] is True
+    assert rep.std_lower(0.9, 10, 1.0, 10)["lower"] is False  # within the noise
+    assert rep.std_lower(0.5, 1, 1.0, 1)["lower"] is False  # one trial: no std to compare
+    assert rep.std_lower(1e-15, 10, 2e-15, 10)["lower"] is False  # rounding noise
+    se = rep.std_lower(0.5, 10, 1.0, 10)["se"]
+    assert se == pytest.approx(math.sqrt(0.25 / 18 + 1.0 / 18))
 
 
 def _step(overshoots):
@@ -246,8 +260,8 @@ def synthetic_metrics(trained_overshoot, with_force_means, with_force_std=0.1) -
     m = {
         "run": {"scale": "smoke", "sizes": {"iterations": 2}, "seeds": {"training": 0},
                 "scenario": "diagrams/sim_equal_partner.yaml", "wall_time_s": 1.0},
-        "forward_model": {"dims": dims, "mean": dims["x"], "n_points": 20, "held_out_seed":
-                          {"index": 0, "human_seed": 11, "vision_seed": 12}},
+        "forward_model": {"dims": dims, "mean": dims["x"], "n_points": 20,
+                          "held_out_seed": 123},
         "ard": {"outputs": names, "inputs": names, "inverse_lengthscales": np.eye(6) + 0.1,
                 "most_relevant": {n: n for n in names}},
         "human_behaviour": {"state": np.zeros(7), "x_dot": [-0.1, 0, 0.1], "z_dot": [-0.1, 0, 0.1],
@@ -280,7 +294,8 @@ def test_report_reports_a_claim_that_does_not_reproduce():
     for text in (ok, bad):
         for name in rep.FIGURES.values():
             assert f"]({name})" in text
-        assert "human 11, vision 12" in text  # the held-out trial's seeds are stated
+        assert "collection seed 123" in text  # the held-out run's seed is stated
+        assert "2 (human 2, vision 2)" in text  # and the trials' seeds
 
 
 def test_report_and_metrics_files(tmp_path):

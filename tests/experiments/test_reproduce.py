@@ -90,6 +90,9 @@ def test_rerun_resumes_the_training(smoke_run):
     assert proc.returncode == 0, proc.stderr[-3000:]
     after = json.loads((smoke_run / "metrics.json").read_text())
     assert after["run"]["resumed"] == {name: SMOKE.iterations for name in VARIANTS}
+    n_trials = 3 * SMOKE.step_trials + max(SMOKE.step_trials, SMOKE.force_trials) \
+        + SMOKE.force_trials
+    assert after["run"]["cached_trials"] == n_trials  # every trial log reused
     # the same artifacts and seeds: the same learning curve and forward-model numbers
     assert after["learning_curve"] == before["learning_curve"]
     assert after["forward_model"]["dims"] == before["forward_model"]["dims"]
