@@ -18,10 +18,14 @@ from drake_phri.station.scenario import Scenario, load_scenario, save_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 BASE_PORT = 20185
+# Each test k gets port 20185 + k, shifted per pytest process, so two test sessions on
+# one machine (e.g. two engineers, or CI jobs) never hear each other's messages.
+SESSION_OFFSET = 16 * (os.getpid() % 2000)
 
 
 def udpm_url(k: int) -> str:
-    return f"udpm://239.241.129.92:{BASE_PORT + k}?ttl=0"
+    assert 0 <= k < 16
+    return f"udpm://239.241.129.92:{BASE_PORT + SESSION_OFFSET + k}?ttl=0"
 
 
 def scenario_file(tmp_path: Path, k: int, **lcm) -> tuple[Scenario, Path]:
