@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices: one thread is faster
 # The repository root (the notebooks run from notebooks/ or from the root).
 REPO = Path.cwd().parent if Path.cwd().name == "notebooks" else Path.cwd()
 OUT = REPO / "out" / "notebooks"

@@ -249,29 +249,44 @@ def interaction_force(
 def learning_curve(
     path: str | Path,
     curves: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    dashed: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    points: Mapping[str, tuple[float, float]] | None = None,
     xlabel: str = "robot data used to train the policy (s)",
     ylabel: str = "mean task cost per control period",
     title: str = "Learning curve",
 ) -> Path:
-    """Task cost against robot data used, one line (with markers) per run.
+    """Task cost against robot data used: one solid line (markers numbered by iteration)
+    per entry of `curves`, one dashed line per entry of `dashed` (same colours in order),
+    and single labelled markers `points` {label: (x, y)}.
 
-    curves: {run: (data_seconds (K,), cost (K,))}.
+    curves, dashed: {run: (data_seconds (K,), cost (K,))}.
     """
     if not curves:
         raise ValueError("figure: curves is empty")
-    fig = Figure(figsize=(7, 4))
+    fig = Figure(figsize=(8, 4.2))
     ax = fig.subplots()
-    for k, (name, (x, y)) in enumerate(curves.items()):
-        x, y = _array("data_seconds", x, 1), _array("cost", y, 1)
-        if x.shape != y.shape:
-            raise ValueError(f"figure: curve '{name}': x {x.shape} and y {y.shape} differ")
-        ax.plot(x, y, marker="o", color=COLORS[k % len(COLORS)], label=name)
-        for i, (xi, yi) in enumerate(zip(x, y, strict=True)):
-            ax.annotate(str(i), (xi, yi), textcoords="offset points", xytext=(3, 4), fontsize=7)
+
+    def draw(series, style, marker):
+        for k, (name, (x, y)) in enumerate(series.items()):
+            x = _array("data_seconds", x, 1)
+            y = np.asarray([np.nan if v is None else v for v in np.atleast_1d(y)], dtype=float)
+            if x.shape != y.shape:
+                raise ValueError(f"figure: curve '{name}': x {x.shape} and y {y.shape} differ")
+            ax.plot(x, y, ls=style, marker=marker, color=COLORS[k % len(COLORS)], label=name)
+            if style == "-":
+                for i, (xi, yi) in enumerate(zip(x, y, strict=True)):
+                    ax.annotate(str(i), (xi, yi), textcoords="offset points", xytext=(3, 4),
+                                fontsize=7)
+
+    draw(curves, "-", "o")
+    draw(dashed or {}, "--", ".")
+    for name, (x, y) in (points or {}).items():
+        if y is not None and np.isfinite(y):
+            ax.plot([x], [y], marker="*", ms=12, ls="none", color="black", label=name)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     ax.set_title(title)
     fig.tight_layout()
     return save_figure(fig, path)

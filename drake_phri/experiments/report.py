@@ -408,17 +408,33 @@ def render_report(metrics: Mapping) -> str:
 
     lc = metrics["learning_curve"]
     add("## 6. Learning curve\n")
-    add("Mean task cost per control period while the robot ran each iteration's policy on "
-        "the station (the data collection of the next iteration; iteration 0 runs the "
-        "exploratory initial policy), against the seconds of robot data that policy was "
-        "trained on.\n")
+    add("Task cost per control period (W_c = diag(1, 0.2, 0) for both runs, so they compare) "
+        "against the seconds of robot data each policy was trained on. Solid: the policy of "
+        "each iteration on the goal-step trials of experiment 4 (same seeds for every "
+        "iteration; mean over trials of the mean cost after the step). Dashed: the "
+        "collection runs of Algorithm 1 itself (iteration k runs the policy of iteration "
+        "k - 1 in a newly drawn situation; the first runs the exploratory policy, the last is "
+        "one extra run of the final policy), which mixes policy and situation.\n")
     add(_figure("learning_curve", "learning curve"))
-    add("| run | data (s) | task cost |")
-    add("|---|---|---|")
+    add("| run | series | data (s) | task cost |")
+    add("|---|---|---|---|")
     for name, r in lc["runs"].items():
+        if "trial_task_cost" in r:
+            xs = ", ".join(_f(x, ".0f") for x in r["policy_data_seconds"])
+            ys = ", ".join(_f(y) for y in r["trial_task_cost"])
+            add(f"| {name} | goal-step trials | {xs} | {ys} |")
         xs = ", ".join(_f(x, ".0f") for x in r["data_seconds"])
         ys = ", ".join(_f(y) for y in r["task_cost"])
-        add(f"| {name} | {xs} | {ys} |")
+        add(f"| {name} | collection runs | {xs} | {ys} |")
+    if lc.get("initial_q_trial_cost"):
+        add(f"| initialised-only Q | goal-step trials | | "
+            f"{_pm(lc['initial_q_trial_cost'])} |")
+    for name, r in lc["runs"].items():
+        y = [v for v in r.get("trial_task_cost", []) if v is not None]
+        if len(y) >= 2:
+            trend = "lower" if y[-1] < y[0] else "NOT lower"
+            add(f"\n{name}: the last iteration's trial cost is {trend} than the first "
+                f"iteration's ({_f(y[-1])} vs {_f(y[0])}).")
     add("")
     if metrics.get("replay"):
         add("## Replay\n")

@@ -389,6 +389,25 @@ def learning_curve(out_dir: Path, iterations: int, control_period: float, weight
             "own_cost": own, "weights": list(weights)}
 
 
+def trial_cost(log: dict, scale: Scale) -> float:
+    """Mean task cost c(s) (W_c = diag(1, 0.2, 0)) over a trial's periods after the step."""
+    after = np.asarray(log["t"]) >= scale.step_time
+    return float(np.mean(QuadraticCost(PAPER_WEIGHTS)(np.asarray(log["s"])[after])))
+
+
+def trial_curve(per_iteration: list[list[dict]], data_seconds: list[float],
+                scale: Scale) -> dict:
+    """The learning curve on fixed trials: per iteration k, the mean over its policy's
+    goal-step trials of trial_cost, at the seconds of data that policy was trained on."""
+    from drake_phri.experiments.report import summary
+
+    sums = [summary([trial_cost(r["log"], scale) for r in rs]) for rs in per_iteration]
+    return {"policy_iteration": list(range(len(per_iteration))),
+            "policy_data_seconds": list(data_seconds[: len(per_iteration)]),
+            "trial_task_cost": [s["mean"] for s in sums],
+            "trial_task_cost_std": [s["std"] for s in sums]}
+
+
 # ---------------------------------------------------------------------- the run
 def _say(progress: bool, text: str) -> None:
     if progress:
@@ -455,7 +474,13 @@ def reproduce(options: Options) -> dict:
             "with_force_term": str(train_root / "with_force_term" / "policy.npz"),
         }
         counts = {"initial_q": scale.step_trials, "trained_q": n, "pd": scale.step_trials,
-                  "passive": scale.step_trials, "with_force_term": scale.force_trials}
+                  "passive": scale.step_trials, "with_force_term": n}
+        # the earlier iterations' policies too, for the learning curve on fixed trials
+        for variant in VARIANTS:
+            for k in range(scale.iterations - 1):
+                name = f"{variant}_iter_{k}"
+                controllers[name] = str(train_root / variant / f"iter_{k:03d}" / "policy.npz")
+                counts[name] = scale.step_trials
         keys = [(name, i) for name, c in counts.items() for i in range(c)]
         trial_dir = out / "trials" / scale.name
         jobs = [delayed(run_trial)(scenario, controllers[name], trials[i], scale,
@@ -532,12 +557,32 @@ def reproduce(options: Options) -> dict:
          for k, v in variants.items()},
     )
 
-    curves = {name: learning_curve(train_root / name, scale.iterations, scenario.control_period,
-                                   VARIANTS[name]) for name in VARIANTS}
-    m["learning_curve"] = {"runs": curves, "cost": "mean c(s') with W_c = diag(1, 0.2, 0) over "
-                           "each collection run's transitions"}
-    figures.learning_curve(out / rep.FIGURES["learning_curve"],
-                           {k: (c["data_seconds"], c["task_cost"]) for k, c in curves.items()})
+    curves = {}
+    for variant in VARIANTS:
+        final = "trained_q" if variant == TASK_VARIANT else variant
+        per_iteration = [by_policy[f"{variant}_iter_{k}"] for k in range(scale.iterations - 1)]
+        per_iteration.append(by_policy[final][: scale.step_trials])
+        curves[variant] = learning_curve(train_root / variant, scale.iterations,
+                                         scenario.control_period, VARIANTS[variant])
+        curves[variant].update(trial_curve(per_iteration, curves[variant]["data_seconds"][1:],
+                                           scale))
+    init = [trial_cost(r["log"], scale) for r in by_policy["initial_q"]]
+    m["learning_curve"] = {
+        "runs": curves,
+        "initial_q_trial_cost": rep.summary(init),
+        "cost": "task cost c(s) with W_c = diag(1, 0.2, 0) per control period: task_cost = "
+                "mean c(s') over each collection run; trial_task_cost = mean over the "
+                "goal-step trials (experiment 4's seeds) of the mean c(s) after the step",
+    }
+    figures.learning_curve(
+        out / rep.FIGURES["learning_curve"],
+        {f"{k}: goal-step trials": (c["policy_data_seconds"], c["trial_task_cost"])
+         for k, c in curves.items()},
+        dashed={f"{k}: collection runs": (c["data_seconds"], c["task_cost"])
+                for k, c in curves.items()},
+        points={"initialised-only Q (task run)": (curves[TASK_VARIANT]["policy_data_seconds"][0],
+                                                  rep.summary(init)["mean"])},
+    )
 
     m["claims"] = rep.evaluate_claims(m)
     m["replay"] = replay_name
@@ -553,6 +598,7 @@ def reproduce(options: Options) -> dict:
         "n_jobs": n_workers,
         "backend": options.backend or "joblib default (loky processes)",
         "resumed": {k: v["resumed_from"] for k, v in trained.items() if v["resumed_from"]},
+        "trials_run": len(keys),
         "cached_trials": cached,
         "artifacts": {"training": str(train_root), "trials": str(trial_dir)},
         "versions": _versions(),

@@ -348,7 +348,9 @@ def test_figures_on_synthetic_data(tmp_path):
                                 [0.0, 1.0], [0.3, 0.7]))
     _png(figures.interaction_force(tmp_path / "f5.png", t, {"a": (np.ones(40), 0.1 * np.ones(40)),
                                                             "b": (2 * np.ones(40), np.ones(40))}))
-    _png(figures.learning_curve(tmp_path / "f6.png", {"run": ([0, 10, 20], [0.3, 0.2, 0.1])}))
+    _png(figures.learning_curve(tmp_path / "f6.png", {"run": ([0, 10, 20], [0.3, 0.2, 0.1])},
+                                dashed={"collected": ([0, 10], [0.4, None])},
+                                points={"init": (10.0, 0.35)}))
     assert sorted(p.name for p in tmp_path.iterdir()) == [f"f{i}.png" for i in range(1, 7)]
 
 

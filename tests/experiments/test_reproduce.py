@@ -69,6 +69,10 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
     for run in metrics["learning_curve"]["runs"].values():
         assert len(run["task_cost"]) == SMOKE.iterations + 1
         assert run["data_seconds"][0] == 0 and np.all(np.diff(run["data_seconds"]) > 0)
+        assert len(run["trial_task_cost"]) == SMOKE.iterations
+        # policy k was trained on the data of collections 0..k
+        assert run["policy_data_seconds"] == run["data_seconds"][1:]
+        assert all(c is not None and c >= 0 for c in run["trial_task_cost"])
     fm = metrics["forward_model"]
     assert set(fm["dims"]) == {"x", "z", "theta", "d", "d_dot", "tau"}
     assert fm["n_points"] >= 10
@@ -90,8 +94,11 @@ def test_rerun_resumes_the_training(smoke_run):
     assert proc.returncode == 0, proc.stderr[-3000:]
     after = json.loads((smoke_run / "metrics.json").read_text())
     assert after["run"]["resumed"] == {name: SMOKE.iterations for name in VARIANTS}
-    n_trials = 3 * SMOKE.step_trials + max(SMOKE.step_trials, SMOKE.force_trials) \
-        + SMOKE.force_trials
+    # 4 policies + the force variant + the earlier iterations of both runs
+    n_trials = 3 * SMOKE.step_trials + 2 * max(SMOKE.step_trials, SMOKE.force_trials) \
+        + 2 * (SMOKE.iterations - 1) * SMOKE.step_trials
+    assert before["run"]["trials_run"] == after["run"]["trials_run"] == n_trials
+    assert before["run"]["cached_trials"] == 0
     assert after["run"]["cached_trials"] == n_trials  # every trial log reused
     # the same artifacts and seeds: the same learning curve and forward-model numbers
     assert after["learning_curve"] == before["learning_curve"]
