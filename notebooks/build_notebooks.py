@@ -254,7 +254,8 @@ import subprocess
 import time
 
 scenario_path = REPO / "diagrams" / "hardware_pr2.yaml"
-url = "udpm://239.241.129.92:20235?ttl=0"  # a port of its own (the tests use 20185 + k)
+# a port of its own per kernel process (the hardware tests use 20185 ... 52199)
+url = f"udpm://239.241.129.92:{52200 + os.getpid() % 1000}?ttl=0"
 log_path = OUT / "04_hardware_log.npz"
 env = dict(os.environ, PYTHONUNBUFFERED="1")
 cli = [sys.executable, "-m", "drake_phri.cli"]
