@@ -9,17 +9,18 @@ The controller connects by port names only (input `state`, output `action`), so 
 baseline (PassiveRobot, BallPDController) and the learned QPolicySystem plug in the
 same way, on the simulated or the hardware station.
 
-Logging: one VectorLogSink per signal, all publishing every control period. A
-logger at t_k reads the values the controller decides on at t_k; the decision
-itself shows up at the next tick, so `ClosedLoop.log` shifts the action by one
-period: row k of the log is (t_k, s_k, a_k = the decision made from s_k, the true
-ball state and the human's wrench at t_k).
+Logging: every control period, at the same instant as the controller's decision, a
+ZeroOrderHold samples s, the true ball state, the human's wrench and the safety
+status (a discrete update, so it sees exactly what the controller sees: the plant's
+own update at that instant comes first, the plant being an unrestricted-update
+system); VectorLogSinks record those holds and the controller's held action one
+period later. `ClosedLoop.log` undoes that shift: row k of the log is t_k, s_k, the
+action a_k decided from s_k, the true ball state and the human's wrench at t_k.
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,8 +28,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import TrajectorySource, VectorLogSink
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem, System
+from pydrake.systems.primitives import TrajectorySource, VectorLogSink, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_phri.station.scenario import Scenario
@@ -39,8 +40,9 @@ from drake_phri.systems.sensorimotor_state import SensorimotorState
 
 CONTROLLERS = ("passive", "pd")
 
+STATION_LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement")
 LOG_FIELDS = ("t", "s", "a", "true_ball_state", "human_force", "safety_status")
-"""The arrays of a closed-loop log (see ClosedLoop.log)."""
+"""The arrays of a closed-loop log (see ClosedLoop.log), plus STATION_LOG_PORTS."""
 
 
 def parse_goal_steps(text: str) -> list[list[float]]:
@@ -104,38 +106,49 @@ class ClosedLoop:
 
     diagram: Diagram
     station: Diagram
-    controller: LeafSystem
+    controller: System
     sensorimotor_state: SensorimotorState
     safety_filter: SafetyFilter
     control_period: float
     loggers: dict[str, VectorLogSink] = field(default_factory=dict)
     scenario: Scenario | None = None
 
-    def log(self, root_context: Context) -> dict[str, np.ndarray]:
-        """Row k: t_k, s_k (7), a_k (3, decided from s_k), true_ball_state (2),
-        human_force (6: [tx, ty, tz, fx, fy, fz] on the plank at the human's grip,
-        world frame), safety_status (1) at t_k. The last logged tick, whose decision
-        is not made yet, is left out."""
+    def log(self, root_context: Context, events_done: bool = False) -> dict[str, np.ndarray]:
+        """The closed loop's record, one row per control decision.
+
+        Row k: t_k = k T, s_k (7), a_k (3, the action decided from s_k),
+        true_ball_state (2), human_force (6: [tx, ty, tz, fx, fy, fz] on the plank at
+        the human's grip, world frame), safety_status (1), and the station outputs
+        ee_pose (3), wrist_wrench (6), ball_measurement (3), all as the controller saw
+        them at t_k. The decision at the last logged tick t_n is in when the context
+        is past t_n, or at t_n with its events handled (events_done, e.g. after
+        Simulator.AdvancePendingEvents(); simulate_closed_loop does that)."""
         logs = {name: logger.FindLog(root_context) for name, logger in self.loggers.items()}
-        t = logs["s"].sample_times()
+        t = np.asarray(logs["s"].sample_times(), dtype=float)
         n = max(len(t) - 1, 0)
-        out = {"t": np.asarray(t[:n], dtype=float)}
+        last = len(t) > 0 and (events_done or root_context.get_time() > t[-1])
+        out = {"t": t if last else t[:n]}
         for name, log in logs.items():
-            data = np.asarray(log.data(), dtype=float).T
-            out[name] = data[1 : n + 1] if name == "a" else data[:n]
+            data = np.asarray(log.data(), dtype=float).T[1 : n + 1]
+            if last:
+                logger = self.loggers[name]
+                now = logger.get_input_port().Eval(logger.GetMyContextFromRoot(root_context))
+                data = np.vstack([data, np.asarray(now, dtype=float)[None, :]])
+            out[name] = data
         return out
 
 
 def build_closed_loop(
     scenario: Scenario,
-    controller: str | LeafSystem = "pd",
+    controller: str | System = "pd",
     goal_steps: Sequence[Sequence[float]] | None = None,
     meshcat: Meshcat | None = None,
 ) -> ClosedLoop:
     """Station (sim or hardware, by scenario.hardware) wired to a controller.
 
     goal_steps overrides scenario.goal_steps. controller is 'passive', 'pd' or any
-    LeafSystem with an input `state` (7) and an output `action` (3).
+    LeafSystem with an input `state` (7) and an output `action` (3); a source with
+    one output (e.g. a ConstantVectorSource of an action) works too.
     """
     from drake_phri.station.make_station import make_station
 
@@ -159,8 +172,13 @@ def build_closed_loop(
     for name in ("ee_pose", "wrist_wrench", "ball_measurement"):
         builder.Connect(station.GetOutputPort(name), state.GetInputPort(name))
     builder.Connect(goal.get_output_port(), state.GetInputPort("goal"))
-    builder.Connect(state.GetOutputPort("state"), controller.GetInputPort("state"))
-    builder.Connect(controller.GetOutputPort("action"), safety.GetInputPort("action"))
+    if controller.HasInputPort("state"):
+        builder.Connect(state.GetOutputPort("state"), controller.GetInputPort("state"))
+    if controller.HasOutputPort("action"):
+        action = controller.GetOutputPort("action")
+    else:
+        action = controller.get_output_port(0)
+    builder.Connect(action, safety.GetInputPort("action"))
     builder.Connect(station.GetOutputPort("wrist_wrench"), safety.GetInputPort("wrist_wrench"))
     if station.HasOutputPort("status_age"):
         builder.Connect(station.GetOutputPort("status_age"), safety.GetInputPort("status_age"))
@@ -173,15 +191,21 @@ def build_closed_loop(
     period = scenario.control_period
     sources = {
         "s": state.GetOutputPort("state"),
-        "a": controller.GetOutputPort("action"),
+        "a": action,
         "safety_status": safety.GetOutputPort("safety_status"),
     }
     if station.HasOutputPort("true_ball_state"):
         sources["true_ball_state"] = station.GetOutputPort("true_ball_state")
     if station.HasOutputPort("sim_human_wrench"):
         sources["human_force"] = station.GetOutputPort("sim_human_wrench")
+    for name in STATION_LOG_PORTS:
+        sources[name] = station.GetOutputPort(name)
     loggers = {}
     for name, port in sources.items():
+        if name != "a":  # the action is held by the controller itself
+            hold = builder.AddNamedSystem(f"sample_{name}", ZeroOrderHold(period, port.size()))
+            builder.Connect(port, hold.get_input_port())
+            port = hold.get_output_port()
         logger = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
         builder.Connect(port, logger.get_input_port())
         loggers[name] = logger
@@ -190,12 +214,9 @@ def build_closed_loop(
     return ClosedLoop(diagram, station, controller, state, safety, period, loggers, scenario)
 
 
-def simulate_closed_loop(
-    loop: ClosedLoop, duration: float, realtime_rate: float = 0.0
-) -> tuple[Simulator, dict[str, np.ndarray]]:
-    """Runs the loop for `duration` s from the default context; returns it and its log."""
-    if not duration > 0:
-        raise ValueError(f"duration must be > 0 s, got {duration}")
+def make_simulator(loop: ClosedLoop, realtime_rate: float = 0.0) -> Simulator:
+    """A Simulator of the loop from its default context (the scenario's initial ball
+    velocity set on a simulated station); not yet initialized."""
     simulator = Simulator(loop.diagram)
     simulator.set_target_realtime_rate(realtime_rate)
     if loop.scenario is not None and not loop.scenario.hardware:
@@ -203,20 +224,32 @@ def simulate_closed_loop(
 
         context = loop.station.GetMyMutableContextFromRoot(simulator.get_mutable_context())
         set_initial_ball_velocity(loop.station, context, loop.scenario)
+    return simulator
+
+
+def simulate_closed_loop(
+    loop: ClosedLoop, duration: float, realtime_rate: float = 0.0
+) -> tuple[Simulator, dict[str, np.ndarray]]:
+    """Runs the loop for `duration` s, including the decision at t = duration when that
+    is a control tick; returns the simulator and the log (ClosedLoop.log)."""
+    if not duration > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    simulator = make_simulator(loop, realtime_rate)
     simulator.Initialize()
     simulator.AdvanceTo(duration)
-    return simulator, loop.log(simulator.get_context())
+    simulator.AdvancePendingEvents()
+    return simulator, loop.log(simulator.get_context(), events_done=True)
 
 
 def save_log(log: dict[str, np.ndarray], path: str | Path) -> None:
     """np.savez of the log's arrays (no pickles), written atomically (tmp + os.replace)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(tmp, "wb") as f:
             np.savez(f, **{k: np.asarray(v, dtype=float) for k, v in log.items()})
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise

@@ -2,6 +2,8 @@
 
   drake-phri render-diagram                       # -> diagrams/sim_station.svg
   drake-phri render-diagram --max-depth 2 --output /tmp/station.svg
+  drake-phri render-diagram --diagram closed_loop --scenario diagrams/sim_equal_partner.yaml
+                                                  # -> diagrams/closed_loop.svg
 
 Needs graphviz's `dot` on the PATH (apt-get install -y graphviz).
 """
@@ -38,7 +40,23 @@ def render_svg(dot_source: str, output: str | Path) -> Path:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="diagrams/sim_default.yaml", help="scenario YAML")
-    parser.add_argument("--output", default="diagrams/sim_station.svg", help="SVG file to write")
+    parser.add_argument(
+        "--diagram",
+        choices=("station", "closed_loop"),
+        default="station",
+        help="the simulated station alone, or the closed loop around it",
+    )
+    parser.add_argument(
+        "--controller",
+        choices=("passive", "pd"),
+        default="pd",
+        help="the closed loop's controller (with --diagram closed_loop)",
+    )
+    parser.add_argument(
+        "--output",
+        default=None,
+        help="SVG file to write (default: diagrams/sim_station.svg or diagrams/closed_loop.svg)",
+    )
     parser.add_argument("--max-depth", type=int, default=1, help="nesting depth drawn")
 
 
@@ -51,9 +69,16 @@ def main(args: argparse.Namespace) -> int:
     except ScenarioError as err:
         print(f"drake-phri render-diagram: {err}", file=sys.stderr)
         return 2
-    station = make_sim_station(scenario)
+    if args.diagram == "closed_loop":
+        from drake_phri.experiments.closed_loop import build_closed_loop
+
+        diagram = build_closed_loop(scenario, args.controller).diagram
+        output = args.output or "diagrams/closed_loop.svg"
+    else:
+        diagram = make_sim_station(scenario)
+        output = args.output or "diagrams/sim_station.svg"
     try:
-        path = render_svg(station.GetGraphvizString(max_depth=args.max_depth), args.output)
+        path = render_svg(diagram.GetGraphvizString(max_depth=args.max_depth), output)
     except RuntimeError as err:
         print(f"drake-phri render-diagram: {err}", file=sys.stderr)
         return 1

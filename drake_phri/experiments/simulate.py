@@ -1,11 +1,14 @@
-"""`drake-phri simulate`: run the simulated station, optionally shown or recorded in Meshcat.
+"""`drake-phri simulate`: run the simulated closed loop, optionally shown or recorded.
 
-  drake-phri simulate --scenario diagrams/sim_default.yaml --duration 20 \\
-      --controller passive --meshcat            # live, prints the Meshcat URL
+  drake-phri simulate --scenario diagrams/sim_equal_partner.yaml --controller pd \\
+      --goal-steps "0:0.3,10:0.7" --duration 30 --meshcat   # live, prints the URL
   drake-phri simulate ... --record out/sim.html  # standalone replay (Meshcat.StaticHtml)
+  drake-phri simulate ... --log out/sim.npz      # the closed-loop log (ClosedLoop.log)
   drake-phri simulate ... --controller constant --command "0,0,0.05"
 
-run_simulation() is the function behind it (and the place to add controllers).
+The diagram is experiments/closed_loop.py's: station (+ human partner and ball vision
+from the scenario) + goal source + SensorimotorState + controller + SafetyFilter.
+run_simulation() is the function behind it.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-CONTROLLERS = ("passive", "constant")
+CONTROLLERS = ("passive", "pd", "constant")
 LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "true_ball_state")
 
 
@@ -29,7 +32,8 @@ class SimulationResult:
     duration: float  # s simulated
     wall_time: float  # s
     final: dict[str, np.ndarray] = field(default_factory=dict)  # output port -> last value
-    log: dict[str, np.ndarray] = field(default_factory=dict)  # "t" and LOG_PORTS, rows = samples
+    # ClosedLoop.log: "t", "s", "a", "true_ball_state", "human_force", ..., one row a decision
+    log: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def realtime_factor(self) -> float:
@@ -57,13 +61,6 @@ def _write_atomic(path: Path, data: str | bytes) -> None:
     os.replace(tmp, path)
 
 
-def _save_log(path: Path, log: dict[str, np.ndarray]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **log)
-    os.replace(tmp, path)
-
-
 def run_simulation(
     scenario,
     controller: str = "passive",
@@ -73,24 +70,25 @@ def run_simulation(
     log: str | Path | None = None,
     command: np.ndarray | None = None,
     realtime_rate: float = 0.0,
+    goal_steps: list[list[float]] | None = None,
 ) -> SimulationResult:
-    """Simulates the station under a controller for `duration` s.
+    """Simulates the closed loop under a controller for `duration` s.
 
-    controller: "passive" (zero command) or "constant" (`command`, clamped by the
-      station to scenario.command_limits).
+    controller: "passive" (PassiveRobot), "pd" (BallPDController) or "constant"
+      (`command`, clamped to scenario.command_limits by the SafetyFilter and the
+      station).
     meshcat: a pydrake Meshcat to draw in (None: none, unless `record` needs one).
     record: path of a standalone HTML replay (Meshcat recording), written atomically.
-    log: path of an .npz with "t" and the station outputs LOG_PORTS sampled every
-      scenario.control_period.
+    log: path of an .npz (np.savez, no pickles, written atomically) of the closed-loop
+      log: "t", "s", "a", "true_ball_state", "human_force", "safety_status" and
+      LOG_PORTS[:3], one row per control period (see ClosedLoop.log).
+    goal_steps: [[t, d*], ...], overrides scenario.goal_steps.
     realtime_rate: Simulator target rate (0 = as fast as possible).
     """
     from pydrake.geometry import Meshcat
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+    from pydrake.systems.primitives import ConstantVectorSource
 
-    from drake_phri.station.make_station import make_station
-    from drake_phri.station.sim_station import set_initial_ball_velocity
+    from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator, save_log
 
     if scenario.hardware:
         raise ValueError("simulate needs a simulated scenario (scenario.hardware is true)")
@@ -98,59 +96,43 @@ def run_simulation(
         raise ValueError(f"controller '{controller}' is not one of {', '.join(CONTROLLERS)}")
     if not duration > 0:
         raise ValueError(f"duration must be > 0, got {duration}")
+    system = controller
     if controller == "constant":
         if command is None:
             raise ValueError("controller 'constant' needs a command [x_dot, z_dot, theta_dot]")
         u = np.asarray(command, dtype=float).reshape(-1)
         if u.shape != (3,):
             raise ValueError(f"command needs 3 values, got {u.shape[0]}")
-    else:
-        u = np.zeros(3)
+        system = ConstantVectorSource(u)
     if record is not None and meshcat is None:
         meshcat = Meshcat()
 
-    builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", make_station(scenario, meshcat=meshcat))
-    source = builder.AddNamedSystem("command", ConstantVectorSource(u))
-    builder.Connect(source.get_output_port(), station.GetInputPort("ee_velocity_command"))
-    loggers = {}
-    if log is not None:
-        for name in LOG_PORTS:
-            loggers[name] = LogVectorOutput(
-                station.GetOutputPort(name), builder, scenario.control_period
-            )
-    diagram = builder.Build()
-
-    simulator = Simulator(diagram)
-    simulator.set_target_realtime_rate(realtime_rate)
-    context = simulator.get_mutable_context()
-    set_initial_ball_velocity(station, station.GetMyMutableContextFromRoot(context), scenario)
+    loop = build_closed_loop(scenario, system, goal_steps=goal_steps, meshcat=meshcat)
+    simulator = make_simulator(loop, realtime_rate)
     visualizer = None
     if record is not None:
-        visualizer = station.GetSubsystemByName("meshcat_visualizer")
+        visualizer = loop.station.GetSubsystemByName("meshcat_visualizer")
         visualizer.StartRecording()
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(duration)
+    simulator.AdvancePendingEvents()  # the decision at t = duration
     wall = time.perf_counter() - start
 
-    station_context = station.GetMyContextFromRoot(context)
+    context = simulator.get_context()
+    station_context = loop.station.GetMyContextFromRoot(context)
     final = {
-        name: np.array(station.GetOutputPort(name).Eval(station_context)) for name in LOG_PORTS
+        name: np.array(loop.station.GetOutputPort(name).Eval(station_context))
+        for name in LOG_PORTS
     }
     result = SimulationResult(duration=duration, wall_time=wall, final=final)
+    result.log = loop.log(context, events_done=True)
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
         _write_atomic(Path(record), meshcat.StaticHtml())
-    if loggers:
-        data = {}
-        for name, logger in loggers.items():
-            entries = logger.FindLog(context)
-            data["t"] = entries.sample_times()
-            data[name] = entries.data().T
-        result.log = data
-        _save_log(Path(log), data)
+    if log is not None:
+        save_log(result.log, log)
     return result
 
 
@@ -163,7 +145,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--meshcat", action="store_true", help="show it live in Meshcat")
     parser.add_argument("--record", default=None, help="write a standalone HTML replay here")
-    parser.add_argument("--log", default=None, help="write the station outputs (.npz) here")
+    parser.add_argument(
+        "--goal-steps",
+        default=None,
+        help="goal schedule 't:d_star,...', e.g. '0:0.3,10:0.7' (overrides the scenario's)",
+    )
+    parser.add_argument(
+        "--log", default=None, help="write the closed-loop log (.npz: t, s, a, ...) here"
+    )
     parser.add_argument(
         "--realtime-rate",
         type=float,
@@ -180,6 +169,13 @@ def main(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
         command = parse_command(args.command) if args.command is not None else None
+        goal_steps = None
+        if args.goal_steps is not None:
+            from drake_phri.experiments.closed_loop import parse_goal_steps
+
+            goal_steps = parse_goal_steps(args.goal_steps)
+        if not args.duration > 0:
+            raise ValueError(f"--duration must be > 0 s, got {args.duration}")
         if args.controller == "constant" and command is None:
             raise ValueError("--controller constant needs --command 'x_dot,z_dot,theta_dot'")
     except (ScenarioError, ValueError) as err:
@@ -204,16 +200,19 @@ def main(args: argparse.Namespace) -> int:
             log=args.log,
             command=command,
             realtime_rate=rate,
+            goal_steps=goal_steps,
         )
     except ValueError as err:
         print(f"drake-phri simulate: {err}", file=sys.stderr)
         return 2
     pose = result.final["ee_pose"]
     ball = result.final["true_ball_state"]
+    goal = result.log["s"][-1, 4] - result.log["s"][-1, 3] if len(result.log["t"]) else np.nan
     print(
         f"simulated {result.duration:g} s in {result.wall_time:.2f} s "
         f"({result.realtime_factor:.1f}x real time); ee_pose [x, z, theta] = "
-        f"[{pose[0]:.3f}, {pose[1]:.3f}, {pose[2]:.3f}], ball d = {ball[0]:.3f}"
+        f"[{pose[0]:.3f}, {pose[1]:.3f}, {pose[2]:.3f}], ball d = {ball[0]:.3f}, "
+        f"goal d* = {goal:.3f}"
     )
     if args.record:
         print(f"wrote {args.record}")

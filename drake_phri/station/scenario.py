@@ -109,6 +109,9 @@ class VisionConfig:
     # d_dot = smoothing * previous + (1 - smoothing) * finite difference of the last two
     # valid samples (0 = raw finite difference).
     velocity_smoothing: float = 0.0
+    # s, a dropout holds the last estimate at most this long, then reports NaN (no
+    # estimate; the controllers then stop), like the hardware's lcm.ball_timeout
+    hold_time: float = 0.75
 
 
 @dataclass
@@ -229,6 +232,8 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> None:
         fail("vision.latency", f"must be in (0, vision.period), got {scenario.vision.latency}")
     if not 0.0 <= scenario.vision.velocity_smoothing < 1.0:
         fail("vision.velocity_smoothing", "must be in [0, 1)")
+    if scenario.vision.hold_time < 0:
+        fail("vision.hold_time", f"must be >= 0, got {scenario.vision.hold_time}")
     for key in ("vision.seed", "human.seed"):
         section, name = key.split(".")
         if getattr(getattr(scenario, section), name) < 0:

@@ -5,11 +5,17 @@ make_sim_station(scenario) builds a Diagram with the ports of ../shared/DESIGN.m
   input   ee_velocity_command (3)   [x_dot, z_dot, theta_dot] (m/s, m/s, rad/s)
   output  ee_pose (3)               [x, z, theta] of the plank's robot grip, world
           wrist_wrench (6)          [tx, ty, tz, fx, fy, fz] at the F/T sensor, sensor frame
-          ball_measurement (3)      [d, d_dot, valid] sampled every control_period
-                                    (placeholder: true state, valid = 1; the vision
-                                    issue replaces add_ball_measurement)
+          ball_measurement (3)      [d, d_dot, valid] from the BallVisionEstimator
+                                    (scenario.vision: every vision.period s, noise,
+                                    dropouts; valid = 0 holds the last estimate)
   sim-only
-          true_ball_state (2)       [d, d_dot], scaled (0 robot grip, 1 human grip)
+  input   sim_goal (1)              the goal d* the simulated human knows (only when
+                                    scenario.human.role != none; unconnected, the
+                                    human follows scenario.goal_steps)
+  output  true_ball_state (2)       [d, d_dot], scaled (0 robot grip, 1 human grip)
+          sim_human_wrench (6)      the human's wrench on the plank at its grip,
+                                    [tx, ty, tz, fx, fy, fz] world frame (zeros
+                                    without a human)
           sim_plant_state           the MultibodyPlant's full state [q, v]
           sim_body_poses            the plant's body poses (list of RigidTransform)
           sim_body_spatial_velocities  the plant's body spatial velocities
@@ -18,7 +24,7 @@ make_sim_station(scenario) builds a Diagram with the ports of ../shared/DESIGN.m
 It is made of small builder functions, so the human partner and vision systems can
 be inserted locally: add_plant_and_models (with add_fixture_model before Finalize),
 add_arm_controller, add_ee_pose, add_ft_sensor, add_ball_state, add_ball_measurement,
-add_fixture, add_visualization. The subsystems are named ("plant", "scene_graph",
+add_fixture, add_human_partner, add_visualization. The subsystems are named ("plant", "scene_graph",
 "arm_controller", "joint_controller", "counterbalance", "fixture", ...) and found with
 station.GetSubsystemByName(). The plant's applied_spatial_force input is free (for
 the human partner's force on the plank).
@@ -82,15 +88,16 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from drake_phri.station import models
-from drake_phri.station.ball_measurement_placeholder import BallMeasurementPlaceholder
 from drake_phri.station.cartesian_velocity_controller import CartesianVelocityController
 from drake_phri.station.ee_pose_sensor import EndEffectorPoseSensor
 from drake_phri.station.fixture_anchor import FixtureAnchor
 from drake_phri.station.scenario import BallConfig, PlankConfig, Scenario
 from drake_phri.station.wrist_wrench_sensor import WristWrenchSensor
+from drake_phri.systems.ball_vision import BallVisionEstimator
+from drake_phri.systems.human_partner import HumanPartner
 
 FIXTURE_MODEL = "fixture"
 
@@ -338,18 +345,62 @@ def add_ball_state(builder: DiagramBuilder, scenario: Scenario, sim: SimModels) 
 def add_ball_measurement(
     builder: DiagramBuilder, scenario: Scenario, true_ball_state: OutputPort
 ) -> OutputPort:
-    """Placeholder vision: [d, d_dot] sampled every control_period, valid = 1."""
+    """The ball vision (BallVisionEstimator, scenario.vision): noisy d, finite-difference
+    d_dot, dropouts; named "ball_vision". Reports the scenario's initial ball state until
+    its first sample at t = 0."""
     lo, hi = models.ball_travel_limits(scenario.plank, scenario.ball)
     d0 = float(np.clip(scenario.ball.initial_d * scenario.plank.length, lo, hi))
-    sampler = builder.AddNamedSystem(
-        "ball_measurement",
-        BallMeasurementPlaceholder(
-            scenario.control_period,
-            [d0 / scenario.plank.length, scenario.ball.initial_d_dot],
+    vision = builder.AddNamedSystem(
+        "ball_vision",
+        BallVisionEstimator(
+            scenario.vision,
+            initial_state=[d0 / scenario.plank.length, scenario.ball.initial_d_dot],
         ),
     )
-    builder.Connect(true_ball_state, sampler.get_input_port())
-    return sampler.get_output_port()
+    builder.Connect(true_ball_state, vision.GetInputPort("true_ball_state"))
+    return vision.GetOutputPort("ball_measurement")
+
+
+def human_active(scenario: Scenario) -> bool:
+    """A simulated human partner holds the far end unless scenario.human.role is none."""
+    return scenario.human.role != "none"
+
+
+def add_human_partner(
+    builder: DiagramBuilder, scenario: Scenario, sim: SimModels, true_ball_state: OutputPort
+) -> HumanPartner:
+    """The simulated human (HumanPartner, scenario.human) at the plank's far end (d = 1),
+    named "human_partner": its force goes into the plant's applied_spatial_force input.
+    Its reference starts at the far end's initial world pose; it carries
+    human.weight_support of the plank and ball weight. Its `goal` input is exported as
+    `sim_goal` by make_sim_station (unconnected: it follows scenario.goal_steps)."""
+    plant = sim.plant
+    plank_body = plant.GetBodyByName(models.PLANK_BODY, sim.plank)
+    grip = plant.GetFrameByName(models.HUMAN_GRIP_FRAME, sim.plank)
+    context = plant.CreateDefaultContext()
+    weight = (scenario.plank.mass + scenario.ball.mass) * -plant.gravity_field().gravity_vector()[2]
+    human = builder.AddNamedSystem(
+        "human_partner",
+        HumanPartner(
+            scenario.human,
+            plank_body.index(),
+            grip.GetFixedPoseInBodyFrame(),
+            grip.CalcPoseInWorld(context),
+            plank_travel=scenario.plank.length,
+            support_force=scenario.human.weight_support * weight,
+            goal_steps=scenario.goal_steps,
+        ),
+    )
+    builder.Connect(plant.get_body_poses_output_port(), human.GetInputPort("body_poses"))
+    builder.Connect(
+        plant.get_body_spatial_velocities_output_port(),
+        human.GetInputPort("body_spatial_velocities"),
+    )
+    builder.Connect(true_ball_state, human.GetInputPort("ball_state"))
+    builder.Connect(
+        human.GetOutputPort("spatial_force"), plant.get_applied_spatial_force_input_port()
+    )
+    return human
 
 
 def fixture_active(scenario: Scenario) -> bool:
@@ -460,6 +511,13 @@ def make_sim_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Diag
     measurement = add_ball_measurement(builder, scenario, ball_state)
     if fixture_active(scenario):
         add_fixture(builder, scenario, sim, arm_controller)
+    if human_active(scenario):
+        human = add_human_partner(builder, scenario, sim, ball_state)
+        builder.ExportInput(human.GetInputPort("goal"), "sim_goal")
+        human_wrench = human.GetOutputPort("wrench")
+    else:
+        no_human = builder.AddNamedSystem("no_human_wrench", ConstantVectorSource(np.zeros(6)))
+        human_wrench = no_human.get_output_port()
     if meshcat is not None:
         add_visualization(builder, sim, meshcat)
 
@@ -468,6 +526,7 @@ def make_sim_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Diag
     builder.ExportOutput(wrench, "wrist_wrench")
     builder.ExportOutput(measurement, "ball_measurement")
     builder.ExportOutput(ball_state, "true_ball_state")
+    builder.ExportOutput(human_wrench, "sim_human_wrench")
     builder.ExportOutput(sim.plant.get_state_output_port(), "sim_plant_state")
     builder.ExportOutput(sim.plant.get_body_poses_output_port(), "sim_body_poses")
     builder.ExportOutput(

@@ -24,8 +24,9 @@ class BallVisionEstimator(LeafSystem):
         (0 until two valid samples exist); valid = 1 on a good sample, 0 on a
         dropout (probability config.dropout_probability per sample), when the ball
         is out of view (true d outside [0, 1]) or the input is not finite. On
-        valid = 0, d and d_dot hold the last estimate (NaN before any valid
-        sample). Held between samples. Before the first sample (a context that has
+        valid = 0, d and d_dot hold the last estimate, for at most
+        config.hold_time s after it; then (and before any estimate) they are NaN,
+        so the controllers stop. Held between samples. Before the first sample (a context that has
         not been initialized) it reports `initial_state` [d, d_dot] as valid when
         one is given (the station passes the scenario's initial ball state, known
         exactly), else [NaN, NaN, 0]; the t = 0 sample replaces it.
@@ -52,6 +53,8 @@ class BallVisionEstimator(LeafSystem):
             raise ValueError("BallVisionEstimator: dropout_probability must be in [0, 1]")
         if not 0.0 <= config.velocity_smoothing < 1.0:
             raise ValueError("BallVisionEstimator: velocity_smoothing must be in [0, 1)")
+        if not config.hold_time >= 0:
+            raise ValueError(f"BallVisionEstimator: hold_time must be >= 0, got {config.hold_time}")
         if config.noise_std < 0 or config.seed < 0:
             raise ValueError("BallVisionEstimator: noise_std and seed must be >= 0")
         self.config = config
@@ -62,8 +65,10 @@ class BallVisionEstimator(LeafSystem):
         else:
             start = np.array([float(initial_state[0]), float(initial_state[1]), 1.0])
         self._measurement = self.DeclareDiscreteState(start)
-        # [d of the last valid sample, its time, have one (0/1), samples taken]
-        self._memory = self.DeclareDiscreteState(np.array([np.nan, np.nan, 0.0, 0.0]))
+        # [d of the last valid sample, its time, have one (0/1), samples taken, time of
+        # the newest estimate (last valid sample, or 0 for initial_state; NaN: none)]
+        fresh = np.nan if initial_state is None else 0.0
+        self._memory = self.DeclareDiscreteState(np.array([np.nan, np.nan, 0.0, 0.0, fresh]))
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
         self.DeclarePeriodicDiscreteUpdateEvent(
             config.period, config.period - config.latency, self._sample
@@ -75,7 +80,8 @@ class BallVisionEstimator(LeafSystem):
         t = context.get_time()
         d_true = float(self._true.Eval(context)[0])
         d_old, d_dot_old, _ = context.get_discrete_state(self._measurement).CopyToVector()
-        d_last, t_last, have_last, count = context.get_discrete_state(self._memory).CopyToVector()
+        memory_now = context.get_discrete_state(self._memory).CopyToVector()
+        d_last, t_last, have_last, count, t_fresh = memory_now
         count += 1.0
         rng = np.random.default_rng([cfg.seed, int(count)])
         noise = rng.standard_normal()
@@ -84,8 +90,11 @@ class BallVisionEstimator(LeafSystem):
         measurement = discrete_state.get_mutable_vector(self._measurement)
         memory = discrete_state.get_mutable_vector(self._memory)
         if dropped or not np.isfinite(d_true) or not 0.0 <= d_true <= 1.0:
+            if not t - t_fresh <= cfg.hold_time:  # too old (or none): no estimate
+                d_old = d_dot_old = np.nan
+                have_last = 0.0
             measurement.SetFromVector([d_old, d_dot_old, 0.0])
-            memory.SetFromVector([d_last, t_last, have_last, count])
+            memory.SetFromVector([d_last, t_last, have_last, count, t_fresh])
             return
         d = float(np.clip(d_true + cfg.noise_std * noise, 0.0, 1.0))
         if have_last and t > t_last:
@@ -95,4 +104,4 @@ class BallVisionEstimator(LeafSystem):
         else:
             d_dot = d_dot_old if np.isfinite(d_dot_old) else 0.0
         measurement.SetFromVector([d, d_dot, 1.0])
-        memory.SetFromVector([d, t, 1.0, count])
+        memory.SetFromVector([d, t, 1.0, count, t])

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-STATE_NAMES = ("x", "z", "theta", "delta_d", "d", "d_dot", "tau")
-"""The entries of s, in order (units: m, m, rad, 1, 1, 1/s, N m)."""
+from drake_phri.learning.vectors import STATE_NAMES
+
+__all__ = ["STATE_NAMES", "SensorimotorState", "assemble_state"]
 
 
 def assemble_state(
@@ -29,7 +30,7 @@ class SensorimotorState(LeafSystem):
         frame, N m and N (uncalibrated: includes the plank's weight).
       ball_measurement (3): [d, d_dot, valid] from the ball vision (d scaled to
         [0, 1], d_dot in 1/s, valid in {0, 1}; on valid = 0 d, d_dot are the held
-        last estimate).
+        last estimate, which s uses; the vision makes them NaN once it is too old).
       goal (1): the goal d* in [0, 1].
 
     Output ports:

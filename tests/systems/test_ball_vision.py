@@ -10,6 +10,18 @@ from drake_phri.station.scenario import VisionConfig
 from drake_phri.systems.ball_vision import BallVisionEstimator
 
 
+class _Steps(LeafSystem):
+    """d = 0.5 before t = 1, 1.2 (out of view) until t = 3, then 0.6."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorOutputPort("y", 2, self._calc)
+
+    def _calc(self, context, out):
+        t = context.get_time()
+        out.SetFromVector([0.5 if t < 1.0 else 1.2 if t < 3.0 else 0.6, 0.0])
+
+
 class _Ramp(LeafSystem):
     """[d0 + v t, v] (a ball rolling at constant speed)."""
 
@@ -52,7 +64,8 @@ def test_noise_statistics_monte_carlo():
 
 def test_dropout_rate_and_hold():
     n, p = 400, 0.3
-    out = _run(VisionConfig(dropout_probability=p, seed=1), ConstantVectorSource([0.5, 0.0]), n)
+    config = VisionConfig(dropout_probability=p, seed=1, hold_time=1e9)
+    out = _run(config, ConstantVectorSource([0.5, 0.0]), n)
     dropped = out[:, 2] == 0.0
     assert abs(dropped.mean() - p) < 4 * np.sqrt(p * (1 - p) / n)
     for k in np.flatnonzero(dropped[1:]) + 1:  # a dropout holds the previous estimate
@@ -119,3 +132,18 @@ def test_initial_state_is_reported_until_the_first_sample_replaces_it():
     assert sample[2] == 1.0 and sample[0] != 0.3  # the noisy t = 0 image
     first = _run(VisionConfig(noise_std=0.05, seed=2), ConstantVectorSource([0.3, 0.0]), 1)
     np.testing.assert_array_equal(sample, first[0])  # the prior does not change the samples
+
+
+def test_a_long_dropout_ends_the_held_estimate():
+    config = VisionConfig(noise_std=0.0, hold_time=0.7)  # no sample at a boundary
+    out = _run(config, _Steps(), 16)
+    times = np.array([0.0] + [k * 0.25 - 0.02 for k in range(1, 16)])
+    last_valid = times[times < 1.0][-1]  # 0.73
+    for t, (d, d_dot, valid) in zip(times, out, strict=True):
+        if t < 1.0 or t >= 3.0:
+            assert valid == 1.0 and d == (0.5 if t < 1.0 else 0.6)
+        elif t - last_valid <= 0.7:
+            assert valid == 0.0 and d == 0.5  # held
+        else:
+            assert valid == 0.0 and np.isnan(d) and np.isnan(d_dot)  # too old: none
+    assert out[times >= 3.0][0, 1] == 0.0  # d_dot starts again from the new sample
