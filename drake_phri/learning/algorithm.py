@@ -79,6 +79,7 @@ class Learner:
         self.cost = QuadraticCost(config.cost_weights)
         self.xi = np.asarray(config.ucb.xi, dtype=float)
         self.progress = progress or _no_progress
+        self.progress_or_none = progress
 
     def exploration_policy(self, iteration: int) -> ExplorationPolicy:
         return ExplorationPolicy(
@@ -108,7 +109,9 @@ class Learner:
         # 2. forward model
         t0 = time.perf_counter()
         fm = state.forward_model or ForwardModel(c.forward_model, c.seed)
-        fm.fit(data, seed=iteration_seed(c.seed, it, "forward_model"))
+        fm.fit(
+            data, seed=iteration_seed(c.seed, it, "forward_model"), progress=self.progress_or_none
+        )
         state.forward_model = fm
         timings["forward_model"] = time.perf_counter() - t0
 
@@ -116,23 +119,27 @@ class Learner:
         t0 = time.perf_counter()
         q_seed = iteration_seed(c.seed, it, "q")
         if state.q is None:
-            q = GPQFunction(c.q, c.seed)
+            q = GPQFunction(c.q, c.seed, c.cost_weights, c.gamma)
             mu, cov = fm.predict_batch(data.states, data.actions)
             q.initialise(data.inputs, self.cost.expected(mu, cov), seed=q_seed)
             state.initial_policy = UCBPolicy.from_q(q, c.ucb)
         else:
             q = state.q
-            mu, cov = fm.predict_batch(new.states, new.actions)
+            backup = self.backup_function(q, fm, data)
             for k in range(len(new)):
-                v = q.backup(mu[k], cov[k], self.cost, c.gamma, self.xi, c.search)
-                q.update(new.inputs[k], v)
-            q.refit(seed=q_seed)
+                q.update(new.inputs[k], backup)
+            if not c.refit_after_episodes:
+                q.refit(seed=q_seed)
         timings["q_fit"] = time.perf_counter() - t0
 
         # 4. simulated episodes
         t0 = time.perf_counter()
         stats = self.simulate_episodes(q, fm, data, it)
         timings["episodes"] = time.perf_counter() - t0
+        if c.refit_after_episodes and c.episodes > 0:
+            t0 = time.perf_counter()
+            q.refit(seed=q_seed)
+            timings["q_fit"] += time.perf_counter() - t0
 
         # 5. the new policy; canonicalise Q (rebuild from its saved arrays)
         state.q = GPQFunction.from_arrays(q.to_arrays(), q.config, q.seed, q.counts)
@@ -151,11 +158,28 @@ class Learner:
         state.curve.append(entry)
         return entry
 
+    def backup_function(self, q: GPQFunction, fm: ForwardModel, data: Transitions):
+        """x = [s, a] -> E[c(s')] + gamma min_a' E[Q(s', a')], s' ~ fm(s, a), kept in
+        [0, cap]: costs are >= 0, and cap = 2 max c(s' in data) / (1 - gamma) bounds Q by
+        twice the worst discounted cost seen, so a bad GP extrapolation cannot feed on
+        itself."""
+        c = self.config
+        cap = 2.0 * float(np.max(self.cost(data.next_states))) / (1.0 - c.gamma)
+        cap = max(cap, 1e-12)
+
+        def backup(x: np.ndarray) -> float:
+            mu, cov = fm.predict(x[:7], x[7:])
+            v = q.backup(mu, cov, self.cost, c.gamma, self.xi, c.search)
+            return float(min(max(v, 0.0), cap))
+
+        return backup
+
     def simulate_episodes(self, q: GPQFunction, fm: ForwardModel, data: Transitions, it: int):
         """E epsilon-greedy episodes of H steps on the forward model, updating q."""
         c = self.config
         rng = np.random.default_rng(iteration_seed(c.seed, it, "episodes"))
-        greedy = GreedyQPolicy(q, self.xi, c.search)
+        greedy = GreedyQPolicy(q, self.xi, c.search, c.ucb.action_penalty)
+        backup = self.backup_function(q, fm, data)
         targets = []
         for _ in self.progress(range(c.episodes), desc=f"iteration {it}: episodes", leave=False):
             s = data.states[rng.integers(len(data))].copy()
@@ -164,9 +188,8 @@ class Learner:
                     a = rng.uniform(-self.xi, self.xi)
                 else:
                     a = greedy.decide(s).action
-                mu, cov, s_next = fm.sample_next(s, a, rng)
-                v = q.backup(mu, cov, self.cost, c.gamma, self.xi, c.search)
-                q.update(np.concatenate([s, a]), v)
-                targets.append(v)
+                _, _, s_next = fm.sample_next(s, a, rng)
+                q.update(np.concatenate([s, a]), backup)
+                targets.append(q.last_value)
                 s = s_next
         return {"mean_target": float(np.mean(targets)) if targets else float("nan")}

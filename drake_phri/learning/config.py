@@ -31,6 +31,9 @@ class LearningConfig:
     epsilon: float = 0.2  # epsilon-greedy exploration in the simulated episodes
     gamma: float = 0.2
     cost_weights: tuple[float, float, float] = PAPER_WEIGHTS
+    # Refit Q's hyperparameters after the simulated episodes (True: the new policy uses
+    # hyperparameters that saw the episodes' targets) or before them (False).
+    refit_after_episodes: bool = True
     ucb: UCBSettings = field(default_factory=UCBSettings)
     exploration: ExplorationSettings = field(default_factory=ExplorationSettings)
     forward_model: ForwardModelConfig = field(default_factory=ForwardModelConfig)

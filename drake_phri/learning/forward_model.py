@@ -72,8 +72,10 @@ class ForwardModel:
             max_iter=c.max_iter,
         )
 
-    def fit(self, data: Transitions, seed: int | None = None) -> ForwardModel:
-        """Learns hyperparameters and conditions the 6 GPs on all of `data`."""
+    def fit(self, data: Transitions, seed: int | None = None, progress=None) -> ForwardModel:
+        """Learns hyperparameters and conditions the 6 GPs on all of `data`.
+
+        `progress`: an optional tqdm-like wrapper for the loop over the 6 GPs."""
         if len(data) < 2:
             raise ValueError(f"the forward model needs at least 2 transitions, got {len(data)}")
         seed = self.seed if seed is None else int(seed)
@@ -89,7 +91,10 @@ class ForwardModel:
         subset = np.sort(rng.choice(n, size=m, replace=False)) if m < n else np.arange(n)
         old = self.gps if (self.config.warm_start and len(self.gps) == len(MODELLED)) else None
         gps = []
-        for j in range(len(MODELLED)):
+        outputs = range(len(MODELLED))
+        if progress is not None:
+            outputs = progress(outputs, desc="forward model", leave=False)
+        for j in outputs:
             gp = self._new_gp(j, seed)
             if old is not None:
                 gp.set_hyperparameters(old[j].lengthscales_, old[j].signal_std_, old[j].noise_std_)

@@ -23,6 +23,7 @@ import numpy as np
 from drake_phri.gp import GaussianProcess
 from drake_phri.learning import artifacts
 from drake_phri.learning.action_slice import ActionSlice, SEARDModel
+from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.rprop import RpropSettings
 from drake_phri.learning.search import SearchSettings, minimise_over_actions
 from drake_phri.learning.station import Decision, Policy
@@ -39,6 +40,10 @@ class UCBSettings:
     xi: tuple[float, float, float] = DEFAULT_XI
     prune: float = 1e-12  # ActionSlice: mean pruning level (relative kernel value)
     max_variance_points: int = 256  # ActionSlice: points the variance conditions on
+    # Tie-break toward small actions: the search minimises Q_UCB / target_scale +
+    # action_penalty * sum_j (a_j / xi_j)^2, so where Q hardly depends on an axis (e.g. x_dot
+    # under the paper's cost) the arm does not drift; 0 = the paper's plain argmin.
+    action_penalty: float = 0.01
     search: SearchSettings = field(default_factory=SearchSettings)
 
 
@@ -55,6 +60,8 @@ class UCBPolicy(Policy):
         input_scale: np.ndarray,
         target_scale: float,
         settings: UCBSettings | None = None,
+        prior_weights=(0.0, 0.0, 0.0),
+        prior_gain: float = 0.0,
     ) -> None:
         self.settings = settings or UCBSettings()
         self.xi = np.asarray(self.settings.xi, dtype=float)
@@ -66,8 +73,14 @@ class UCBPolicy(Policy):
         self.target_scale = float(target_scale)
         noise_var = gp.noise_std_**2 + gp.jitter_
         self.model = SEARDModel(gp.X_train_, gp.alpha_, gp.lengthscales_, gp.signal_std_, noise_var)
+        self.prior_cost = QuadraticCost(prior_weights)
+        self.prior_gain = float(prior_gain)
         self.previous: np.ndarray | None = None
         self.last_active = 0
+
+    def prior_mean(self, state: np.ndarray) -> float:
+        """Q's prior mean m0(s) = prior_gain c(s) (0 for the paper's zero-mean Q)."""
+        return self.prior_gain * float(self.prior_cost(state))
 
     @staticmethod
     def from_q(q, settings: UCBSettings | None = None) -> UCBPolicy:
@@ -82,6 +95,8 @@ class UCBPolicy(Policy):
             q.input_scale,
             q.target_scale,
             settings,
+            q.prior_cost.weights,
+            q.prior_gain,
         )
 
     @property
@@ -92,8 +107,9 @@ class UCBPolicy(Policy):
         self.previous = None
 
     def ucb_over_actions(self, state: np.ndarray):
-        """f(a) -> (Q_UCB (K,), dQ_UCB/da (K, 3)) in the GP's scaled units (times
-        target_scale = cost units), plus the slice, for a fixed state (7,)."""
+        """f(a) -> (J (K,), dJ/da (K, 3)), J = the residual's Q_UCB in the GP's scaled units
+        (times target_scale, plus the prior mean, = cost units) + the action penalty, and
+        the slice, for a fixed state (7,)."""
         sl = ActionSlice(
             self.model,
             np.asarray(state, dtype=float) / self.input_scale[:STATE_DIM],
@@ -103,10 +119,13 @@ class UCBPolicy(Policy):
         )
         sa = self.input_scale[STATE_DIM:]
         delta = self.settings.delta
+        lam, ixi2 = self.settings.action_penalty, 1.0 / self.xi**2
 
         def f(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            m, s, gm, gs = sl.mean_std(np.atleast_2d(a) / sa)
-            return m - delta * s, (gm - delta * gs) / sa
+            a = np.atleast_2d(a)
+            m, s, gm, gs = sl.mean_std(a / sa)
+            pen = lam * np.sum(a * a * ixi2, axis=1)
+            return m - delta * s + pen, (gm - delta * gs) / sa + 2.0 * lam * a * ixi2
 
         return f, sl
 
@@ -120,19 +139,23 @@ class UCBPolicy(Policy):
             max_variance_points=self.settings.max_variance_points,
         )
         m, s, _, _ = sl.mean_std(np.reshape(action, (1, ACTION_DIM)) / self.input_scale[STATE_DIM:])
-        return float(m[0] * self.target_scale), float(s[0] * self.target_scale)
+        m0 = self.prior_mean(state)
+        return float(m[0] * self.target_scale + m0), float(s[0] * self.target_scale)
 
-    def decide(self, state: np.ndarray) -> Decision:
+    def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
+        """argmin Q_UCB at `state`; the search also starts from `previous` (else from the
+        action this object decided last)."""
         state = np.asarray(state, dtype=float)
         if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
             return Decision.invalid()
         f, sl = self.ucb_over_actions(state)
         self.last_active = sl.n_active
-        a, _ = minimise_over_actions(f, self.xi, self.settings.search, self.previous)
+        start = self.previous if previous is None else np.asarray(previous, dtype=float)
+        a, _ = minimise_over_actions(f, self.xi, self.settings.search, start)
         m, s, _, _ = sl.mean_std(a[None] / self.input_scale[STATE_DIM:])
         self.previous = a
         ts = self.target_scale
-        return Decision(a, float(m[0] * ts), float(s[0] * ts), True)
+        return Decision(a, float(m[0] * ts + self.prior_mean(state)), float(s[0] * ts), True)
 
     # ------------------------------------------------------------------ artifacts
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -145,6 +168,8 @@ class UCBPolicy(Policy):
             "noise_std": np.array(gp.noise_std_),
             "input_scale": self.input_scale,
             "target_scale": np.array(self.target_scale),
+            "prior_weights": self.prior_cost.weights,
+            "prior_gain": np.array(self.prior_gain),
         }
 
     def save(self, path: str | Path, meta: dict | None = None) -> None:
@@ -171,6 +196,8 @@ class UCBPolicy(Policy):
                 arrays["input_scale"],
                 float(arrays["target_scale"]),
                 settings,
+                arrays["prior_weights"],
+                float(arrays["prior_gain"]),
             )
         except (KeyError, TypeError, ValueError) as err:
             if isinstance(err, artifacts.ArtifactError):
@@ -192,8 +219,10 @@ class ExplorationSettings:
     """The exploratory initial policy (see ExplorationPolicy)."""
 
     xi: tuple[float, float, float] = DEFAULT_XI
-    noise_fraction: float = 1.0  # uniform noise amplitude as a fraction of xi
-    pose_gain: tuple[float, float, float] = (0.5, 0.5, 0.5)  # 1/s, pull back to the start pose
+    # Uniform noise amplitude per axis as a fraction of xi. Small pitch noise keeps the ball
+    # off the plank's ends most of the time (data at an end says little about control).
+    noise_fraction: tuple[float, float, float] = (0.3, 0.3, 0.3)
+    pose_gain: tuple[float, float, float] = (1.0, 1.0, 2.0)  # 1/s, pull back to the start pose
     hold_periods: int = 2  # a new random draw every this many decisions
 
 
@@ -216,7 +245,7 @@ class ExplorationPolicy(Policy):
         self.k = 0
         self.u = np.zeros(ACTION_DIM)
 
-    def decide(self, state: np.ndarray) -> Decision:
+    def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
         state = np.asarray(state, dtype=float)
         if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
             return Decision.invalid()
@@ -227,19 +256,24 @@ class ExplorationPolicy(Policy):
             self.u = self.rng.uniform(-1.0, 1.0, ACTION_DIM)
         self.k += 1
         s = self.settings
-        a = s.noise_fraction * self.xi * self.u - np.asarray(s.pose_gain) * (p - self.p0)
+        noise = np.asarray(s.noise_fraction, dtype=float) * self.xi * self.u
+        a = noise - np.asarray(s.pose_gain, dtype=float) * (p - self.p0)
         return Decision(np.clip(a, -self.xi, self.xi))
 
 
 class GreedyQPolicy(Policy):
-    """argmin_a m(s, a) of a GPQFunction's mean (the greedy part of the simulated episodes)."""
+    """argmin_a m(s, a) of a GPQFunction's mean (the greedy part of the simulated episodes),
+    with the same small-action tie-break as UCBPolicy."""
 
-    def __init__(self, q, xi=DEFAULT_XI, search: SearchSettings | None = None) -> None:
+    def __init__(
+        self, q, xi=DEFAULT_XI, search: SearchSettings | None = None, action_penalty: float = 0.0
+    ) -> None:
         self.q = q
         self.xi = np.asarray(xi, dtype=float)
         self.search = search
+        self.action_penalty = float(action_penalty)
 
-    def decide(self, state: np.ndarray) -> Decision:
+    def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
         state = np.asarray(state, dtype=float)
         if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
             return Decision.invalid()

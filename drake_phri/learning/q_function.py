@@ -1,8 +1,17 @@
 """The GP Q-function: a zero-mean GP over [s, a] with a bounded budget of points.
 
+Prior mean (our improvement; `QConfig.prior`): "zero" is the paper's zero-mean GP. The
+default "state_cost" gives Q the prior mean m0(s) = c(s) / (1 - gamma), the discounted cost
+of staying in s, and the GP models the residual Q - m0. The action changes Q by a small
+fraction of Q's range over the states (one control period moves the ball little), and a
+zero-mean GP spends its fit on the large state-dependent part; the residual keeps the
+state-independent part of the range out of the GP. Away from the data Q falls back to m0
+instead of 0 (a zero mean makes unexplored actions look free). m0 is known in closed form,
+also in expectation: E[m0(s')] = E[c(s')] / (1 - gamma), and it does not depend on a.
+
 Coordinates: the GP sees inputs x / input_scale (per-column scale, refreshed at each
-hyperparameter refit from the current points' spread) and targets Q / target_scale (the
-RMS of the targets at the refit). Only scaling, no shift, so the prior mean stays zero.
+hyperparameter refit from the current points' spread) and targets (Q - m0) / target_scale
+(the RMS of the residuals at the refit). Only scaling, no shift.
 
 Update (model-based Q-learning, as in the paper):
   Q(s, a) <- E[c(s')] + gamma min_a' E[Q(s', a')],  s' ~ N(mu, Sigma) from the forward model,
@@ -16,8 +25,10 @@ Budget and novelty rule (our improvement over refitting the GP after every updat
     Cholesky extension);
   - v(x) / sf^2 > novelty_threshold and the budget is full: the nearest point (distance in
     lengthscales) is replaced by (x, value) (O(N^2) Cholesky delete + insert);
-  - otherwise x is well covered: the nearest point's target becomes `value` (O(N^2)
-    triangular solves, no refactorisation).
+  - otherwise x is well covered: the nearest point's target is refreshed (O(N^2)
+    triangular solves, no refactorisation) with the backup computed at that point's own
+    input (when the caller passes the backup as a function), so targets never drift away
+    from their inputs.
 Hyperparameters are refit (marginal likelihood, O(N^3)) once per iteration by `refit`.
 """
 
@@ -31,7 +42,7 @@ import numpy as np
 from drake_phri.gp import GaussianProcess
 from drake_phri.learning import artifacts
 from drake_phri.learning.action_slice import ActionSlice, SEARDModel
-from drake_phri.learning.costs import QuadraticCost
+from drake_phri.learning.costs import PAPER_WEIGHTS, QuadraticCost
 from drake_phri.learning.search import SearchSettings, minimise_over_actions
 from drake_phri.learning.vectors import INPUT_DIM, STATE_DIM
 
@@ -51,6 +62,7 @@ class QConfig:
     signal_std_bounds: tuple[float, float] = (1e-2, 100.0)
     noise_std_bounds: tuple[float, float] = (1e-3, 1.0)
     prune: float = 1e-12  # ActionSlice pruning level (relative kernel value)
+    prior: str = "state_cost"  # "state_cost": prior mean c(s) / (1 - gamma); "zero": paper
 
 
 def _safe_scale(X: np.ndarray) -> np.ndarray:
@@ -61,13 +73,32 @@ def _safe_scale(X: np.ndarray) -> np.ndarray:
 class GPQFunction:
     """Q(s, a) as a zero-mean GP; see the module docstring for the update and the budget."""
 
-    def __init__(self, config: QConfig | None = None, seed: int = 0) -> None:
+    def __init__(
+        self,
+        config: QConfig | None = None,
+        seed: int = 0,
+        cost_weights=PAPER_WEIGHTS,
+        gamma: float = 0.2,
+    ) -> None:
         self.config = config or QConfig()
+        if self.config.prior not in ("state_cost", "zero"):
+            raise ValueError(f"q.prior must be 'state_cost' or 'zero', got {self.config.prior!r}")
         self.seed = int(seed)
         self.gp: GaussianProcess | None = None
         self.input_scale = np.ones(INPUT_DIM)
         self.target_scale = 1.0
         self.counts = {"joined": 0, "replaced": 0, "retargeted": 0}
+        self.last_value = float("nan")  # the target the last update wrote
+        self.prior_cost = QuadraticCost(cost_weights)
+        self.prior_gain = 1.0 / (1.0 - gamma) if self.config.prior == "state_cost" else 0.0
+
+    def prior_mean(self, states: np.ndarray) -> np.ndarray | float:
+        """m0(s) = prior_gain c(s) for states (7,) or (N, 7)."""
+        return self.prior_gain * self.prior_cost(states)
+
+    def expected_prior_mean(self, mean: np.ndarray, cov: np.ndarray) -> float:
+        """E[m0(s)] for s ~ N(mean, cov), closed form."""
+        return self.prior_gain * self.prior_cost.expected(mean, cov)
 
     # ------------------------------------------------------------------ set-up
     def _new_gp(self, seed: int) -> GaussianProcess:
@@ -93,7 +124,12 @@ class GPQFunction:
 
     @property
     def targets(self) -> np.ndarray:
-        """The Q targets (N,) in cost units."""
+        """The Q targets (N,) in cost units (residual + prior mean)."""
+        return self.residuals + self.prior_mean(self.inputs[:, :STATE_DIM])
+
+    @property
+    def residuals(self) -> np.ndarray:
+        """The targets minus the prior mean (N,), cost units: what the GP models."""
         return self.gp.y_train_ * self.target_scale
 
     def initialise(self, inputs: np.ndarray, targets: np.ndarray, seed: int | None = None) -> None:
@@ -112,22 +148,22 @@ class GPQFunction:
             keep = np.sort(np.random.default_rng(seed).choice(n, self.config.budget, replace=False))
             inputs, targets = inputs[keep], targets[keep]
         self.gp = None
-        self._fit(inputs, targets, seed)
+        self._fit(inputs, targets - self.prior_mean(inputs[:, :STATE_DIM]), seed)
 
     def refit(self, seed: int | None = None) -> None:
         """Refits the hyperparameters (and the scales) on the current points and targets."""
         if self.gp is None:
             raise RuntimeError("GPQFunction is empty: call initialise first")
-        self._fit(self.inputs, self.targets, self.seed if seed is None else int(seed))
+        self._fit(self.inputs, self.residuals, self.seed if seed is None else int(seed))
 
-    def _fit(self, inputs: np.ndarray, targets: np.ndarray, seed: int) -> None:
+    def _fit(self, inputs: np.ndarray, residuals: np.ndarray, seed: int) -> None:
         old = self.gp
         old_scale = self.input_scale
         self.input_scale = _safe_scale(inputs)
-        rms = float(np.sqrt(np.mean(targets * targets)))
+        rms = float(np.sqrt(np.mean(residuals * residuals)))
         self.target_scale = rms if rms > 1e-12 else 1.0
         Z = inputs / self.input_scale
-        y = targets / self.target_scale
+        y = residuals / self.target_scale
         gp = self._new_gp(seed)
         if old is not None:  # warm start in the new coordinates
             gp.set_hyperparameters(
@@ -152,11 +188,13 @@ class GPQFunction:
 
     def predict(self, inputs: np.ndarray, return_std: bool = False):
         """Q mean (M,) (and latent std) at raw [s, a] (M, 10), in cost units."""
-        Z = np.atleast_2d(inputs) / self.input_scale
+        X = np.atleast_2d(np.asarray(inputs, dtype=float))
+        Z = X / self.input_scale
+        m0 = self.prior_mean(X[:, :STATE_DIM])
         if return_std:
             m, s = self.gp.predict(Z, return_std=True)
-            return m * self.target_scale, s * self.target_scale
-        return self.gp.predict(Z) * self.target_scale
+            return m * self.target_scale + m0, s * self.target_scale
+        return self.gp.predict(Z) * self.target_scale + m0
 
     def _slice(self, state_mean: np.ndarray, state_cov: np.ndarray | None) -> ActionSlice:
         sc = self.input_scale[:STATE_DIM]
@@ -164,9 +202,10 @@ class GPQFunction:
         return ActionSlice(self.model(), np.asarray(state_mean) / sc, cov, prune=self.config.prune)
 
     def mean_over_actions(self, state_mean: np.ndarray, state_cov: np.ndarray | None = None):
-        """f(a) -> (E[Q(s, a)] (K,), gradient (K, 3)) for s ~ N(state_mean, state_cov)
-        (a fixed state when state_cov is None); a in raw units, Q in the GP's scaled units
-        (multiply by target_scale for cost units)."""
+        """f(a) -> (E[residual(s, a)] (K,), gradient (K, 3)) for s ~ N(state_mean,
+        state_cov) (a fixed state when state_cov is None); a in raw units, the residual
+        Q - m0 in the GP's scaled units (times target_scale, plus E[m0], gives E[Q]; m0
+        does not depend on a, so the argmin over a is the same)."""
         sl = self._slice(state_mean, state_cov)
         sa = self.input_scale[STATE_DIM:]
 
@@ -181,7 +220,8 @@ class GPQFunction:
     ) -> tuple[float, np.ndarray]:
         """min_a' E[Q(s', a')] for s' ~ N(state_mean, state_cov): (value, a')."""
         a, v = minimise_over_actions(self.mean_over_actions(state_mean, state_cov), xi, search)
-        return v * self.target_scale, a
+        m0 = 0.0 if self.prior_gain == 0.0 else self.expected_prior_mean(state_mean, state_cov)
+        return v * self.target_scale + m0, a
 
     def backup(
         self,
@@ -199,31 +239,46 @@ class GPQFunction:
         return float(value)
 
     # ------------------------------------------------------------------ update
-    def update(self, x: np.ndarray, value: float) -> str:
-        """Applies the novelty rule to the new target `value` at raw [s, a] `x` (10,).
+    def update(self, x: np.ndarray, value) -> str:
+        """Applies the novelty rule to a new target at raw [s, a] `x` (10,).
 
-        Returns "joined", "replaced" or "retargeted"."""
+        `value` is the target at x (a float), or a function value(x_raw (10,)) -> float that
+        computes the target anywhere (the backup): then a point that is not novel refreshes
+        the nearest Q point's target with the value at that point's own input, so every
+        target always belongs to its own input. Returns "joined", "replaced" or
+        "retargeted"."""
         x = np.asarray(x, dtype=float).reshape(INPUT_DIM)
-        if not (np.all(np.isfinite(x)) and np.isfinite(value)):
-            raise ValueError(f"Q update: non-finite input {x} or value {value}")
+        value_at = value if callable(value) else None
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"Q update: non-finite input {x}")
         gp = self.gp
         z = x / self.input_scale
-        y = float(value) / self.target_scale
         _, sd = gp.predict(z[None], return_std=True)
         novel = sd[0] ** 2 > self.config.novelty_threshold * gp.signal_std_**2
-        if novel and self.size < self.config.budget:
-            gp.add_points(z[None], np.array([y]))
-            what = "joined"
-        else:
+        i = None
+        if not (novel and self.size < self.config.budget):
             d2 = np.sum(((gp.X_train_ - z) / gp.lengthscales_) ** 2, axis=1)
             i = int(np.argmin(d2))
-            if novel:
-                gp.replace_point(i, z, y)
-                what = "replaced"
-            else:
-                gp.update_target(i, y)
-                what = "retargeted"
+        if novel or value_at is None:
+            v = float(value_at(x) if value_at is not None else value)
+            at = x
+        else:
+            at = gp.X_train_[i] * self.input_scale
+            v = float(value_at(at))
+        if not np.isfinite(v):
+            raise ValueError(f"Q update: non-finite value {v} at {at}")
+        y = (v - self.prior_mean(at[:STATE_DIM])) / self.target_scale
+        if i is None:
+            gp.add_points(z[None], np.array([y]))
+            what = "joined"
+        elif novel:
+            gp.replace_point(i, z, y)
+            what = "replaced"
+        else:
+            gp.update_target(i, y)
+            what = "retargeted"
         self.counts[what] += 1
+        self.last_value = v
         return what
 
     # ------------------------------------------------------------------ artifacts
@@ -237,6 +292,8 @@ class GPQFunction:
             "lengthscales": gp.lengthscales_,
             "signal_std": np.array(gp.signal_std_),
             "noise_std": np.array(gp.noise_std_),
+            "prior_weights": self.prior_cost.weights,
+            "prior_gain": np.array(self.prior_gain),
         }
 
     def save(self, path: str | Path) -> None:
@@ -248,7 +305,8 @@ class GPQFunction:
         arrays: dict, config: QConfig, seed: int, counts: dict | None = None
     ) -> GPQFunction:
         """Rebuilds a Q-function (fresh factorisation) from to_arrays() output."""
-        q = GPQFunction(config, seed)
+        q = GPQFunction(config, seed, arrays["prior_weights"])
+        q.prior_gain = float(arrays["prior_gain"])
         if counts:
             q.counts = {k: int(counts.get(k, 0)) for k in q.counts}
         Z, y = np.asarray(arrays["Z"], float), np.asarray(arrays["y"], float)

@@ -37,8 +37,12 @@ class Policy(ABC):
         """Called at the start of each collection run or trial."""
 
     @abstractmethod
-    def decide(self, state: np.ndarray) -> Decision:
-        """The action for `state`; a non-finite state must give Decision.invalid()."""
+    def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
+        """The action for `state`; a non-finite state must give Decision.invalid().
+
+        `previous` is the action held since the last decision, where the caller keeps it
+        (a Drake system keeps it in its context); a policy may use it as a warm start.
+        """
 
 
 class Station(ABC):

@@ -21,7 +21,7 @@ def policy():
     data = toy_data(150, seed=4)
     fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
     mu, cov = fm.predict_batch(data.states, data.actions)
-    q = GPQFunction(QConfig(n_restarts=0))
+    q = GPQFunction(QConfig(n_restarts=0), cost_weights=(1.0, 0.2, 0.0), gamma=0.2)
     q.initialise(data.inputs, QuadraticCost().expected(mu, cov))
     return UCBPolicy.from_q(q, UCBSettings(max_variance_points=1000)), data
 
@@ -53,27 +53,35 @@ def test_non_finite_state_gives_zero_action_and_flag(policy, bad):
 
 
 def _reference_ucb(pol, s, actions):
-    """Q_UCB by a plain GaussianProcess built from the policy's arrays."""
+    """(Q_UCB, search objective) by a plain GaussianProcess built from the policy's arrays:
+    Q_UCB = m0(s) + target_scale (m - delta sigma); objective adds the action penalty."""
     gp = GaussianProcess(optimize=False)
     gp.set_hyperparameters(pol.gp.lengthscales_, pol.gp.signal_std_, pol.gp.noise_std_)
     gp.set_data(pol.gp.X_train_, pol.gp.y_train_)
     Z = np.hstack([np.tile(s, (len(actions), 1)), actions]) / pol.input_scale
     m, sd = gp.predict(Z, return_std=True)
-    return pol.target_scale * (m - pol.settings.delta * sd)
+    ucb = m - pol.settings.delta * sd
+    penalty = pol.settings.action_penalty * np.sum((actions / XI) ** 2, axis=1)
+    m0 = QuadraticCost().__call__(s) / (1 - 0.2)
+    return m0 + pol.target_scale * ucb, ucb + penalty
 
 
-def test_decision_is_at_least_as_good_as_a_fine_grid(policy):
+@pytest.mark.parametrize("penalty", [0.0, 0.01])
+def test_decision_is_at_least_as_good_as_a_fine_grid(policy, penalty):
     pol, data = policy
+    pol.settings.action_penalty = penalty
     g = np.linspace(-1, 1, 9)
     grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * XI
     for k in (0, 40, 80, 120):
         pol.reset()
         s = data.states[k]
         d = pol.decide(s)
-        ref = _reference_ucb(pol, s, np.vstack([d.action, grid]))
-        assert ref[0] <= ref[1:].min() + 1e-3 * abs(ref[1:].min()) + 1e-9
-        # The reported mean and sigma are those of the plain GP at the chosen action.
-        assert d.q_mean - pol.settings.delta * d.q_sigma == pytest.approx(ref[0], rel=1e-6)
+        ucb, objective = _reference_ucb(pol, s, np.vstack([d.action, grid]))
+        best = objective[1:].min()
+        assert objective[0] <= best + 1e-3 * abs(best) + 1e-9
+        # The reported mean and sigma are those of the plain GP (+ prior mean) at the action.
+        assert d.q_mean - pol.settings.delta * d.q_sigma == pytest.approx(ucb[0], rel=1e-6)
+    pol.settings.action_penalty = 0.01
 
 
 def test_ucb_gradient_matches_finite_differences(policy):

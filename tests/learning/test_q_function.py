@@ -64,7 +64,7 @@ def _fresh_gp_predictions(q, X):
     g = q.gp
     gp.set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
     gp.set_data(g.X_train_, g.y_train_)
-    return gp.predict(X / q.input_scale) * q.target_scale
+    return gp.predict(X / q.input_scale) * q.target_scale + q.prior_mean(X[:, :7])
 
 
 def test_novelty_rule_and_incremental_updates_match_a_refactorised_gp(setup):
@@ -84,6 +84,35 @@ def test_novelty_rule_and_incremental_updates_match_a_refactorised_gp(setup):
     X = data.inputs[:30] + 0.01
     np.testing.assert_allclose(q.predict(X), _fresh_gp_predictions(q, X), rtol=1e-7, atol=1e-9)
     assert q.counts == {"joined": 10, "replaced": 1, "retargeted": 1}
+
+
+def test_callable_backup_refreshes_the_nearest_point_at_its_own_input(setup):
+    data, _, _, q0 = setup
+    q = GPQFunction.from_arrays(q0.to_arrays(), QConfig(novelty_threshold=0.05), 0)
+    seen = []
+
+    def backup(x):
+        seen.append(x.copy())
+        return 0.123
+
+    x = data.inputs[20] + 1e-4 * q.input_scale  # next to point 20: not novel
+    assert q.update(x, backup) == "retargeted"
+    np.testing.assert_allclose(seen[0], data.inputs[20], rtol=1e-12)  # evaluated at the point
+    assert q.targets[20] == pytest.approx(0.123)
+    assert q.last_value == 0.123
+
+
+def test_zero_prior_is_the_papers_zero_mean_gp(setup):
+    data, fm, cost, _ = setup
+    mu, cov = fm.predict_batch(data.states, data.actions)
+    q = GPQFunction(QConfig(n_restarts=0, prior="zero"))
+    q.initialise(data.inputs, cost.expected(mu, cov))
+    assert q.prior_gain == 0.0
+    far = data.inputs[0] + 100 * q.input_scale * np.r_[np.ones(7), 0, 0, 0]
+    assert abs(q.predict(far[None])[0]) < 1e-9  # far from data: the prior mean 0
+    q2 = GPQFunction(QConfig(n_restarts=0), cost_weights=cost.weights, gamma=0.2)
+    q2.initialise(data.inputs, cost.expected(mu, cov))
+    assert q2.predict(far[None])[0] == pytest.approx(cost(far[:7]) / 0.8, rel=1e-9)
 
 
 def test_refit_keeps_points_and_predicts_the_targets(setup):
