@@ -1,0 +1,172 @@
+"""`drake-phri train`: artifacts, save -> load identical actions, resume after a kill."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_phri.experiments.evaluate import StepTrial, run_step_trial
+from drake_phri.experiments.train import TrainingError, TrainingRun, load_training_config
+from drake_phri.learning import artifacts
+from drake_phri.learning.costs import QuadraticCost
+from drake_phri.learning.policy import UCBPolicy
+from drake_phri.station.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "diagrams" / "sim_equal_partner.yaml"
+SMALL = """
+samples_per_iteration: 24
+episodes: 3
+horizon: 3
+forward_model: {n_restarts: 0, max_fit_points: 80}
+q: {n_restarts: 0, budget: 80}
+collection: {goal_interval: 4.0}
+"""
+
+
+@pytest.fixture(scope="module")
+def small_config(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cfg") / "small.yaml"
+    path.write_text(SMALL)
+    return path
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory, small_config):
+    out = tmp_path_factory.mktemp("run") / "demo"
+    config, collection = load_training_config(small_config)
+    run = TrainingRun(out, load_scenario(SCENARIO), str(SCENARIO), config, collection)
+    state = run.run(2, run.start_or_resume(False))
+    return out, state
+
+
+def test_writes_every_artifact_per_iteration(trained):
+    out, state = trained
+    for k in range(2):
+        for name in ("collected", "forward_model", "q_function", "policy"):
+            assert (out / f"iter_{k:03d}" / f"{name}.npz").is_file()
+    assert (out / "policy.npz").is_file() and (out / "policy_init.npz").is_file()
+    meta = artifacts.load_json(out / "metadata.json", "training_run")
+    assert meta["iterations_done"] == 2 and meta["status"] == "complete"
+    assert meta["seed"] == 0 and meta["config"]["samples_per_iteration"] == 24
+    assert {"drake", "numpy", "scipy", "python"} <= set(meta["versions"])
+    assert [e["iteration"] for e in meta["curve"]] == [0, 1]
+    for e in meta["curve"]:
+        assert e["collected"] == 24
+        assert {"collect", "forward_model", "q_fit", "episodes", "total"} <= set(e["timings"])
+    # policy.npz is the latest iteration's policy
+    np.testing.assert_array_equal(
+        artifacts.load_npz(out / "policy.npz", "policy")[0]["y"],
+        artifacts.load_npz(out / "iter_001" / "policy.npz", "policy")[0]["y"],
+    )
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_save_load_gives_identical_actions_in_the_closed_loop(trained):
+    out, state = trained
+    loaded = UCBPolicy.load(out / "policy.npz")
+    data = state.all_data
+    state.policy.reset()
+    for k in range(0, len(data), 5):
+        a, b = state.policy.decide(data.states[k]), loaded.decide(data.states[k])
+        np.testing.assert_array_equal(a.action, b.action)
+    trial = StepTrial(0, 0.35, 0.65, 11, 12)
+    sc = load_scenario(SCENARIO)
+    cost = QuadraticCost()
+    _, log_a = run_step_trial(sc, state.policy, trial, cost, duration=3.0, step_time=0.5)
+    _, log_b = run_step_trial(sc, loaded, trial, cost, duration=3.0, step_time=0.5)
+    np.testing.assert_array_equal(log_a["a"], log_b["a"])
+    np.testing.assert_array_equal(log_a["s"], log_b["s"])
+
+
+def test_refuses_to_overwrite_and_checks_the_config_on_resume(trained, small_config, tmp_path):
+    out, _ = trained
+    config, collection = load_training_config(small_config)
+    sc = load_scenario(SCENARIO)
+    with pytest.raises(TrainingError, match="--resume"):
+        TrainingRun(out, sc, str(SCENARIO), config, collection).start_or_resume(False)
+    other = config.__class__(**{**config.__dict__, "gamma": 0.5})
+    with pytest.raises(TrainingError, match="different 'config'"):
+        TrainingRun(out, sc, str(SCENARIO), other, collection).start_or_resume(True)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("episodes: 3\nq: {budjet: 5}\n")
+    with pytest.raises(TrainingError, match="q.budjet"):
+        load_training_config(bad)
+
+
+def _train_cmd(out, config, iterations=3):
+    return [
+        sys.executable,
+        "-m",
+        "drake_phri.cli",
+        "train",
+        "--scenario",
+        str(SCENARIO),
+        "--iterations",
+        str(iterations),
+        "--out",
+        str(out),
+        "--config",
+        str(config),
+        "--no-progress",
+    ]
+
+
+def _kind(path: Path) -> str:
+    with np.load(path) as z:
+        return json.loads(z["__header__"].tobytes())["kind"]
+
+
+def _all_arrays(folder: Path) -> dict:
+    out = {}
+    for path in sorted(folder.rglob("*.npz")):
+        out[str(path.relative_to(folder))] = artifacts.load_npz(path, _kind(path))[0]
+    return out
+
+
+@pytest.mark.slow
+def test_resume_after_kill_matches_an_uninterrupted_run(tmp_path, small_config):
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    subprocess.run(_train_cmd(full, small_config), check=True, env=env, capture_output=True)
+    proc = subprocess.Popen(
+        _train_cmd(cut, small_config), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    meta_path = cut / "metadata.json"
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (
+                meta_path.exists()
+                and artifacts.load_json(meta_path, "training_run")["iterations_done"] >= 1
+            ):
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run finished before it could be interrupted"
+        time.sleep(0.5)  # well inside iteration 1's collection
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    meta = artifacts.load_json(meta_path, "training_run")
+    assert meta["iterations_done"] < 3 and meta["status"] == "running"
+    subprocess.run(
+        _train_cmd(cut, small_config) + ["--resume"], check=True, env=env, capture_output=True
+    )
+    a, b = _all_arrays(full), _all_arrays(cut)
+    assert sorted(a) == sorted(b)
+    for name in a:
+        assert sorted(a[name]) == sorted(b[name]), name
+        for key in a[name]:
+            np.testing.assert_array_equal(a[name][key], b[name][key], err_msg=f"{name}:{key}")
+    ma = artifacts.load_json(full / "metadata.json", "training_run")
+    mb = artifacts.load_json(cut / "metadata.json", "training_run")
+    for m in (ma, mb):
+        for entry in m["curve"]:
+            entry.pop("timings")
+    assert ma == mb
