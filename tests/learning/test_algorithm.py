@@ -1,0 +1,103 @@
+"""Algorithm 1 on the analytic toy station: bookkeeping, determinism, the Station contract."""
+
+import numpy as np
+import pytest
+from _learning_toys import ToyStation
+
+from drake_phri.learning.algorithm import Learner, LearnerState, iteration_seed
+from drake_phri.learning.config import config_from_dict, config_to_dict
+from drake_phri.learning.data import Transitions
+from drake_phri.learning.policy import ExplorationPolicy, UCBPolicy
+
+SMALL = {
+    "samples_per_iteration": 40,
+    "episodes": 4,
+    "horizon": 4,
+    "forward_model": {"n_restarts": 0},
+    "q": {"n_restarts": 0, "budget": 70},
+}
+
+
+class RecordingStation(ToyStation):
+    def __init__(self):
+        self.calls = []
+
+    def collect(self, policy, num_steps, *, seed=0, episode=0):
+        self.calls.append((type(policy).__name__, num_steps, seed, episode))
+        return super().collect(policy, num_steps, seed=seed, episode=episode)
+
+
+def _run(iterations=2, **over):
+    station = RecordingStation()
+    learner = Learner(config_from_dict({**SMALL, **over}), station)
+    state = LearnerState()
+    for _ in range(iterations):
+        learner.run_iteration(state)
+    return state, station
+
+
+def test_iterations_use_exploration_then_the_ucb_policy():
+    state, station = _run(3)
+    assert [c[0] for c in station.calls] == ["ExplorationPolicy", "UCBPolicy", "UCBPolicy"]
+    assert [c[1] for c in station.calls] == [40, 40, 40]
+    assert [c[3] for c in station.calls] == [0, 1, 2]
+    assert len({c[2] for c in station.calls}) == 3  # a fresh seed per iteration
+    assert state.iteration == 3 and len(state.data) == 3 and len(state.all_data) == 120
+    assert isinstance(state.policy, UCBPolicy) and isinstance(state.initial_policy, UCBPolicy)
+    assert state.q.size <= 70
+    assert sum(state.curve[-1]["q_counts"].values()) > 0
+    for e in state.curve:
+        assert np.isfinite(e["collected_mean_cost"]) and np.isfinite(e["episode_mean_target"])
+
+
+def test_the_same_seed_gives_the_same_run_and_another_seed_does_not():
+    a, _ = _run(2)
+    b, _ = _run(2)
+    c, _ = _run(2, seed=1)
+    np.testing.assert_array_equal(a.q.to_arrays()["y"], b.q.to_arrays()["y"])
+    np.testing.assert_array_equal(a.all_data.states, b.all_data.states)
+    assert not np.array_equal(a.all_data.states, c.all_data.states)
+
+
+def test_q_targets_stay_in_the_cap():
+    state, _ = _run(2)
+    data = state.all_data
+    from drake_phri.learning.costs import QuadraticCost
+
+    cap = 2 * QuadraticCost().__call__(data.next_states).max() / 0.8
+    assert np.all(state.q.targets >= -1e-6) and np.all(state.q.targets <= cap + 1e-6)
+
+
+def test_iteration_seeds_differ_by_purpose_and_iteration():
+    seeds = {iteration_seed(0, k, p) for k in range(3) for p in ("collect", "episodes", "q")}
+    assert len(seeds) == 9
+    assert iteration_seed(5, 1, "collect") == iteration_seed(5, 1, "collect")
+
+
+def test_station_must_return_data():
+    class Empty(ToyStation):
+        def collect(self, policy, num_steps, *, seed=0, episode=0):
+            return Transitions.empty()
+
+    with pytest.raises(RuntimeError, match="usable transitions"):
+        Learner(config_from_dict(SMALL), Empty()).run_iteration(LearnerState())
+
+
+def test_config_round_trip_and_validation():
+    c = config_from_dict(SMALL)
+    assert config_from_dict(config_to_dict(c)) == c
+    with pytest.raises(ValueError, match="gamma"):
+        config_from_dict({"gamma": 1.0})
+    with pytest.raises(ValueError, match="unknown key 'ucb.delt'"):
+        config_from_dict({"ucb": {"delt": 1}})
+    with pytest.raises(ValueError, match="'exploration.noise_fraction' needs 3 values"):
+        config_from_dict({"exploration": {"noise_fraction": [0.1]}})
+
+
+def test_exploration_policy_differs_per_iteration():
+    learner = Learner(config_from_dict(SMALL), ToyStation())
+    s = np.array([0.6, 0.9, 0.0, -0.2, 0.3, 0.0, 2.0])
+    a0 = learner.exploration_policy(0).decide(s).action
+    a1 = learner.exploration_policy(1).decide(s).action
+    assert isinstance(learner.exploration_policy(0), ExplorationPolicy)
+    assert not np.array_equal(a0, a1)
