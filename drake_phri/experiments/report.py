@@ -194,6 +194,9 @@ def overshoot_claim(step_policies: Mapping, trained: str = "trained_q",
         verdict, why = NOT_REPRODUCED, "the trained Q overshoots MORE, by more than one SE"
     else:
         verdict, why = NOT_REPRODUCED, "the difference is within one SE (no clear change)"
+    why += (f" ({t['mean']:.3g} % vs {i['mean']:.3g} %)"
+            + _stop_note((trained, step_policies[trained].get("safety_stops")),
+                         (initial, step_policies[initial].get("safety_stops"))))
     return {"claim": claim, "verdict": verdict, "why": why, "trained": t["mean"],
             "initial": i["mean"], "difference": cmp["difference"], "se": cmp["se"]}
 
@@ -226,7 +229,8 @@ def force_claim(variants: Mapping, with_force: str = "with_force_term",
         f"across-trial std {'lower' if std_is_lower else 'NOT lower'} ({std_w:.4g} vs "
         f"{std_wo:.4g}, SE {std_cmp['se']:.3g})",
     ]
-    return {"claim": claim, "verdict": verdict, "why": "; ".join(parts),
+    note = _stop_note((with_force, w.get("safety_stops")), (without_force, wo.get("safety_stops")))
+    return {"claim": claim, "verdict": verdict, "why": "; ".join(parts) + note,
             "mean_lower": mean_lower, "std_lower": std_is_lower,
             "mean_with": w["mean"], "mean_without": wo["mean"],
             "std_with": std_w, "std_without": std_wo,
@@ -274,6 +278,24 @@ def _seeds(trials: Any) -> str:
         else:
             parts.append(str(t))
     return ", ".join(parts)
+
+
+def _stops(s: Mapping | None) -> str:
+    if not s:
+        return "n/a"
+    times = [t for t in s.get("first_times", []) if t is not None]
+    when = f" (first at t = {min(times):.2f} s)" if times else ""
+    return f"{s['count']} of {s['trials']}{when}"
+
+
+def _stop_note(*named: tuple[str, Mapping | None]) -> str:
+    """' Note: ...' naming the policies some of whose trials ended in a safety stop."""
+    parts = [f"{name}: {s['count']} of {s['trials']}" for name, s in named
+             if s and s.get("count")]
+    if not parts:
+        return ""
+    return (" Note: trials ended in a safety stop (robot command held at zero) for "
+            + ", ".join(parts) + ".")
 
 
 def _figure(name: str, caption: str) -> str:
@@ -380,11 +402,16 @@ def render_report(metrics: Mapping) -> str:
         "c(s) with W_c = diag(1, 0.2, 0) over the control periods after the step (lower is "
         "better). Mean +- std over trials; d is the true ball position.\n")
     add(_figure("step_response", "step responses"))
-    add("| policy | overshoot | settling time (s) | steady-state error | return |")
-    add("|---|---|---|---|---|")
+    add("| policy | overshoot (%) | settling time (s) | steady-state error | return | "
+        "safety stops |")
+    add("|---|---|---|---|---|---|")
     for name, m in sr["policies"].items():
-        add(f"| {name} | " + " | ".join(_pm(m[k]) for k in STEP_METRICS) + " |")
+        add(f"| {name} | " + " | ".join(_pm(m[k]) for k in STEP_METRICS)
+            + f" | {_stops(m.get('safety_stops'))} |")
     add("")
+    add("Safety stops: trials in which the SafetyFilter latched a stop (wrist force above "
+        "lcm.max_wrist_force, or a non-finite value) and held the command at zero from then "
+        "on; the rest of such a trial shows the human alone.\n")
     c = claims["overshoot_improves_with_training"]
     add(f"Claim (overshoot improves with training): **{c['verdict']}**: {c.get('why', '')}.\n")
 
@@ -395,12 +422,13 @@ def render_report(metrics: Mapping) -> str:
         "and trials, the across-trial std (averaged over time), and the means over the "
         "first, middle and last third of the trial.\n")
     add(_figure("interaction_force", "interaction force mean +- std"))
-    add("| variant | W_c | mean | across-trial std | start | middle | end | human's force (N) |")
-    add("|---|---|---|---|---|---|---|---|")
+    add("| variant | W_c | mean | across-trial std | start | middle | end | human's force (N) | "
+        "safety stops |")
+    add("|---|---|---|---|---|---|---|---|---|")
     for name, v in fo["variants"].items():
         add(f"| {name} | diag{tuple(v.get('weights', ()))} | {_f(v['mean'])} | {_f(v['std'])} | "
             + " | ".join(_f(v[p]) for p in FORCE_PERIODS)
-            + f" | {_pm(v.get('human_force', {}))} |")
+            + f" | {_pm(v.get('human_force', {}))} | {_stops(v.get('safety_stops'))} |")
     add("")
     c = claims["force_compensation_lowers_force"]
     add(f"Claim (force compensation lowers the force and its variance): **{c['verdict']}**: "

@@ -160,6 +160,7 @@ def run_trial(scenario: Scenario, controller: str, trial, scale: Scale,
     from drake_phri.learning.policy import UCBPolicy
     from drake_phri.systems.q_policy_system import QPolicySystem
 
+    _quiet_safety_log()
     sc = trial_scenario(scenario, trial, scale.step_time)
     key = _trial_key(sc, controller, trial, scale)
     if cache is not None and Path(cache).is_file():
@@ -203,10 +204,24 @@ def _trial_key(sc: Scenario, controller: str, trial, scale: Scale) -> str:
 
 
 def trial_metrics(log: dict, trial, scale: Scale) -> dict:
-    """StepMetrics (experiments/metrics.py) of one trial log, task cost W_c = PAPER."""
+    """StepMetrics (experiments/metrics.py) of one trial log, task cost W_c = PAPER, plus
+    safety_stop_time: when the SafetyFilter first zeroed the command for a stop
+    (NON_FINITE, STALE or FORCE_STOP; nan if never)."""
     from drake_phri.experiments.metrics import step_metrics
+    from drake_phri.systems.safety_filter import SafetyStatus
 
-    return step_metrics(log, trial.goal, scale.step_time, QuadraticCost(PAPER_WEIGHTS)).as_dict()
+    m = step_metrics(log, trial.goal, scale.step_time, QuadraticCost(PAPER_WEIGHTS)).as_dict()
+    status = np.asarray(log["safety_status"]).reshape(-1)
+    stops = np.flatnonzero(status >= SafetyStatus.NON_FINITE)
+    m["safety_stop_time"] = float(log["t"][stops[0]]) if stops.size else float("nan")
+    return m
+
+
+def _quiet_safety_log() -> None:
+    """Trial jobs count the SafetyFilter's stops in their logs; no warning per stop."""
+    import logging
+
+    logging.getLogger("drake_phri.safety").setLevel(logging.ERROR)
 
 
 def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> str:
@@ -219,6 +234,7 @@ def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> 
     from drake_phri.learning.policy import UCBPolicy
     from drake_phri.systems.q_policy_system import QPolicySystem
 
+    _quiet_safety_log()
     sc = trial_scenario(scenario, trial, scale.step_time)
     policy = UCBPolicy.load(policy_path)
     policy.reset(trial.index)
@@ -325,8 +341,16 @@ def step_response_experiment(results: dict[str, list[dict]]) -> dict:
             "steady_state_error": summary([m["steady_state_error"] for m in ms]),
             "return": summary([m["trial_return"] for m in ms]),
             "human_force": summary([m["mean_force"] for m in ms]),
+            "safety_stops": _stops(ms),
         }
     return out
+
+
+def _stops(ms: list[dict]) -> dict:
+    """{count, trials, first_times}: trials whose command the SafetyFilter stopped."""
+    times = [m["safety_stop_time"] for m in ms]
+    return {"count": int(sum(np.isfinite(times))), "trials": len(ms),
+            "first_times": [t if np.isfinite(t) else None for t in times]}
 
 
 def force_statistics(t: np.ndarray, signals: np.ndarray) -> dict:
@@ -364,6 +388,7 @@ def force_experiment(logs: dict[str, list[dict]]) -> dict:
         from drake_phri.experiments.report import summary
 
         v["human_force"] = summary(hf)
+        v["safety_stops"] = _stops([r["metrics"] for r in trials])
         variants[name] = v
     return variants
 

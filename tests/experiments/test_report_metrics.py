@@ -5,6 +5,7 @@ the claim verdicts and the report on synthetic metrics in which a claim does and
 not hold (the verdict must follow the numbers).
 """
 
+import dataclasses
 import json
 import math
 
@@ -28,6 +29,7 @@ from drake_phri.experiments.reproduce import (
     force_statistics,
     goal_step_of,
     make_step_trials,
+    trial_metrics,
 )
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
@@ -177,6 +179,25 @@ def test_goal_step_and_trials():
     assert make_step_trials(4, 0.3, 0.7, seed=6)[0].human_seed != a[0].human_seed
 
 
+def test_trial_metrics_on_a_hand_made_log():
+    t = np.arange(12) * 0.25
+    d = np.array([0.3, 0.3, 0.3, 0.3, 0.5, 0.7, 0.8, 0.75, 0.7, 0.7, 0.7, 0.7])
+    s = np.zeros((12, 7))
+    s[:, 4], s[:, 3] = d, d - 0.7
+    status = np.zeros((12, 1))
+    status[7:] = 4  # FORCE_STOP from t = 1.75 s
+    log = {"t": t, "s": s, "true_ball_state": np.column_stack([d, 0 * d]),
+           "safety_status": status}
+    scale = dataclasses.replace(SCALES["smoke"], step_time=0.75)
+    trial = make_step_trials(1, 0.3, 0.7, 0)[0]
+    m = trial_metrics(log, trial, scale)
+    assert m["overshoot"] == pytest.approx(25.0)  # 0.1 beyond a 0.4 step
+    assert m["settling_time"] == pytest.approx(2.0 - 0.75)  # inside 0.7 +- 0.02 from t = 2
+    assert m["safety_stop_time"] == pytest.approx(1.75)
+    status[:] = 1  # CLAMPED is not a stop
+    assert math.isnan(trial_metrics(log, trial, scale)["safety_stop_time"])
+
+
 def test_scales_grow():
     s, d, p = SCALES["smoke"], SCALES["demo"], SCALES["paper"]
     assert p.samples_per_iteration == 150 and p.episodes == 30 and p.horizon == 10
@@ -226,6 +247,11 @@ def test_overshoot_claim_follows_the_numbers():
     noisy = {"initial_q": _step([10, 30, 20]), "trained_q": _step([25, 5, 15])}
     c = rep.overshoot_claim(noisy)
     assert c["verdict"] == rep.NOT_REPRODUCED and "within" in c["why"]
+    stopped = {"initial_q": {**_step([30, 35, 25]),
+                             "safety_stops": {"count": 2, "trials": 3, "first_times": []}},
+               "trained_q": _step([5, 6, 4])}
+    c = rep.overshoot_claim(stopped)
+    assert c["verdict"] == rep.REPRODUCED and "initial_q: 2 of 3" in c["why"]
     missing = {"initial_q": _step([np.nan]), "trained_q": _step([5.0])}
     assert rep.overshoot_claim(missing)["verdict"] == rep.NOT_MEASURABLE
     assert rep.overshoot_claim({})["verdict"] == rep.NOT_MEASURABLE
