@@ -173,9 +173,11 @@ def finish(process: subprocess.Popen, timeout: float) -> tuple[int, str, str]:
 
 
 def make_test_policy(path: Path, seed: int = 0) -> Path:
-    """A small UCBPolicy artifact whose choice depends on the state: Q points around the
-    hardware scenario's states with Q = (delta_d + 2 theta_dot)^2 + 0.1 d_dot^2
-    + 0.2 ((x_dot / 0.1)^2 + (z_dot / 0.1)^2)."""
+    """A small UCBPolicy artifact whose choice depends on the state. Its Q points lie
+    around the hardware scenario's states, with actions that turn the plank about the
+    human's grip (x_dot = 0, z_dot = L theta_dot, L = 1 m, so the partner is not pushed
+    or pulled) and Q = (delta_d + 2 theta_dot)^2 + 0.1 d_dot^2 - 1 (negative, so that
+    leaving the data, where the zero-mean GP tends to 0, is never attractive)."""
     from drake_phri.learning.policy import UCBPolicy
 
     rng = np.random.default_rng(seed)
@@ -188,15 +190,12 @@ def make_test_policy(path: Path, seed: int = 0) -> Path:
             rng.uniform(-0.4, 0.4, n),  # delta_d
             rng.uniform(0.1, 0.9, n),  # d
             rng.uniform(-0.3, 0.3, n),  # d_dot
-            rng.normal(7.5, 0.2, n),  # tau
+            rng.uniform(4.0, 11.0, n),  # tau
         ]
     )
-    actions = rng.uniform(-1, 1, (n, 3)) * [0.1, 0.1, 0.2]
-    q = (
-        (states[:, 3] + 2 * actions[:, 2]) ** 2
-        + 0.1 * states[:, 5] ** 2
-        + 0.2 * ((actions[:, 0] / 0.1) ** 2 + (actions[:, 1] / 0.1) ** 2)
-    )
+    theta_dot = rng.uniform(-0.1, 0.1, n)
+    actions = np.column_stack([np.zeros(n), theta_dot, theta_dot])
+    q = (states[:, 3] + 2 * theta_dot) ** 2 + 0.1 * states[:, 5] ** 2 - 1.0
     scale = np.array([0.05, 0.05, 0.05, 0.3, 0.3, 0.3, 0.5, 0.1, 0.1, 0.2])
     Z = np.hstack([states, actions]) / scale
     policy = UCBPolicy(Z, q / 0.1, np.full(10, 2.0), 1.0, 0.05, scale, 0.1)

@@ -80,7 +80,9 @@ def test_emulator_and_runner_for_10_s_then_the_emulator_is_killed(tmp_path):
     stale = [e for e in meta["events"] if e["source"] == "robot_status" and e["reason"] == "stale"]
     assert len(stale) == 1
     last_valid = stale[0]["t"] - stale[0]["age"]
+    assert not [e for e in meta["events"] if e["reason"] == "FORCE_STOP"]  # no other stop
     nonzero = utimes[np.any(twists != 0.0, axis=1)]
+    assert nonzero[-1] * 1e-6 >= last_valid - 0.05  # the policy was acting until the kill
     first_zero = utimes[utimes > nonzero[-1]][0] * 1e-6
     assert first_zero - last_valid <= 0.5
     assert len(utimes[utimes > first_zero * 1e6]) >= 0.5 * scenario.lcm.command_rate

@@ -139,6 +139,7 @@ def test_silent_robot_zero_commands_then_exit_with_a_stale_message(tmp_path):
     utimes, twists = robot.arrays()
     nonzero = utimes[np.any(twists != 0.0, axis=1)]
     assert len(nonzero) > 50
+    assert nonzero[-1] * 1e-6 >= last_valid - 0.05  # the controller acted until the silence
     # Zero commands from the moment the status went stale (runner clock) ...
     first_zero = utimes[utimes > nonzero[-1]][0] * 1e-6
     assert first_zero - last_valid <= 0.5
