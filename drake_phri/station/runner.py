@@ -53,7 +53,7 @@ EXIT_SILENT = 3
 EXIT_NO_ROBOT = 4
 EXIT_INTERRUPTED = 130
 
-CONTROLLERS = ("ball_pd", "passive")
+CONTROLLERS = ("pd", "ball_pd", "passive")  # ball_pd = pd (the BallPDController)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -93,7 +93,7 @@ def make_baseline_controller(scenario: Scenario, name: str) -> LeafSystem:
         from drake_phri.systems.passive_robot import PassiveRobot
 
         return PassiveRobot(scenario.control_period)
-    if name == "ball_pd":
+    if name in ("pd", "ball_pd"):
         from drake_phri.systems.ball_pd_controller import BallPDController
 
         return BallPDController(
