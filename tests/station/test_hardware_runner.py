@@ -61,9 +61,11 @@ def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_
     robot = ScriptedRobot(scenario)
     robot.start()
     log = tmp_path / "hw.npz"
+    # 8 s leaves room for the ~1.5 s of injections below even when a loaded 2-core CI
+    # machine slows the subprocess's start-up (at 4 s the last events were missed).
     runner = drake_phri(
         "run-hardware", "--controller", "ball_pd", "--scenario", str(path),
-        "--duration", "4", "--log", str(log),
+        "--duration", "8", "--log", str(log),
     )  # fmt: skip
     try:
         assert _wait_for(lambda: len(robot.commands) > 60, 30), "runner never commanded"
