@@ -43,6 +43,10 @@ from drake_phri.learning.vectors import ACTION_NAMES, MODELLED, STATE_NAMES, TAU
 from drake_phri.station.scenario import Scenario
 
 
+class ReproduceError(ValueError):
+    """The run cannot start with these inputs; the message says why."""
+
+
 @dataclass(frozen=True)
 class Scale:
     """Sizes of one reproduce run."""
@@ -67,8 +71,8 @@ SCALES: dict[str, Scale] = {
     "smoke": Scale("smoke", iterations=2, samples_per_iteration=30, episodes=2, horizon=3,
                    step_trials=2, force_trials=2, trial_duration=6.0, step_time=1.0,
                    max_fit_points=100),
-    # Under 10 minutes on 2 cores (`make demo`).
-    "demo": Scale("demo", iterations=3, samples_per_iteration=80, episodes=8, horizon=5,
+    # Under 10 minutes on 2 cores (`make demo`; about 4 min measured on 2 shared cores).
+    "demo": Scale("demo", iterations=4, samples_per_iteration=100, episodes=12, horizon=6,
                   step_trials=5, force_trials=10, trial_duration=15.0, step_time=2.0,
                   max_fit_points=200),
     # The paper's T = 150 (about a minute of data per iteration), E = 30, H = 10 (the
@@ -273,8 +277,8 @@ def goal_step_of(scenario: Scenario) -> tuple[float, float]:
     if len(goals) >= 2 and abs(goals[-1] - goals[0]) > 1e-6:
         return goals[0], goals[-1]
     if abs(goals[-1] - scenario.ball.initial_d) < 1e-6:
-        raise ValueError(
-            "reproduce: the scenario's goal_steps give no goal step (first goal = last goal = "
+        raise ReproduceError(
+            "the scenario's goal_steps give no goal step (first goal = last goal = "
             "ball.initial_d); add a second [t, d_star] entry"
         )
     return float(scenario.ball.initial_d), goals[-1]
@@ -683,7 +687,7 @@ def main(args: argparse.Namespace) -> int:
     )
     try:
         reproduce(options)
-    except (ScenarioError, TrainingError, ArtifactError, ValueError) as err:
+    except (ScenarioError, TrainingError, ArtifactError, ReproduceError) as err:
         print(f"drake-phri reproduce: {err}", file=sys.stderr)
         return 2
     return 0
