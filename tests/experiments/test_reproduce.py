@@ -110,3 +110,16 @@ def test_bad_scenario_is_a_clear_error(tmp_path):
     proc = _reproduce(tmp_path / "r", "--scenario", str(tmp_path / "nope.yaml"), timeout=120)
     assert proc.returncode == 2
     assert "nope.yaml" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_jobs_run_on_the_joblib_backend_in_force():
+    from joblib import delayed, parallel_config
+
+    from drake_phri.experiments.reproduce import _parallel
+
+    def jobs():
+        return [delayed(os.getpid)() for _ in range(4)]
+
+    assert os.getpid() not in _parallel(jobs(), 2, False, "x")  # default: loky processes
+    with parallel_config(backend="threading"):  # what a Dask/Ray user does with theirs
+        assert set(_parallel(jobs(), 2, False, "x")) == {os.getpid()}
