@@ -396,8 +396,10 @@ def render_report(metrics: Mapping) -> str:
     add("## 4. Step responses of the ball position\n")
     add(f"Goal step d* {sr['goal_from']} -> {sr['goal_to']} at t = {sr['step_time']} s, "
         f"{sr['trials']} trials per policy on the same trials (seeds of the human's and the "
-        f"vision's noise): {_seeds(sr['seeds'])}. Overshoot in % of the step, settling time "
-        "to the 5 % band (s after the step; n/a when the ball is outside the band at the end), "
+        f"vision's noise): {_seeds(sr['seeds'])}. Overshoot in % of the nominal step "
+        f"{sr['goal_from']} -> {sr['goal_to']} (the ball starts at rest at the first goal), "
+        "settling time to the 5 % band of it (s after the step; n/a when the ball is outside "
+        "the band at the end), "
         "steady-state error = mean |d - d*| over the last 3 s, return = sum of the task cost "
         "c(s) with W_c = diag(1, 0.2, 0) over the control periods after the step (lower is "
         "better). Mean +- std over trials; d is the true ball position.\n")

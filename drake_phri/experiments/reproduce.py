@@ -208,13 +208,23 @@ def _trial_key(sc: Scenario, controller: str, trial, scale: Scale) -> str:
 
 
 def trial_metrics(log: dict, trial, scale: Scale) -> dict:
-    """StepMetrics (experiments/metrics.py) of one trial log, task cost W_c = PAPER, plus
-    safety_stop_time: when the SafetyFilter first zeroed the command for a stop
-    (NON_FINITE, STALE or FORCE_STOP; nan if never)."""
-    from drake_phri.experiments.metrics import step_metrics
+    """StepMetrics (experiments/metrics.py) of one trial log, task cost W_c = PAPER.
+
+    overshoot and settling_time are taken relative to the nominal step (trial.d_start ->
+    trial.goal, where the ball starts at rest), so a policy that lets the ball drift
+    before the step is not judged on a smaller step; step_metrics' values from the ball's
+    measured position at the step are kept as *_measured_start. Plus safety_stop_time:
+    when the SafetyFilter first zeroed the command for a stop (NON_FINITE, STALE or
+    FORCE_STOP; nan if never)."""
+    from drake_phri.experiments.metrics import overshoot, settling_time, step_metrics
     from drake_phri.systems.safety_filter import SafetyStatus
 
     m = step_metrics(log, trial.goal, scale.step_time, QuadraticCost(PAPER_WEIGHTS)).as_dict()
+    t, d = np.asarray(log["t"]), np.asarray(log["true_ball_state"])[:, 0]
+    m["overshoot_measured_start"] = m["overshoot"]
+    m["settling_time_measured_start"] = m["settling_time"]
+    m["overshoot"] = overshoot(t, d, trial.goal, scale.step_time, trial.d_start)
+    m["settling_time"] = settling_time(t, d, trial.goal, scale.step_time, trial.d_start)
     status = np.asarray(log["safety_status"]).reshape(-1)
     stops = np.flatnonzero(status >= SafetyStatus.NON_FINITE)
     m["safety_stop_time"] = float(log["t"][stops[0]]) if stops.size else float("nan")

@@ -196,6 +196,12 @@ def test_trial_metrics_on_a_hand_made_log():
     assert m["safety_stop_time"] == pytest.approx(1.75)
     status[:] = 1  # CLAMPED is not a stop
     assert math.isnan(trial_metrics(log, trial, scale)["safety_stop_time"])
+    # the ball drifted to 0.5 before the step: overshoot still of the nominal 0.4 step
+    d[:4] = 0.5
+    log["true_ball_state"] = np.column_stack([d, 0 * d])
+    m = trial_metrics(log, trial, scale)
+    assert m["overshoot"] == pytest.approx(25.0)
+    assert m["overshoot_measured_start"] == pytest.approx(50.0)  # 0.1 of 0.2
 
 
 def test_scales_grow():
