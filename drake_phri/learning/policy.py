@@ -39,11 +39,13 @@ class UCBSettings:
     delta: float = -0.5
     xi: tuple[float, float, float] = DEFAULT_XI
     prune: float = 1e-12  # ActionSlice: mean pruning level (relative kernel value)
-    max_variance_points: int = 256  # ActionSlice: points the variance conditions on
-    # Tie-break toward small actions: the search minimises Q_UCB / target_scale +
-    # action_penalty * sum_j (a_j / xi_j)^2, so where Q hardly depends on an axis (e.g. x_dot
-    # under the paper's cost) the arm does not drift; 0 = the paper's plain argmin.
-    action_penalty: float = 0.01
+    max_variance_points: int = 128  # ActionSlice: points the variance conditions on
+    # Small-action regulariser (ours; zeros = the paper's plain argmin): the search minimises
+    # Q_UCB / target_scale + sum_j action_penalty_j (a_j / xi_j)^2. Where Q hardly depends
+    # on an axis the arm then does not drift. x_dot gets the largest weight: moving the plank
+    # along itself pushes the ball (inertia) but also pulls on the human's grip, which the
+    # task cost does not see, so a Q-greedy policy would keep pulling until the safety stop.
+    action_penalty: tuple[float, float, float] = (0.1, 0.01, 0.01)
     search: SearchSettings = field(default_factory=SearchSettings)
 
 
@@ -119,12 +121,13 @@ class UCBPolicy(Policy):
         )
         sa = self.input_scale[STATE_DIM:]
         delta = self.settings.delta
-        lam, ixi2 = self.settings.action_penalty, 1.0 / self.xi**2
+        lam = np.asarray(self.settings.action_penalty, dtype=float)
+        ixi2 = 1.0 / self.xi**2
 
         def f(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             a = np.atleast_2d(a)
             m, s, gm, gs = sl.mean_std(a / sa)
-            pen = lam * np.sum(a * a * ixi2, axis=1)
+            pen = np.sum(lam * a * a * ixi2, axis=1)
             return m - delta * s + pen, (gm - delta * gs) / sa + 2.0 * lam * a * ixi2
 
         return f, sl
@@ -211,6 +214,7 @@ def _settings_from_dict(d: dict) -> UCBSettings:
     rprop = RpropSettings(**search.pop("rprop"))
     search["grid_levels"] = tuple(search["grid_levels"])
     s["xi"] = tuple(s["xi"])
+    s["action_penalty"] = tuple(np.broadcast_to(np.asarray(s["action_penalty"], float), (3,)))
     return UCBSettings(search=SearchSettings(rprop=rprop, **search), **s)
 
 
@@ -224,14 +228,20 @@ class ExplorationSettings:
     noise_fraction: tuple[float, float, float] = (0.3, 0.3, 0.3)
     pose_gain: tuple[float, float, float] = (1.0, 1.0, 2.0)  # 1/s, pull back to the start pose
     hold_periods: int = 2  # a new random draw every this many decisions
+    # m: the pitch noise also moves z by pivot_arm * theta_dot, i.e. the plank turns about a
+    # point this far from the robot's grip (1 m = the partner's grip, whose hands hold their
+    # height), and z's pull-back follows that line. 0 = independent axes.
+    pivot_arm: float = 1.0
 
 
 class ExplorationPolicy(Policy):
     """Random actions that keep the end effector near its starting pose.
 
-    a_j = clip(noise_fraction xi_j u_j - pose_gain_j (p_j - p0_j), -xi_j, xi_j) with
-    p = [x, z, theta], p0 = the pose at the first decision after reset, and u_j uniform in
-    [-1, 1], redrawn every `hold_periods` decisions (seeded by reset(seed)).
+    a = clip(n - pose_gain * (p - p_ref), -xi, xi), with p = [x, z, theta], the noise
+    n_j = noise_fraction_j xi_j u_j (u_j uniform in [-1, 1], redrawn every `hold_periods`
+    decisions, seeded by reset(seed)) plus pivot_arm * n_theta on z, and the reference
+    p_ref = p0 + [0, pivot_arm sin(theta - theta0), 0] (p0 = the pose at the first decision
+    after reset): the plank mostly turns about the partner's grip instead of fighting it.
     """
 
     def __init__(self, settings: ExplorationSettings | None = None, seed: int = 0) -> None:
@@ -257,7 +267,10 @@ class ExplorationPolicy(Policy):
         self.k += 1
         s = self.settings
         noise = np.asarray(s.noise_fraction, dtype=float) * self.xi * self.u
-        a = noise - np.asarray(s.pose_gain, dtype=float) * (p - self.p0)
+        noise[1] += s.pivot_arm * noise[2]
+        ref = self.p0.copy()
+        ref[1] += s.pivot_arm * np.sin(p[2] - self.p0[2])
+        a = noise - np.asarray(s.pose_gain, dtype=float) * (p - ref)
         return Decision(np.clip(a, -self.xi, self.xi))
 
 
@@ -266,12 +279,12 @@ class GreedyQPolicy(Policy):
     with the same small-action tie-break as UCBPolicy."""
 
     def __init__(
-        self, q, xi=DEFAULT_XI, search: SearchSettings | None = None, action_penalty: float = 0.0
+        self, q, xi=DEFAULT_XI, search: SearchSettings | None = None, action_penalty=0.0
     ) -> None:
         self.q = q
         self.xi = np.asarray(xi, dtype=float)
         self.search = search
-        self.action_penalty = float(action_penalty)
+        self.action_penalty = np.broadcast_to(np.asarray(action_penalty, float), (3,)).copy()
 
     def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
         state = np.asarray(state, dtype=float)

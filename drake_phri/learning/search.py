@@ -25,7 +25,7 @@ class SearchSettings:
     grid_levels: tuple[float, ...] = (-2.0, 0.0, 2.0)  # alpha per axis: a = +-0.76 xi, 0
     n_grid_starts: int = 2
     rprop: RpropSettings = field(
-        default_factory=lambda: RpropSettings(max_iter=25, step_tol=2e-2, f_tol=1e-5)
+        default_factory=lambda: RpropSettings(max_iter=15, step_tol=2e-2, f_tol=1e-5)
     )
 
 

@@ -170,3 +170,25 @@ def test_resume_after_kill_matches_an_uninterrupted_run(tmp_path, small_config):
         for entry in m["curve"]:
             entry.pop("timings")
     assert ma == mb
+
+
+@pytest.mark.slow
+def test_learning_works_with_the_equal_partner(tmp_path):
+    """3 iterations of Algorithm 1 at the default sizes (T = 150, E = 30, H = 10) with the
+    `equal` partner: on 5 seeded goal-step trials the trained policy's mean return (sum of
+    c(s_k) after the step) is below the initialised-only Q's, and the ball settles within
+    +-0.05 of the goal in every trial."""
+    from drake_phri.experiments.evaluate import evaluate_controllers, make_trials
+    from drake_phri.learning.config import config_from_dict
+
+    config = config_from_dict({"seed": 0})
+    sc = load_scenario(SCENARIO)
+    run = TrainingRun(tmp_path / "run", sc, str(SCENARIO), config)
+    state = run.run(3, run.start_or_resume(False))
+    controllers = {"init": state.initial_policy, "trained": state.policy}
+    results = evaluate_controllers(sc, controllers, make_trials(5, 0), QuadraticCost(), 20.0, 1.0)
+    init = np.mean([m.trial_return for m in results["init"]])
+    trained = np.mean([m.trial_return for m in results["trained"]])
+    settled = [m.settled_within for m in results["trained"]]
+    assert trained < init, (trained, init)
+    assert np.all(np.isfinite(settled)), settled

@@ -61,12 +61,12 @@ def _reference_ucb(pol, s, actions):
     Z = np.hstack([np.tile(s, (len(actions), 1)), actions]) / pol.input_scale
     m, sd = gp.predict(Z, return_std=True)
     ucb = m - pol.settings.delta * sd
-    penalty = pol.settings.action_penalty * np.sum((actions / XI) ** 2, axis=1)
+    penalty = np.sum(np.asarray(pol.settings.action_penalty) * (actions / XI) ** 2, axis=1)
     m0 = QuadraticCost().__call__(s) / (1 - 0.2)
     return m0 + pol.target_scale * ucb, ucb + penalty
 
 
-@pytest.mark.parametrize("penalty", [0.0, 0.01])
+@pytest.mark.parametrize("penalty", [(0.0, 0.0, 0.0), (0.1, 0.01, 0.01)])
 def test_decision_is_at_least_as_good_as_a_fine_grid(policy, penalty):
     pol, data = policy
     pol.settings.action_penalty = penalty
@@ -81,7 +81,7 @@ def test_decision_is_at_least_as_good_as_a_fine_grid(policy, penalty):
         assert objective[0] <= best + 1e-3 * abs(best) + 1e-9
         # The reported mean and sigma are those of the plain GP (+ prior mean) at the action.
         assert d.q_mean - pol.settings.delta * d.q_sigma == pytest.approx(ucb[0], rel=1e-6)
-    pol.settings.action_penalty = 0.01
+    pol.settings.action_penalty = (0.1, 0.01, 0.01)
 
 
 def test_ucb_gradient_matches_finite_differences(policy):

@@ -1,0 +1,34 @@
+"""Shared by the learning benches: transitions from the simulated station (cached)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from drake_phri.learning.data import Transitions
+
+CACHE = Path(__file__).resolve().parents[1] / "out" / "bench_cache"  # out/ is git-ignored
+
+
+def sim_transitions(n_runs: int, steps: int = 150, seed: int = 0) -> list[Transitions]:
+    """n_runs collection runs of the exploratory policy on diagrams/sim_equal_partner.yaml,
+    cached under out/bench_cache (delete it to re-collect)."""
+    from drake_phri.experiments.collection import SimulatedStation
+    from drake_phri.learning.algorithm import iteration_seed
+    from drake_phri.learning.policy import ExplorationPolicy
+    from drake_phri.station.scenario import load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    station = None
+    out = []
+    for k in range(n_runs):
+        path = CACHE / f"explore_{seed}_{steps}_{k}.npz"
+        if not path.is_file():
+            if station is None:
+                station = SimulatedStation(load_scenario(root / "diagrams/sim_equal_partner.yaml"))
+            policy = ExplorationPolicy(seed=iteration_seed(seed, k, "exploration"))
+            data = station.collect(
+                policy, steps, seed=iteration_seed(seed, k, "collect"), episode=k
+            )
+            data.save(path)
+        out.append(Transitions.load(path))
+    return out

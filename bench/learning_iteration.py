@@ -1,0 +1,139 @@
+"""One learning iteration's wall time (forward model fit + Q + simulated episodes) at 150
+and 600 samples, and the cost of one Q update versus the number of Q points.
+
+Part 1: Algorithm 1 (default LearningConfig: T = 150, E = 30, H = 10, Q budget 600) on a
+station that replays transitions collected beforehand by the exploratory policy on the
+simulated station (diagrams/sim_equal_partner.yaml, cached in out/bench_cache), so the
+collection time is not counted. Iteration 0 has 150 samples, iteration 3 has 600.
+Target: < 20 s per iteration.
+
+Part 2: one Q update (novelty rule -> "retargeted", and "joined") at N Q points, against
+the peer "full refit per update": set_data on the updated targets (Cholesky from scratch,
+O(N^3)). The slope of log(time) over log(N) shows the order (2 vs 3).
+
+Usage: .venv/bin/python bench/learning_iteration.py [--sizes 250 500 1000 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _sim_data import sim_transitions  # noqa: E402
+
+from drake_phri.gp import GaussianProcess  # noqa: E402
+from drake_phri.learning.algorithm import Learner, LearnerState  # noqa: E402
+from drake_phri.learning.config import config_from_dict  # noqa: E402
+from drake_phri.learning.costs import QuadraticCost  # noqa: E402
+from drake_phri.learning.data import Transitions  # noqa: E402
+from drake_phri.learning.q_function import GPQFunction, QConfig  # noqa: E402
+from drake_phri.learning.station import Station  # noqa: E402
+
+
+class ReplayStation(Station):
+    """Returns prepared collection runs in order (the policy is not run)."""
+
+    def __init__(self, runs: list[Transitions]) -> None:
+        self.runs = list(runs)
+
+    def collect(self, policy, num_steps, *, seed=0, episode=0):
+        return self.runs[episode]
+
+
+def part_iterations() -> None:
+    runs = sim_transitions(4)
+    learner = Learner(config_from_dict({}), ReplayStation(runs))
+    state = LearnerState()
+    print("| iteration | samples | forward model s | Q fit s | episodes s | total s | target |")
+    print("|---|---|---|---|---|---|---|")
+    for k in range(4):
+        t0 = time.perf_counter()
+        entry = learner.run_iteration(state)
+        total = time.perf_counter() - t0 - entry["timings"]["collect"]
+        t = entry["timings"]
+        print(
+            f"| {k} | {entry['total_data']} | {t['forward_model']:.2f} | {t['q_fit']:.2f} | "
+            f"{t['episodes']:.2f} | {total:.2f} | {'ok' if total < 20 else 'MISSED'} (< 20) |",
+            flush=True,
+        )
+
+
+def part_updates(sizes: list[int], repeats: int) -> None:
+    runs = sim_transitions(int(np.ceil(max(sizes) / 150)) + 1)
+    data = Transitions.concatenate(runs)
+    cost = QuadraticCost()
+    targets = cost(data.next_states)
+    print(
+        "\n| Q points | update (retarget) ms | update (join) ms | full refit per update ms "
+        "| refit / update |"
+    )
+    print("|---|---|---|---|---|")
+    rows = []
+    for n in sizes:
+        q = GPQFunction(
+            QConfig(budget=n + repeats + 5, n_restarts=0, max_fit_points=300, novelty_threshold=0.0)
+        )
+        q.initialise(data.inputs[:n], targets[:n])
+        rng = np.random.default_rng(n)
+        # retarget: an existing point (variance ~ 0 < threshold 0 is impossible, so use a
+        # threshold of 1: nothing is novel)
+        q.config.novelty_threshold = 1.0
+        t_re = []
+        for _ in range(repeats):
+            x = q.inputs[rng.integers(n)]
+            t0 = time.perf_counter()
+            q.update(x, 0.5)
+            t_re.append(time.perf_counter() - t0)
+        q.config.novelty_threshold = 0.0  # everything is novel: joins while under budget
+        t_join = []
+        for k in range(repeats):
+            x = data.inputs[(n + k) % len(data)] + 1e-3
+            t0 = time.perf_counter()
+            q.update(x, 0.5)
+            t_join.append(time.perf_counter() - t0)
+        g = q.gp
+        peer = GaussianProcess(optimize=False)
+        peer.set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
+        t_full = []
+        for _ in range(max(1, repeats // 4)):
+            y = g.y_train_.copy()
+            y[rng.integers(len(y))] = 0.1
+            t0 = time.perf_counter()
+            peer.set_data(g.X_train_, y)
+            t_full.append(time.perf_counter() - t0)
+        re, jo, fu = (np.median(v) * 1e3 for v in (t_re, t_join, t_full))
+        rows.append((n, re, jo, fu))
+        print(f"| {n} | {re:.2f} | {jo:.2f} | {fu:.2f} | {fu / re:.1f} |", flush=True)
+    logn = np.log([r[0] for r in rows])
+    for name, col in (("retarget", 1), ("join", 2), ("full refit", 3)):
+        slope = np.polyfit(logn, np.log([r[col] for r in rows]), 1)[0]
+        print(f"log-log slope {name}: {slope:.2f}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[250, 500, 1000, 2000])
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--skip-iterations", action="store_true")
+    args = parser.parse_args()
+    print(
+        f"# {platform.platform()}, nproc {os.cpu_count()}, load {os.getloadavg()[0]:.1f}, "
+        "BLAS 1 thread"
+    )
+    with threadpool_limits(1):
+        if not args.skip_iterations:
+            part_iterations()
+        part_updates(args.sizes, args.repeats)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
