@@ -11,7 +11,7 @@ Part 2: one Q update (novelty rule -> "retargeted", and "joined") at N Q points,
 the peer "full refit per update": set_data on the updated targets (Cholesky from scratch,
 O(N^3)). The slope of log(time) over log(N) shows the order (2 vs 3).
 
-Usage: .venv/bin/python bench/learning_iteration.py [--sizes 250 500 1000 2000]
+Usage: .venv/bin/python bench/learning_iteration.py [--sizes 250 500 1000 2000 4000]
 """
 
 from __future__ import annotations
@@ -73,9 +73,9 @@ def part_updates(sizes: list[int], repeats: int) -> None:
     targets = cost(data.next_states)
     print(
         "\n| Q points | update (retarget) ms | update (join) ms | full refit per update ms "
-        "| refit / update |"
+        "| refit / update | local slope retarget / join / refit |"
     )
-    print("|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|")
     rows = []
     for n in sizes:
         q = GPQFunction(
@@ -95,7 +95,10 @@ def part_updates(sizes: list[int], repeats: int) -> None:
         q.config.novelty_threshold = 0.0  # everything is novel: joins while under budget
         t_join = []
         for k in range(repeats):
-            x = data.inputs[(n + k) % len(data)] + 1e-3
+            # a novel point (as the novelty rule would let join): a Q point moved 4 + 0.7 k
+            # input scales along x, far from every other point
+            x = q.inputs[rng.integers(n)].copy()
+            x[0] += (4.0 + 0.7 * k) * q.input_scale[0]
             t0 = time.perf_counter()
             q.update(x, 0.5)
             t_join.append(time.perf_counter() - t0)
@@ -111,7 +114,13 @@ def part_updates(sizes: list[int], repeats: int) -> None:
             t_full.append(time.perf_counter() - t0)
         re, jo, fu = (np.median(v) * 1e3 for v in (t_re, t_join, t_full))
         rows.append((n, re, jo, fu))
-        print(f"| {n} | {re:.2f} | {jo:.2f} | {fu:.2f} | {fu / re:.1f} |", flush=True)
+        if len(rows) > 1:
+            (n0, *a), (n1, *b) = rows[-2], rows[-1]
+            sl = [np.log(y / x) / np.log(n1 / n0) for x, y in zip(a, b, strict=True)]
+            local = " / ".join(f"{v:.2f}" for v in sl)
+        else:
+            local = "-"
+        print(f"| {n} | {re:.2f} | {jo:.2f} | {fu:.2f} | {fu / re:.1f} | {local} |", flush=True)
     logn = np.log([r[0] for r in rows])
     for name, col in (("retarget", 1), ("join", 2), ("full refit", 3)):
         slope = np.polyfit(logn, np.log([r[col] for r in rows]), 1)[0]
@@ -120,7 +129,7 @@ def part_updates(sizes: list[int], repeats: int) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[250, 500, 1000, 2000])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[250, 500, 1000, 2000, 4000])
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--skip-iterations", action="store_true")
     args = parser.parse_args()

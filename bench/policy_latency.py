@@ -60,7 +60,7 @@ class FDPolicy(Policy):
         def value(a: np.ndarray) -> np.ndarray:
             Z = np.hstack([np.tile(s, (len(a), 1)), a]) / u.input_scale
             m, sd = self.predict(Z)
-            return m - delta * sd + lam * np.sum(a * a * ixi2, axis=1)
+            return m - delta * sd + np.sum(lam * a * a * ixi2, axis=1)
 
         def f(a: np.ndarray):
             a = np.atleast_2d(a)
