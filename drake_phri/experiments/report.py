@@ -10,7 +10,8 @@ Verdict rules (documented in the report too):
   the Q trained by Algorithm 1 is below that of the initialised-only Q by more than one
   standard error of the difference (SE = sqrt(s1^2/n1 + s2^2/n2) over trials); "not
   reproduced" otherwise (worse, or a difference within the noise); "not measurable" when
-  either mean is missing.
+  either policy has fewer than 2 trials with an overshoot (a ball that never reached the
+  goal's 5 % band has none).
 - "force compensation lowers the interaction force and its variance": the variant with
   the force term in W_c against the one without: the mean interaction force (over time
   and trials) must be lower by more than one SE of the difference of the per-trial means,
@@ -183,18 +184,23 @@ def overshoot_claim(step_policies: Mapping, trained: str = "trained_q",
                 "why": f"needs step-response metrics of '{trained}' and '{initial}'"}
     t = step_policies[trained]["overshoot"]
     i = step_policies[initial]["overshoot"]
-    cmp = compare_lower(t, i)
-    if cmp["lower"] is None:
+    few = [f"{name} in {s['n']} of {s['n'] + s['n_missing']}" for name, s in
+           ((trained, t), (initial, i)) if s["n"] < 2]
+    if few:
         return {"claim": claim, "verdict": NOT_MEASURABLE, "trained": t.get("mean"),
-                "initial": i.get("mean"), "why": "an overshoot mean is missing (no trial "
-                "measured: e.g. the ball never crossed the new goal)"}
+                "initial": i.get("mean"), "why": "overshoot needs >= 2 trials in which the "
+                "ball reached the goal's 5 % band; it did for " + ", ".join(few)
+                + _stop_note((trained, step_policies[trained].get("safety_stops")),
+                             (initial, step_policies[initial].get("safety_stops")))}
+    cmp = compare_lower(t, i)
     if cmp["lower"]:
         verdict, why = REPRODUCED, "the trained Q overshoots less, by more than one SE"
     elif cmp["difference"] < -cmp["se"]:
         verdict, why = NOT_REPRODUCED, "the trained Q overshoots MORE, by more than one SE"
     else:
         verdict, why = NOT_REPRODUCED, "the difference is within one SE (no clear change)"
-    why += (f" ({t['mean']:.3g} % vs {i['mean']:.3g} %)"
+    why += (f" ({t['mean']:.3g} % vs {i['mean']:.3g} %, over the trials that reached the "
+            f"goal: {t['n']} and {i['n']})"
             + _stop_note((trained, step_policies[trained].get("safety_stops")),
                          (initial, step_policies[initial].get("safety_stops"))))
     return {"claim": claim, "verdict": verdict, "why": why, "trained": t["mean"],
@@ -331,6 +337,17 @@ def render_report(metrics: Mapping) -> str:
             "inputs")
     if run.get("artifacts"):
         add("- artifacts: " + ", ".join(f"{k} in `{v}`" for k, v in run["artifacts"].items()))
+    if run.get("setup"):
+        st = run["setup"]
+        hu, vi = st["human"], st["vision"]
+        add(f"- setup: simulated human role `{hu['role']}` (grip K = {hu['stiffness_N_per_m']} "
+            f"N/m, B = {hu['damping_Ns_per_m']} N s/m, ball-vision delay {hu['delay_s']} s, "
+            f"noise {hu['noise_std']}); robot vision every {vi['period_s']} s, noise "
+            f"{vi['noise_std']}, dropout {vi['dropout_probability']}; control period "
+            f"{st['control_period_s']} s, |a| <= {st['max_velocity']}; the SafetyFilter stops "
+            f"the robot above {st['max_wrist_force_N']} N at the wrist")
+    for name, text in run.get("policies", {}).items():
+        add(f"- `{name}`: {text}")
     add("- everything is simulated (Drake MultibodyPlant, SAP); the numbers below are this "
         "run's, not the paper's.\n")
 
@@ -411,6 +428,10 @@ def render_report(metrics: Mapping) -> str:
         add(f"| {name} | " + " | ".join(_pm(m[k]) for k in STEP_METRICS)
             + f" | {_stops(m.get('safety_stops'))} |")
     add("")
+    add("Reached the goal (trials whose ball entered the 5 % band after the step; only "
+        "those have an overshoot): " + ", ".join(
+            f"{name} {m['reached_goal']} of {sr['trials']}" for name, m in sr["policies"].items()
+            if "reached_goal" in m) + ".\n")
     add("Safety stops: trials in which the SafetyFilter latched a stop (wrist force above "
         "lcm.max_wrist_force, or a non-finite value) and held the command at zero from then "
         "on; the rest of such a trial shows the human alone.\n")

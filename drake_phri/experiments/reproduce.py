@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 import time
 from collections.abc import Sequence
@@ -203,8 +204,29 @@ def _trial_key(sc: Scenario, controller: str, trial, scale: Scale) -> str:
         policy = hashlib.sha256(Path(controller).read_bytes()).hexdigest()
     body = {"scenario": scenario_to_dict(sc), "controller": Path(controller).name,
             "policy": policy, "trial": dataclasses.asdict(trial),
-            "duration": scale.trial_duration, "step_time": scale.step_time}
+            "duration": scale.trial_duration, "step_time": scale.step_time,
+            "code": code_fingerprint()}
     return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """SHA-256 of the package's .py files and the model files beside it, so a cached
+    trial log is reused only by the code that made it."""
+    import hashlib
+
+    import drake_phri
+
+    pkg = Path(drake_phri.__file__).resolve().parent
+    files = sorted(pkg.rglob("*.py"))
+    models = pkg.parent / "models"
+    if models.is_dir():
+        files += sorted(f for f in models.rglob("*") if f.is_file())
+    h = hashlib.sha256()
+    for f in files:
+        h.update(str(f.relative_to(pkg.parent)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 def trial_metrics(log: dict, trial, scale: Scale) -> dict:
@@ -213,7 +235,8 @@ def trial_metrics(log: dict, trial, scale: Scale) -> dict:
     overshoot and settling_time are taken relative to the nominal step (trial.d_start ->
     trial.goal, where the ball starts at rest), so a policy that lets the ball drift
     before the step is not judged on a smaller step; step_metrics' values from the ball's
-    measured position at the step are kept as *_measured_start. Plus safety_stop_time:
+    measured position at the step are kept as *_measured_start. reached_goal: the ball
+    entered the 5 % band after the step; if not, overshoot is nan. Plus safety_stop_time:
     when the SafetyFilter first zeroed the command for a stop (NON_FINITE, STALE or
     FORCE_STOP; nan if never)."""
     from drake_phri.experiments.metrics import overshoot, settling_time, step_metrics
@@ -225,6 +248,13 @@ def trial_metrics(log: dict, trial, scale: Scale) -> dict:
     m["settling_time_measured_start"] = m["settling_time"]
     m["overshoot"] = overshoot(t, d, trial.goal, scale.step_time, trial.d_start)
     m["settling_time"] = settling_time(t, d, trial.goal, scale.step_time, trial.d_start)
+    # Overshoot means something only for a ball that got to the goal: one that never
+    # entered the 5 % band after the step has none (nan, reported as n/a).
+    band = 0.05 * abs(trial.goal - trial.d_start)
+    after = t >= scale.step_time
+    m["reached_goal"] = bool(np.any(np.abs(d[after] - trial.goal) <= band))
+    if not m["reached_goal"]:
+        m["overshoot"] = float("nan")
     status = np.asarray(log["safety_status"]).reshape(-1)
     stops = np.flatnonzero(status >= SafetyStatus.NON_FINITE)
     m["safety_stop_time"] = float(log["t"][stops[0]]) if stops.size else float("nan")
@@ -356,6 +386,7 @@ def step_response_experiment(results: dict[str, list[dict]]) -> dict:
             "return": summary([m["trial_return"] for m in ms]),
             "human_force": summary([m["mean_force"] for m in ms]),
             "safety_stops": _stops(ms),
+            "reached_goal": int(sum(m["reached_goal"] for m in ms)),
         }
     return out
 
@@ -632,6 +663,8 @@ def reproduce(options: Options) -> dict:
         "seeds": {"training": options.seed, "trials": f"derived from seed {options.seed}: "
                   "SeedSequence([seed, 7, i]) -> human and vision seeds of trial i"},
         "scenario": options.scenario_path,
+        "setup": _setup_summary(scenario),
+        "policies": POLICY_DESCRIPTIONS,
         "wall_time_s": wall,
         "timings_s": {"training": t_train, "trials": t_trials},
         "n_jobs": n_workers,
@@ -646,6 +679,32 @@ def reproduce(options: Options) -> dict:
     rep.write_report(out, m)
     _say(options.progress, f"done in {wall:.0f} s: {out / 'report.md'}")
     return m
+
+
+POLICY_DESCRIPTIONS = {
+    "initial_q": "argmin Q_UCB of the Q initialised with the immediate expected cost at the "
+                 "first iteration's data, before any simulated episode (policy_init.npz)",
+    "trained_q": "argmin Q_UCB of the Q after all iterations of Algorithm 1 (policy.npz)",
+    "pd": "BallPDController: the hand-tuned (LQR) ball-on-plank baseline",
+    "passive": "PassiveRobot: zero velocity command (the human does the task alone)",
+    "with_force_term": "trained_q of the run with W_c = diag(1, 0.2, 0.01)",
+}
+
+
+def _setup_summary(sc: Scenario) -> dict[str, Any]:
+    """The scenario numbers a reader needs to judge the results."""
+    h, v = sc.human, sc.vision
+    return {
+        "human": {"role": h.role, "stiffness_N_per_m": h.stiffness, "damping_Ns_per_m": h.damping,
+                  "delay_s": h.delay, "noise_std": h.noise_std},
+        "vision": {"period_s": v.period, "noise_std": v.noise_std,
+                   "dropout_probability": v.dropout_probability},
+        "control_period_s": sc.control_period,
+        "max_velocity": list(sc.command_limits.max_velocity),
+        "max_wrist_force_N": sc.lcm.max_wrist_force,
+        "ball": {"radius_m": sc.ball.radius, "hollow": sc.ball.hollow},
+        "plank_length_m": sc.plank.length,
+    }
 
 
 def _versions() -> dict[str, str]:

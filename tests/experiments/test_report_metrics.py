@@ -202,6 +202,13 @@ def test_trial_metrics_on_a_hand_made_log():
     m = trial_metrics(log, trial, scale)
     assert m["overshoot"] == pytest.approx(25.0)
     assert m["overshoot_measured_start"] == pytest.approx(50.0)  # 0.1 of 0.2
+    assert m["reached_goal"] is True
+    # a ball that never gets within 5 % of the step of the goal has no overshoot
+    d[:] = np.linspace(0.3, 0.67, 12)
+    log["true_ball_state"] = np.column_stack([d, 0 * d])
+    m = trial_metrics(log, trial, scale)
+    assert m["reached_goal"] is False and math.isnan(m["overshoot"])
+    assert math.isnan(m["settling_time"])
 
 
 def test_scales_grow():
@@ -260,6 +267,10 @@ def test_overshoot_claim_follows_the_numbers():
     assert c["verdict"] == rep.REPRODUCED and "initial_q: 2 of 3" in c["why"]
     missing = {"initial_q": _step([np.nan]), "trained_q": _step([5.0])}
     assert rep.overshoot_claim(missing)["verdict"] == rep.NOT_MEASURABLE
+    # 0 % because the trained Q never got there is no improvement
+    unreached = {"initial_q": _step([30, 35, 25]), "trained_q": _step([np.nan, np.nan, 0.0])}
+    c = rep.overshoot_claim(unreached)
+    assert c["verdict"] == rep.NOT_MEASURABLE and "trained_q in 1 of 3" in c["why"]
     assert rep.overshoot_claim({})["verdict"] == rep.NOT_MEASURABLE
 
 

@@ -59,6 +59,7 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
     for p in POLICIES:
         assert len(sr["policies"][p]["overshoot"]["values"]) == SMOKE.step_trials
         assert sr["policies"][p]["safety_stops"]["trials"] == SMOKE.step_trials
+        assert 0 <= sr["policies"][p]["reached_goal"] <= SMOKE.step_trials
     fo = metrics["interaction_force"]["variants"]
     assert set(fo) == set(VARIANTS)
     for v in fo.values():
