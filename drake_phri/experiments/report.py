@@ -300,8 +300,8 @@ def _stop_note(*named: tuple[str, Mapping | None]) -> str:
              if s and s.get("count")]
     if not parts:
         return ""
-    return (" Note: trials ended in a safety stop (robot command held at zero) for "
-            + ", ".join(parts) + ".")
+    return ("; note: trials ended in a safety stop (robot command held at zero) for "
+            + ", ".join(parts))
 
 
 def _figure(name: str, caption: str) -> str:
@@ -436,7 +436,8 @@ def render_report(metrics: Mapping) -> str:
         "lcm.max_wrist_force, or a non-finite value) and held the command at zero from then "
         "on; the rest of such a trial shows the human alone.\n")
     c = claims["overshoot_improves_with_training"]
-    add(f"Claim (overshoot improves with training): **{c['verdict']}**: {c.get('why', '')}.\n")
+    add(f"Claim (overshoot improves with training): **{c['verdict']}**: "
+        f"{c.get('why', '').rstrip('.')}.\n")
 
     fo = metrics["interaction_force"]
     add("## 5. Interaction force with and without the force term in W_c\n")
@@ -455,7 +456,7 @@ def render_report(metrics: Mapping) -> str:
     add("")
     c = claims["force_compensation_lowers_force"]
     add(f"Claim (force compensation lowers the force and its variance): **{c['verdict']}**: "
-        f"{c.get('why', '')}.\n")
+        f"{c.get('why', '').rstrip('.')}.\n")
 
     lc = metrics["learning_curve"]
     add("## 6. Learning curve\n")
