@@ -1,13 +1,10 @@
 """The closed loop: station + goal source + SensorimotorState + controller + SafetyFilter.
 
-    goal source --goal--> SensorimotorState --state--> controller --action-->
-        SafetyFilter --ee_velocity_command--> station
-    station: ee_pose, wrist_wrench, ball_measurement --> SensorimotorState
-    goal source --> station `sim_goal` (the goal the simulated human knows, if any)
-
-The controller connects by port names only (input `state`, output `action`), so a
-baseline (PassiveRobot, BallPDController) and the learned QPolicySystem plug in the
-same way, on the simulated or the hardware station.
+The policy side is wired by drake_phri.station.policy_side.add_policy_side (see its
+diagram), the same function the hardware runner uses. The controller connects by port
+names only (input `state`, output `action`), so a baseline (PassiveRobot,
+BallPDController) and the learned QPolicySystem plug in the same way, on the simulated
+or the hardware station.
 
 Logging: every control period, at the same instant as the controller's decision, a
 ZeroOrderHold samples s, the true ball state, the human's wrench and the safety
@@ -28,17 +25,19 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem, System
-from pydrake.systems.primitives import TrajectorySource, VectorLogSink, ZeroOrderHold
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
+from pydrake.systems.primitives import VectorLogSink, ZeroOrderHold
 
+from drake_phri.station.policy_side import (  # noqa: F401 (re-exported for callers)
+    CONTROLLERS,
+    add_policy_side,
+    check_goal_steps,
+    goal_trajectory,
+    make_controller,
+)
 from drake_phri.station.scenario import Scenario
-from drake_phri.systems.ball_pd_controller import BallPDController
-from drake_phri.systems.passive_robot import PassiveRobot
 from drake_phri.systems.safety_filter import SafetyFilter
 from drake_phri.systems.sensorimotor_state import SensorimotorState
-
-CONTROLLERS = ("passive", "pd")
 
 STATION_LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement")
 LOG_FIELDS = ("t", "s", "a", "true_ball_state", "human_force", "safety_status")
@@ -61,43 +60,6 @@ def parse_goal_steps(text: str) -> list[list[float]]:
         steps.append([t, goal])
     check_goal_steps(steps, "--goal-steps")
     return steps
-
-
-def check_goal_steps(steps: Sequence[Sequence[float]], what: str = "goal_steps") -> None:
-    """Times finite and strictly increasing, goals in [0, 1]; errors name the entry."""
-    if not steps:
-        raise ValueError(f"{what}: needs at least one [t, d_star] entry")
-    for i, step in enumerate(steps):
-        if len(step) != 2 or not np.isfinite(step[0]) or not 0.0 <= step[1] <= 1.0:
-            raise ValueError(f"{what}[{i}]: needs [t, d_star] with d_star in [0, 1], got {step}")
-        if i and not step[0] > steps[i - 1][0]:
-            raise ValueError(
-                f"{what}[{i}]: times must increase, got {step[0]} after {steps[i - 1][0]}"
-            )
-
-
-def goal_trajectory(steps: Sequence[Sequence[float]]) -> PiecewisePolynomial:
-    """The piecewise-constant goal d*(t); the first goal holds from t = 0 (and before)."""
-    check_goal_steps(steps)
-    times = [min(0.0, steps[0][0])] + [float(t) for t, _ in steps[1:]]
-    goals = [float(g) for _, g in steps]
-    times.append(times[-1] + 1.0)  # ZeroOrderHold drops the last sample: repeat it
-    goals.append(goals[-1])
-    return PiecewisePolynomial.ZeroOrderHold(times, np.array([goals]))
-
-
-def make_controller(name: str, scenario: Scenario) -> LeafSystem:
-    """A baseline controller by name: 'passive' or 'pd', set up from the scenario."""
-    if name == "passive":
-        return PassiveRobot(control_period=scenario.control_period)
-    if name == "pd":
-        return BallPDController(
-            control_period=scenario.control_period,
-            max_velocity=scenario.command_limits.max_velocity,
-            plank_travel=scenario.plank.length,
-            hollow_ball=scenario.ball.hollow,
-        )
-    raise ValueError(f"controller '{name}' is not one of {', '.join(CONTROLLERS)}")
 
 
 @dataclass
@@ -152,41 +114,10 @@ def build_closed_loop(
     """
     from drake_phri.station.make_station import make_station
 
-    steps = scenario.goal_steps if goal_steps is None else goal_steps
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", make_station(scenario, meshcat=meshcat))
-    goal = builder.AddNamedSystem("goal_source", TrajectorySource(goal_trajectory(steps)))
-    state = builder.AddNamedSystem("sensorimotor_state", SensorimotorState())
-    if isinstance(controller, str):
-        controller = make_controller(controller, scenario)
-    controller = builder.AddNamedSystem("controller", controller)
-    safety = builder.AddNamedSystem(
-        "safety_filter",
-        SafetyFilter(
-            max_velocity=scenario.command_limits.max_velocity,
-            control_period=scenario.control_period,
-            max_wrist_force=scenario.lcm.max_wrist_force,
-        ),
-    )
-
-    for name in ("ee_pose", "wrist_wrench", "ball_measurement"):
-        builder.Connect(station.GetOutputPort(name), state.GetInputPort(name))
-    builder.Connect(goal.get_output_port(), state.GetInputPort("goal"))
-    if controller.HasInputPort("state"):
-        builder.Connect(state.GetOutputPort("state"), controller.GetInputPort("state"))
-    if controller.HasOutputPort("action"):
-        action = controller.GetOutputPort("action")
-    else:
-        action = controller.get_output_port(0)
-    builder.Connect(action, safety.GetInputPort("action"))
-    builder.Connect(station.GetOutputPort("wrist_wrench"), safety.GetInputPort("wrist_wrench"))
-    if station.HasOutputPort("status_age"):
-        builder.Connect(station.GetOutputPort("status_age"), safety.GetInputPort("status_age"))
-    builder.Connect(
-        safety.GetOutputPort("ee_velocity_command"), station.GetInputPort("ee_velocity_command")
-    )
-    if station.HasInputPort("sim_goal"):
-        builder.Connect(goal.get_output_port(), station.GetInputPort("sim_goal"))
+    side = add_policy_side(builder, station, controller, scenario, goal_steps)
+    state, action, safety = side.sensorimotor_state, side.action, side.safety_filter
 
     period = scenario.control_period
     sources = {
@@ -211,7 +142,9 @@ def build_closed_loop(
         loggers[name] = logger
     diagram = builder.Build()
     diagram.set_name("closed_loop")
-    return ClosedLoop(diagram, station, controller, state, safety, period, loggers, scenario)
+    return ClosedLoop(
+        diagram, station, side.controller, state, safety, period, loggers, scenario
+    )
 
 
 def make_simulator(loop: ClosedLoop, realtime_rate: float = 0.0) -> Simulator:

@@ -109,9 +109,9 @@ def make_robot_emulator(
         builder.Connect(sender.GetOutputPort(port), publisher.get_input_port())
 
     if station.HasInputPort("sim_goal"):
-        from drake_phri.station.runner import make_goal_source
+        from drake_phri.station.policy_side import make_goal_source
 
-        goal = builder.AddNamedSystem("goal", make_goal_source(scenario))
+        goal = builder.AddNamedSystem("goal", make_goal_source(scenario.goal_steps))
         builder.Connect(goal.get_output_port(), station.GetInputPort("sim_goal"))
     diagram = builder.Build()
     diagram.set_name("robot_emulator")

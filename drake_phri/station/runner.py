@@ -32,8 +32,6 @@ from pydrake.systems.framework import (
     EventStatus,
     LeafSystem,
 )
-from pydrake.systems.primitives import TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
 from drake_phri.learning.artifacts import ArtifactError
 from drake_phri.station import lcm_messages
@@ -43,9 +41,9 @@ from drake_phri.station.hardware_station import (
     make_hardware_station,
     validate_lcm_config,
 )
+from drake_phri.station.policy_side import add_policy_side, make_controller
 from drake_phri.station.scenario import Scenario, ScenarioError, load_scenario
 from drake_phri.systems.safety_filter import SafetyFilter, SafetyStatus
-from drake_phri.systems.sensorimotor_state import SensorimotorState
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -66,43 +64,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=60.0, help="seconds to run")
     parser.add_argument("--log", type=Path, default=Path("runs/hardware/hw.npz"), help="log")
     parser.add_argument("--lcm-url", default=None, help="override the scenario's lcm.url")
-
-
-def make_safety_filter(scenario: Scenario) -> SafetyFilter:
-    """The SafetyFilter with the scenario's limits (both stations use this)."""
-    return SafetyFilter(
-        scenario.command_limits.max_velocity,
-        scenario.control_period,
-        scenario.lcm.max_wrist_force,
-        update_period=1.0 / scenario.lcm.command_rate,
-    )
-
-
-def make_goal_source(scenario: Scenario) -> TrajectorySource:
-    """The goal d* as a zero-order hold of scenario.goal_steps (the first from t = 0)."""
-    steps = sorted(scenario.goal_steps, key=lambda step: step[0])
-    times = [0.0] + [float(t) for t, _ in steps[1:]] + [1e9]
-    values = [float(d) for _, d in steps] + [float(steps[-1][1])]
-    trajectory = PiecewisePolynomial.ZeroOrderHold(times, np.array([values]))
-    return TrajectorySource(trajectory)
-
-
-def make_baseline_controller(scenario: Scenario, name: str) -> LeafSystem:
-    """A baseline with the controller ports (state -> action)."""
-    if name == "passive":
-        from drake_phri.systems.passive_robot import PassiveRobot
-
-        return PassiveRobot(scenario.control_period)
-    if name in ("pd", "ball_pd"):
-        from drake_phri.systems.ball_pd_controller import BallPDController
-
-        return BallPDController(
-            scenario.control_period,
-            scenario.command_limits.max_velocity,
-            plank_travel=scenario.plank.length,
-            hollow_ball=scenario.ball.hollow,
-        )
-    raise ValueError(f"unknown controller '{name}', expected one of {', '.join(CONTROLLERS)}")
 
 
 def load_policy_controller(path: Path, scenario: Scenario) -> LeafSystem:
@@ -130,21 +91,9 @@ def build_hardware_loop(
     """The closed loop around the hardware station; `sink` gets one row per decision."""
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("hardware_station", make_hardware_station(scenario, lcm))
-    goal = builder.AddNamedSystem("goal", make_goal_source(scenario))
-    sensorimotor = builder.AddNamedSystem("sensorimotor_state", SensorimotorState())
-    builder.AddNamedSystem("controller", controller)
-    safety = builder.AddNamedSystem("safety_filter", make_safety_filter(scenario))
+    side = add_policy_side(builder, station, controller, scenario)
+    sensorimotor, safety = side.sensorimotor_state, side.safety_filter
     recorder = builder.AddNamedSystem("recorder", DecisionRecorder(scenario.control_period, sink))
-    for port in ("ee_pose", "wrist_wrench", "ball_measurement"):
-        builder.Connect(station.GetOutputPort(port), sensorimotor.GetInputPort(port))
-    builder.Connect(goal.get_output_port(), sensorimotor.GetInputPort("goal"))
-    builder.Connect(sensorimotor.GetOutputPort("state"), controller.GetInputPort("state"))
-    builder.Connect(controller.GetOutputPort("action"), safety.GetInputPort("action"))
-    builder.Connect(station.GetOutputPort("wrist_wrench"), safety.GetInputPort("wrist_wrench"))
-    builder.Connect(station.GetOutputPort("status_age"), safety.GetInputPort("status_age"))
-    builder.Connect(
-        safety.GetOutputPort("ee_velocity_command"), station.GetInputPort("ee_velocity_command")
-    )
     builder.Connect(sensorimotor.GetOutputPort("state"), recorder.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("action"), recorder.GetInputPort("action"))
     builder.Connect(safety.GetOutputPort("ee_velocity_command"), recorder.GetInputPort("command"))
@@ -351,7 +300,7 @@ def main(args: argparse.Namespace) -> int:
             controller = load_policy_controller(args.policy, scenario)
             source = str(args.policy)
         else:
-            controller = make_baseline_controller(scenario, args.controller)
+            controller = make_controller(args.controller, scenario)
             source = f"controller:{args.controller}"
     except (ArtifactError, ValueError, OSError) as err:
         return _fail(f"{err}; the policy was not used, nothing was sent", EXIT_BAD_INPUT)
