@@ -7,9 +7,12 @@ Rows (each the median wall time of --repeats runs; diagram build time not counte
   station, no fixture   make_sim_station, fixture off, constant command
   station (default)     make_sim_station(sim_default.yaml): fixture on, constant command
   station, dt 0.002     the default station at the old 2 ms plant step
+  full closed loop      build_closed_loop(sim_equal_partner.yaml, "pd"): station + human
+                        partner + vision + SensorimotorState + PD + SafetyFilter + logger,
+                        goal step 0.3 -> 0.7 (the diagram that training and trials run)
 Prints the real-time factor (simulated s / wall s), the wall-time ratio to the bare
 plant, and the same from this process's CPU time (less sensitive to other processes
-sharing the cores). Target: the default station >= 10x real time.
+sharing the cores). Targets: the default station and the full closed loop >= 10x real time.
 
 Usage: .venv/bin/python bench/sim_speed.py [--duration 20] [--repeats 3]
 """
@@ -29,6 +32,7 @@ os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
 from pydrake.systems.analysis import Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 
+from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator  # noqa: E402
 from drake_phri.station.scenario import Scenario, load_scenario  # noqa: E402
 from drake_phri.station.sim_station import add_plant_and_models, make_sim_station  # noqa: E402
 
@@ -62,11 +66,19 @@ def station(scenario: Scenario):
     return diagram, prepare
 
 
+def closed_loop(scenario: Scenario):
+    loop = build_closed_loop(scenario, "pd", goal_steps=[[0.0, 0.3], [5.0, 0.7]])
+    return loop, None
+
+
 def time_run(build, scenario: Scenario, duration: float) -> tuple[float, float]:
     """(wall s, CPU s of this process) to simulate `duration` s."""
-    diagram, prepare = build(scenario)
-    simulator = Simulator(diagram)
-    prepare(simulator.get_mutable_context())
+    system, prepare = build(scenario)
+    if prepare is None:  # a ClosedLoop: its own simulator set-up
+        simulator = make_simulator(system)
+    else:
+        simulator = Simulator(system)
+        prepare(simulator.get_mutable_context())
     simulator.Initialize()
     wall, cpu = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(duration)
@@ -78,6 +90,7 @@ def main() -> None:
     parser.add_argument("--scenario", default="diagrams/sim_default.yaml")
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--loop-scenario", default="diagrams/sim_equal_partner.yaml")
     args = parser.parse_args()
 
     default = load_scenario(args.scenario)
@@ -90,6 +103,7 @@ def main() -> None:
         ("station, no fixture", station, no_fixture),
         ("station (default)", station, default),
         ("station, dt 0.002", station, fine_step),
+        ("full closed loop", closed_loop, load_scenario(args.loop_scenario)),
     ]
     print(
         f"simulated {args.duration:g} s, plant step {default.time_step:g} s, "
@@ -108,9 +122,10 @@ def main() -> None:
         results[name] = wall
         cells = [wall, args.duration / wall, wall / peer, cpu, args.duration / cpu]
         print(f"{name:22s}" + "".join(f"{c:12.2f}" for c in cells))
-    rtf = args.duration / results["station (default)"]
-    verdict = "met" if rtf >= TARGET_RTF else "NOT met"
-    print(f"target: default station >= {TARGET_RTF:g}x real time (wall): {verdict} ({rtf:.1f}x)")
+    for name in ("station (default)", "full closed loop"):
+        rtf = args.duration / results[name]
+        verdict = "met" if rtf >= TARGET_RTF else "NOT met"
+        print(f"target: {name} >= {TARGET_RTF:g}x real time (wall): {verdict} ({rtf:.1f}x)")
     print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 
 
