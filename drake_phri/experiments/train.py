@@ -110,7 +110,12 @@ class TrainingRun:
         self.config = config
         self.collection = collection or CollectionSettings()
         self.progress = progress
-        self.station = SimulatedStation(scenario, self.collection, progress)
+        if scenario.hardware:  # collect on the robot (or the emulator) behind scenario.lcm
+            from drake_phri.station.hardware_collect import HardwareDataStation
+
+            self.station = HardwareDataStation(scenario, log_dir=self.out / "hardware_logs")
+        else:
+            self.station = SimulatedStation(scenario, self.collection, progress)
         self.learner = Learner(config, self.station, progress)
         self.identity = {
             "config": config_to_dict(config),
