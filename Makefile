@@ -9,7 +9,7 @@ export MPLBACKEND ?= Agg
 # ~10 ms per call on 2 cores. One thread each keeps the GP math fast and steady.
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench figures clean
+.PHONY: demo test lint bench clean
 
 $(STAMP): pyproject.toml
 	command -v dot >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq graphviz; } \
@@ -29,7 +29,8 @@ test: lint
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	for f in bench/*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+	# bench/_*.py are helpers of the scripts, not benchmarks.
+	for f in bench/[!_]*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache
