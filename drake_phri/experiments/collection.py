@@ -2,11 +2,13 @@
 
 collect(policy, T) builds the closed loop (experiments/closed_loop.py) around a
 QPolicySystem holding `policy`, runs it for T + 2 control periods and pairs the logged
-states and actions from t = T_c on into T transitions (the tick at t = 0 is skipped: the
-wrist sensor reads 0 there; rows with an invalid state are dropped, see
-Transitions.from_trajectory). Each run draws, from its seed, the ball's start position,
-a schedule of goals (a new goal every `goal_interval` s) and the seeds of the human's and
-the vision's noise, so successive iterations see different situations.
+states and the executed commands (executed_actions: the SafetyFilter's clamp and stops
+applied to the policy's actions) from t = T_c on into T transitions (the tick at t = 0 is
+skipped: the wrist sensor reads 0 there; rows with an invalid state and periods in which a
+stop began are dropped, see Transitions.from_trajectory). Each run draws, from its seed,
+the ball's start position, a schedule of goals (a new goal every `goal_interval` s) and
+the seeds of the human's and the vision's noise, so successive iterations see different
+situations.
 """
 
 from __future__ import annotations
@@ -96,7 +98,29 @@ class SimulatedStation(Station):
         policy.reset(seed)
         log = run_policy(sc, policy, num_steps, self.progress)
         self.last_log = log
-        s, a = log["s"][1 : num_steps + 2], log["a"][1 : num_steps + 1]
+        s = log["s"][1 : num_steps + 2]
+        status = np.asarray(log["safety_status"]).reshape(-1)[1 : num_steps + 2]
+        a = executed_actions(
+            log["a"][1 : num_steps + 1], status, self.scenario.command_limits.max_velocity
+        )
         if s.shape[0] != num_steps + 1:
             raise RuntimeError(f"collect: expected {num_steps + 1} logged states, got {len(s)}")
         return Transitions.from_trajectory(s, a, episode)
+
+
+def executed_actions(actions: np.ndarray, status: np.ndarray, max_velocity) -> np.ndarray:
+    """The commands the station executed in each control period, from the controller's
+    actions a_0..a_{T-1} (T, 3) and the SafetyFilter's status at the ticks 0..T (T+1,):
+    a_k clamped to +-max_velocity; 0 where the period began stopped (status k is
+    NON_FINITE, STALE or FORCE_STOP: the filter commanded zero); NaN (the transition is
+    dropped) where a stop began inside the period (status k fine, status k+1 a stop), so
+    only part of a_k was executed. The controller's action alone would pair every period
+    after a latched force stop with the dynamics of a robot that did not move."""
+    from drake_phri.systems.safety_filter import SafetyStatus
+
+    stops = (SafetyStatus.NON_FINITE, SafetyStatus.STALE, SafetyStatus.FORCE_STOP)
+    a = np.clip(np.asarray(actions, dtype=float), -np.asarray(max_velocity), max_velocity)
+    stopped = np.isin(np.asarray(status, dtype=float).round(), [int(c) for c in stops])
+    a[stopped[:-1]] = 0.0
+    a[~stopped[:-1] & stopped[1:]] = np.nan
+    return a

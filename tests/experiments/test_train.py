@@ -172,21 +172,68 @@ def test_resume_after_kill_matches_an_uninterrupted_run(tmp_path, small_config):
     assert ma == mb
 
 
+def test_transitions_pair_states_with_the_executed_commands():
+    """collection.executed_actions, against the SafetyFilter's rules written out: clamped
+    to xi; zero in periods that begin stopped (a latched force stop, stale status, a
+    non-finite value); dropped (NaN) where a stop begins inside the period."""
+    from drake_phri.experiments.collection import executed_actions
+    from drake_phri.systems.safety_filter import SafetyStatus as S
+
+    a = np.array(
+        [
+            [0.05, -0.02, 0.1],
+            [0.3, 0.0, -0.5],
+            [0.01, 0.02, 0.03],
+            [0.04, 0.0, 0.0],
+            [0.02, 0.01, 0.0],
+            [0.0, 0.05, 0.1],
+        ]
+    )
+    status = np.array(
+        [S.OK, S.CLAMPED, S.OK, S.STALE, S.OK, S.FORCE_STOP, S.FORCE_STOP], dtype=float
+    )
+    got = executed_actions(a, status, [0.1, 0.1, 0.2])
+    expect = np.array(
+        [[0.05, -0.02, 0.1], [0.1, 0.0, -0.2], [np.nan] * 3, [0.0] * 3, [np.nan] * 3, [0.0] * 3]
+    )
+    np.testing.assert_array_equal(got, expect)
+    np.testing.assert_array_equal(a[0], [0.05, -0.02, 0.1])  # input left as it was
+
+
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known (issue 5 follow-up): at seed 0 the initialised-only policy trips the "
+    "SafetyFilter's wrist-force stop ~1.3 s into every trial (grip strain: commanded z and "
+    "theta that do not turn the plank about the partner's grip), the trained one in some; "
+    "the test used to pass only because the equal partner settles the ball alone once the "
+    "robot is stopped. Without stops the trained Q does not beat the initialised-only Q",
+)
 def test_learning_works_with_the_equal_partner(tmp_path):
     """3 iterations of Algorithm 1 at the default sizes (T = 150, E = 30, H = 10) with the
-    `equal` partner: on 5 seeded goal-step trials the trained policy's mean return (sum of
-    c(s_k) after the step) is below the initialised-only Q's, and the ball settles within
-    +-0.05 of the goal in every trial."""
-    from drake_phri.experiments.evaluate import evaluate_controllers, make_trials
+    `equal` partner: on 5 seeded goal-step trials no policy trips the SafetyFilter's
+    force stop (a stopped robot leaves the task to the partner, which says nothing about
+    the policy), the trained policy's mean return (sum of c(s_k) after the step) is below
+    the initialised-only Q's, and the ball settles within +-0.05 of the goal in every
+    trial."""
+    from drake_phri.experiments.evaluate import make_trials
     from drake_phri.learning.config import config_from_dict
+    from drake_phri.systems.safety_filter import SafetyStatus
 
     config = config_from_dict({"seed": 0})
     sc = load_scenario(SCENARIO)
     run = TrainingRun(tmp_path / "run", sc, str(SCENARIO), config)
     state = run.run(3, run.start_or_resume(False))
     controllers = {"init": state.initial_policy, "trained": state.policy}
-    results = evaluate_controllers(sc, controllers, make_trials(5, 0), QuadraticCost(), 20.0, 1.0)
+    results: dict[str, list] = {name: [] for name in controllers}
+    stops = []
+    for name, policy in controllers.items():
+        for trial in make_trials(5, 0):
+            m, log = run_step_trial(sc, policy, trial, QuadraticCost(), 20.0, 1.0)
+            results[name].append(m)
+            if np.any(np.asarray(log["safety_status"]) == SafetyStatus.FORCE_STOP):
+                stops.append((name, trial.index))
+    assert not stops, f"force stops (policy, trial): {stops}"
     init = np.mean([m.trial_return for m in results["init"]])
     trained = np.mean([m.trial_return for m in results["trained"]])
     settled = [m.settled_within for m in results["trained"]]
