@@ -34,9 +34,9 @@ from pydrake.systems.lcm import (
 )
 
 from drake_phri.station.command_receiver import PhriCommandReceiver
-from drake_phri.station.hardware_station import validate_lcm_config
+from drake_phri.station.hardware_station import load_hardware_scenario, validate_lcm_config
 from drake_phri.station.lcm_raw import RawLcmHistorySerializer
-from drake_phri.station.scenario import Scenario, ScenarioError, load_scenario
+from drake_phri.station.scenario import Scenario, ScenarioError
 from drake_phri.station.status_sender import PhriStatusSender
 
 STATION_NAME = "sim_station"
@@ -138,10 +138,7 @@ def _stop_on_sigterm() -> None:
 
 def main(args: argparse.Namespace) -> int:
     try:
-        scenario = load_scenario(args.scenario)
-        if args.lcm_url:
-            scenario.lcm.url = args.lcm_url
-        validate_lcm_config(scenario.lcm, source=str(args.scenario))
+        scenario = load_hardware_scenario(args.scenario, args.lcm_url)
     except ScenarioError as err:
         print(f"drake-phri emulate-robot: {err}", file=sys.stderr)
         return 2

@@ -11,6 +11,7 @@ policy side connects by port name only. Protocol: docs/hardware_protocol.md.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from drake import lcmt_robot_state
 from pydrake.lcm import DrakeLcm, DrakeLcmInterface
@@ -24,7 +25,7 @@ from pydrake.systems.lcm import (
 
 from drake_phri.station.command_sender import PhriCommandSender
 from drake_phri.station.lcm_raw import RawLcmHistorySerializer
-from drake_phri.station.scenario import LcmConfig, Scenario, ScenarioError
+from drake_phri.station.scenario import LcmConfig, Scenario, ScenarioError, load_scenario
 from drake_phri.station.status_receiver import PhriStatusReceiver
 
 # Ports a hardware station exports (DESIGN.md's station ports + status_age).
@@ -32,6 +33,16 @@ INPUT_PORTS = ("ee_velocity_command",)
 OUTPUT_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "status_age")
 RECEIVER_NAME = "status_receiver"
 COMMAND_SENDER_NAME = "command_sender"
+
+
+def load_hardware_scenario(path: str | Path, lcm_url: str | None = None) -> Scenario:
+    """load_scenario + an optional lcm.url override + validate_lcm_config (the set-up
+    of emulate-robot and run-hardware); raises ScenarioError naming the file and key."""
+    scenario = load_scenario(path)
+    if lcm_url:
+        scenario.lcm.url = lcm_url
+    validate_lcm_config(scenario.lcm, source=str(path))
+    return scenario
 
 
 def validate_lcm_config(config: LcmConfig, source: str = "scenario") -> None:

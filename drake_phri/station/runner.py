@@ -38,11 +38,11 @@ from drake_phri.station import lcm_messages
 from drake_phri.station.decision_log import DecisionLog, DecisionRecorder
 from drake_phri.station.hardware_station import (
     RECEIVER_NAME,
+    load_hardware_scenario,
     make_hardware_station,
-    validate_lcm_config,
 )
 from drake_phri.station.policy_side import add_policy_side, make_controller
-from drake_phri.station.scenario import Scenario, ScenarioError, load_scenario
+from drake_phri.station.scenario import Scenario, ScenarioError
 from drake_phri.systems.safety_filter import SafetyFilter, SafetyStatus
 
 EXIT_OK = 0
@@ -286,10 +286,7 @@ def _fail(message: str, code: int) -> int:
 
 def main(args: argparse.Namespace) -> int:
     try:
-        scenario = load_scenario(args.scenario)
-        if args.lcm_url:
-            scenario.lcm.url = args.lcm_url
-        validate_lcm_config(scenario.lcm, source=str(args.scenario))
+        scenario = load_hardware_scenario(args.scenario, args.lcm_url)
     except ScenarioError as err:
         return _fail(str(err), EXIT_BAD_INPUT)
     if not args.duration > 0:

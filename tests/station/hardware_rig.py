@@ -39,6 +39,16 @@ def scenario_file(tmp_path: Path, k: int, **lcm) -> tuple[Scenario, Path]:
     return scenario, path
 
 
+def wait_for(condition, timeout: float) -> bool:
+    """Polls until condition() holds (e.g. a subprocess started); False after timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.02)
+    return False
+
+
 def drake_phri(*args: str, **kwargs) -> subprocess.Popen:
     env = dict(os.environ, DRAKE_ALLOW_NETWORK="lcm:meshcat", PYTHONUNBUFFERED="1")
     return subprocess.Popen(

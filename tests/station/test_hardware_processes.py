@@ -4,19 +4,17 @@ import signal
 import time
 
 import numpy as np
-from hardware_rig import CommandListener, drake_phri, finish, make_test_policy, scenario_file
+from hardware_rig import (
+    CommandListener,
+    drake_phri,
+    finish,
+    make_test_policy,
+    scenario_file,
+    wait_for,
+)
 
 from drake_phri.learning.policy import UCBPolicy
 from drake_phri.station.decision_log import load_hardware_log
-
-
-def _wait_for(condition, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def test_emulator_and_runner_for_10_s_then_the_emulator_is_killed(tmp_path):
@@ -31,7 +29,7 @@ def test_emulator_and_runner_for_10_s_then_the_emulator_is_killed(tmp_path):
         "--duration", "60", "--log", str(log),
     )  # fmt: skip
     try:
-        assert _wait_for(lambda: len(listener.commands) > 0, 60), "no command on the bus"
+        assert wait_for(lambda: len(listener.commands) > 0, 60), "no command on the bus"
         wall_start, n_start = time.monotonic(), len(listener.commands)
         time.sleep(10.0)
         wall_kill, n_kill = time.monotonic(), len(listener.commands)

@@ -13,6 +13,7 @@ from hardware_rig import (
     finish,
     make_test_policy,
     scenario_file,
+    wait_for,
 )
 from pydrake.systems.analysis import Simulator
 
@@ -20,16 +21,6 @@ from drake_phri.station import lcm_messages as m
 from drake_phri.station.decision_log import load_hardware_log
 from drake_phri.systems.ball_pd_controller import BallPDController
 from drake_phri.systems.safety_filter import SafetyStatus
-
-
-def _wait_for(condition, timeout):
-    """Polls until condition() holds (start-up of a subprocess); False after timeout."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def _first_command_after(utimes, twists, t):
@@ -68,7 +59,7 @@ def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_
         "--duration", "8", "--log", str(log),
     )  # fmt: skip
     try:
-        assert _wait_for(lambda: len(robot.commands) > 60, 30), "runner never commanded"
+        assert wait_for(lambda: len(robot.commands) > 60, 30), "runner never commanded"
         for bad in (
             m.encode_robot_status(1, [math.nan, 0.9, 0.0]),
             m.encode_robot_status(1, [0.6, 0.9, 0.0])[:-2],
@@ -125,7 +116,7 @@ def test_silent_robot_zero_commands_then_exit_with_a_stale_message(tmp_path):
         "--duration", "60", "--log", str(log),
     )  # fmt: skip
     try:
-        assert _wait_for(lambda: len(robot.commands) > 100, 30), "runner never commanded"
+        assert wait_for(lambda: len(robot.commands) > 100, 30), "runner never commanded"
         robot.silence()
         code, out, err = finish(runner, 30)
         time.sleep(0.1)
