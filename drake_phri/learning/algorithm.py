@@ -34,6 +34,7 @@ from drake_phri.learning.data import Transitions
 from drake_phri.learning.forward_model import ForwardModel
 from drake_phri.learning.policy import ExplorationPolicy, GreedyQPolicy, UCBPolicy
 from drake_phri.learning.q_function import GPQFunction
+from drake_phri.learning.search import search_coordinates
 from drake_phri.learning.station import Policy, Station
 
 _PURPOSES = {"collect": 1, "forward_model": 2, "q": 3, "episodes": 4, "exploration": 5}
@@ -174,6 +175,14 @@ class Learner:
 
         return backup
 
+    def random_action(self, rng: np.random.Generator) -> np.ndarray:
+        """The episodes' exploratory action: uniform over the search coordinates' box
+        (search.py; = uniform in +-xi for the paper's coordinates)."""
+        s = self.config.search
+        B, xi_v = search_coordinates(self.xi, s.pivot_arm, s.deviation_fraction)
+        v = rng.uniform(-xi_v, xi_v)
+        return v if s.pivot_arm == 0.0 else B @ v
+
     def simulate_episodes(self, q: GPQFunction, fm: ForwardModel, data: Transitions, it: int):
         """E epsilon-greedy episodes of H steps on the forward model, updating q."""
         c = self.config
@@ -185,7 +194,7 @@ class Learner:
             s = data.states[rng.integers(len(data))].copy()
             for _ in range(c.horizon):
                 if rng.random() < c.epsilon:
-                    a = rng.uniform(-self.xi, self.xi)
+                    a = self.random_action(rng)
                 else:
                     a = greedy.decide(s).action
                 _, _, s_next = fm.sample_next(s, a, rng)

@@ -5,6 +5,17 @@ with analytic gradients: df/dalpha = df/da * da/dalpha. Starts: the previous act
 any), the zero action, and the best `n_grid_starts` points of a small grid of alpha values
 (`grid_levels` per axis). The same search serves the policy (argmin Q_UCB) and the
 Q update (min_a' E[Q(s', a')]).
+
+Search coordinates (ours; the defaults pivot_arm = 0, deviation_fraction = 1 are the paper's
+search over a itself). The plank's pitch is set by the two grip heights, so of the robot's
+end motions only turning the plank about the partner's grip, z_dot = L theta_dot (L =
+pivot_arm, robot grip -> partner's grip), leaves the partner's grip unstrained. With
+pivot_arm = L > 0 the search runs over v = [x_dot, z_dot - L theta_dot, theta_dot], each
+v_j = xi'_j tanh(alpha_j / 2) (the paper's squashing), with xi' = [f xi_x, f xi_z,
+min(xi_theta, (1 - f) xi_z / L)] (f = deviation_fraction), so a = [v_0, v_1 + L v_2, v_2]
+stays inside +-xi: the pivot motion is one coordinate and the strain rates are bounded by
+f xi. f = 0 restricts the search to the pivot family (coordinates with xi'_j = 0 are held
+at 0). The action a = [x_dot, z_dot, theta_dot] itself is unchanged everywhere else.
 """
 
 from __future__ import annotations
@@ -27,6 +38,28 @@ class SearchSettings:
     rprop: RpropSettings = field(
         default_factory=lambda: RpropSettings(max_iter=15, step_tol=2e-2, f_tol=1e-5)
     )
+    pivot_arm: float = 0.0  # m, L of the search coordinates (0 = search over a itself)
+    deviation_fraction: float = 1.0  # f: strain-rate bounds as a fraction of xi
+
+
+def search_coordinates(
+    xi: np.ndarray, pivot_arm: float = 0.0, deviation_fraction: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """(B (3, 3), xi' (3,)): a = B v, |v_j| < xi'_j (see the module docstring)."""
+    xi = np.asarray(xi, dtype=float)
+    L, f = float(pivot_arm), float(deviation_fraction)
+    if not (np.isfinite(L) and L >= 0.0):
+        raise ValueError(f"search 'pivot_arm' must be >= 0, got {pivot_arm}")
+    if not 0.0 <= f <= 1.0:
+        raise ValueError(f"search 'deviation_fraction' must be in [0, 1], got {f}")
+    B = np.eye(xi.shape[0])
+    if L == 0.0:
+        return B, xi.copy()
+    if f == 1.0:
+        raise ValueError("search 'deviation_fraction' must be < 1 when 'pivot_arm' > 0")
+    B[1, 2] = L
+    xi_v = np.array([f * xi[0], f * xi[1], min(xi[2], (1.0 - f) * xi[1] / L)])
+    return B, xi_v
 
 
 def _grid(levels: tuple[float, ...], dim: int) -> np.ndarray:
@@ -48,22 +81,30 @@ def minimise_over_actions(
     s = settings or SearchSettings()
     xi = np.asarray(xi, dtype=float)
     action_from_alpha(np.zeros_like(xi), xi)  # validates xi once
-    dim = xi.shape[0]
-    half_xi = 0.5 * xi
+    B, xi_v = search_coordinates(xi, s.pivot_arm, s.deviation_fraction)
+    free = xi_v > 0.0  # coordinates searched; the others are held at 0
+    xs = xi_v[free]
+    Bf = B[:, free]
+    dim = int(free.sum())
+    half_xi = 0.5 * xs
+
+    def to_action(alpha: np.ndarray) -> np.ndarray:
+        return action_from_alpha(alpha, xs) @ Bf.T
 
     def fg(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        t = np.tanh(0.5 * alpha)  # a = xi t, da/dalpha = xi (1 - t^2) / 2 (actions.py)
-        f, g = value_and_grad(xi * t)
-        return f, g * (half_xi * (1.0 - t * t))
+        t = np.tanh(0.5 * alpha)  # v = xi' t, dv/dalpha = xi' (1 - t^2) / 2 (actions.py)
+        f, g = value_and_grad((xs * t) @ Bf.T)
+        return f, (g @ Bf) * (half_xi * (1.0 - t * t))
 
     starts = [np.zeros((1, dim))]
     if previous is not None and np.all(np.isfinite(previous)):
-        starts.insert(0, alpha_from_action(np.reshape(previous, (1, dim)), xi))
+        v_prev = np.linalg.solve(B, np.reshape(previous, xi.shape[0]))[free]
+        starts.insert(0, alpha_from_action(np.reshape(v_prev, (1, dim)), xs))
     if s.n_grid_starts > 0 and s.grid_levels:
         G = _grid(s.grid_levels, dim)
-        fG, _ = value_and_grad(action_from_alpha(G, xi))
+        fG, _ = value_and_grad(to_action(G))
         order = np.argsort(fG, kind="stable")[: s.n_grid_starts]
         starts.append(G[order])
     res = irprop_plus(fg, np.vstack(starts), s.rprop)
     k = int(np.argmin(res.f))
-    return action_from_alpha(res.x[k], xi), float(res.f[k])
+    return to_action(res.x[k]), float(res.f[k])
