@@ -19,6 +19,7 @@ lcm:
   command_timeout: 0.1
   first_status_timeout: 10.0
   silence_timeout: 1.0
+safety:
   max_wrist_force: 60.0
 # What the emulator simulates (ignored by run-hardware): the human partner holds the
 # far end with equal role; the vision samples the ball at 4 Hz.

@@ -433,7 +433,7 @@ def render_report(metrics: Mapping) -> str:
             f"{name} {m['reached_goal']} of {sr['trials']}" for name, m in sr["policies"].items()
             if "reached_goal" in m) + ".\n")
     add("Safety stops: trials in which the SafetyFilter latched a stop (wrist force above "
-        "lcm.max_wrist_force, or a non-finite value) and held the command at zero from then "
+        "safety.max_wrist_force, or a non-finite value) and held the command at zero from then "
         "on; the rest of such a trial shows the human alone.\n")
     c = claims["overshoot_improves_with_training"]
     add(f"Claim (overshoot improves with training): **{c['verdict']}**: "

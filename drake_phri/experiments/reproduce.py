@@ -701,7 +701,7 @@ def _setup_summary(sc: Scenario) -> dict[str, Any]:
                    "dropout_probability": v.dropout_probability},
         "control_period_s": sc.control_period,
         "max_velocity": list(sc.command_limits.max_velocity),
-        "max_wrist_force_N": sc.lcm.max_wrist_force,
+        "max_wrist_force_N": sc.safety.max_wrist_force,
         "ball": {"radius_m": sc.ball.radius, "hollow": sc.ball.hollow},
         "plank_length_m": sc.plank.length,
     }

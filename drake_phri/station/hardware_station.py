@@ -73,7 +73,6 @@ def validate_lcm_config(config: LcmConfig, source: str = "scenario") -> None:
         "command_timeout",
         "first_status_timeout",
         "silence_timeout",
-        "max_wrist_force",
     ):
         value = getattr(config, key)
         if not (math.isfinite(value) and value > 0):

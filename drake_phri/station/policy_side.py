@@ -87,7 +87,7 @@ def make_safety_filter(scenario: Scenario) -> SafetyFilter:
     return SafetyFilter(
         max_velocity=scenario.command_limits.max_velocity,
         control_period=scenario.control_period,
-        max_wrist_force=scenario.lcm.max_wrist_force,
+        max_wrist_force=scenario.safety.max_wrist_force,
         update_period=update_period,
     )
 

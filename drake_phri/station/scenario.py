@@ -12,6 +12,7 @@ Units: SI (m, kg, s, rad, N). Ball positions d are scaled to [0, 1] along the pl
 
 # No `from __future__ import annotations`: yaml_load_typed reads the field types.
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -112,6 +113,14 @@ class VisionConfig:
     # s, a dropout holds the last estimate at most this long, then reports NaN (no
     # estimate; the controllers then stop), like the hardware's lcm.ball_timeout
     hold_time: float = 0.75
+    # How d_dot (and d) are estimated from the noisy samples: "finite_difference" (the
+    # default, above) or "kalman": a constant-velocity Kalman filter on [d, d_dot] that
+    # reports its filtered [d, d_dot]; white acceleration noise of std
+    # kalman_acceleration_std (1/s^2, scaled d units) held over each sample interval,
+    # measurement noise noise_std, initial d_dot variance kalman_initial_velocity_std^2.
+    velocity_estimator: str = "finite_difference"
+    kalman_acceleration_std: float = 0.5  # 1/s^2
+    kalman_initial_velocity_std: float = 0.5  # 1/s
 
 
 @dataclass
@@ -132,7 +141,15 @@ class LcmConfig:
     command_timeout: float = 0.1  # s, robot side: no valid command this long = zero twist
     first_status_timeout: float = 10.0  # s, run-hardware waits this long for the robot
     silence_timeout: float = 1.0  # s, run-hardware exits non-zero after this much silence
-    # N, wrist force magnitude above which the SafetyFilter stops (latched), both stations
+
+
+@dataclass
+class SafetyConfig:
+    """The SafetyFilter between the policy and the station (the same on both stations)."""
+
+    # N, |[fx, fy, fz]| at the wrist above which the robot stops (latched until reset).
+    # It includes the plank's weight (about 16.5 N at rest); with an equal partner the
+    # force stays around 20 N while the plank is turned about the partner's grip.
     max_wrist_force: float = 60.0
 
 
@@ -152,6 +169,7 @@ class Scenario:
     human: HumanPartnerConfig = field(default_factory=HumanPartnerConfig)
     vision: VisionConfig = field(default_factory=VisionConfig)
     lcm: LcmConfig = field(default_factory=LcmConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     # Goal schedule: [[t, d_star], ...], t in s, d_star in [0, 1]; the first entry
     # holds from t = 0.
     goal_steps: list[list[float]] = field(default_factory=lambda: [[0.0, 0.5]])
@@ -224,6 +242,8 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> None:
     for i, interval in enumerate(scenario.human.look_away):
         if len(interval) != 2 or interval[1] < interval[0]:
             fail(f"human.look_away[{i}]", f"needs [t_start, t_end], got {interval}")
+    if not (math.isfinite(scenario.safety.max_wrist_force) and scenario.safety.max_wrist_force > 0):
+        fail("safety.max_wrist_force", f"must be > 0 N, got {scenario.safety.max_wrist_force}")
     if not 0.0 <= scenario.vision.dropout_probability <= 1.0:
         fail("vision.dropout_probability", "must be in [0, 1]")
     if scenario.vision.period <= 0:

@@ -111,6 +111,12 @@ def test_a_mistyped_key_is_named(tmp_path):
     path.write_text("arm:\n  diff_ik_period: 0.0\n")
     with pytest.raises(ScenarioError, match="arm.diff_ik_period"):
         load_scenario(path)
+    path.write_text("safety:\n  max_wrist_force: -5\n")
+    with pytest.raises(ScenarioError, match="safety.max_wrist_force"):
+        load_scenario(path)
+    path.write_text("lcm:\n  max_wrist_force: 60\n")  # moved to safety:
+    with pytest.raises(ScenarioError, match="max_wrist_force"):
+        load_scenario(path)
 
 
 def test_torso_lift_raises_the_plant_and_the_control_model_alike():
