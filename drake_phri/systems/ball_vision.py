@@ -31,6 +31,16 @@ class BallVisionEstimator(LeafSystem):
         one is given (the station passes the scenario's initial ball state, known
         exactly), else [NaN, NaN, 0]; the t = 0 sample replaces it.
 
+    With config.velocity_estimator = "kalman", [d, d_dot] are instead the estimate of
+    a constant-velocity Kalman filter (state [d, d_dot], F = [[1, dt], [0, 1]] over the
+    time dt since the last valid sample, process noise Q = s_a^2 g g^T with
+    g = [dt^2 / 2, dt] and s_a = config.kalman_acceleration_std, measurement z = the noisy
+    d with variance config.noise_std^2). It starts at the first valid sample (again after
+    an estimate timed out) with [z, v0] and covariance diag(noise_std^2, s_v^2),
+    v0 = the initial_state's d_dot if given (else 0), s_v =
+    config.kalman_initial_velocity_std. Dropouts skip the update (the next sample
+    predicts across the gap); the reported d is clipped to [0, 1].
+
     Samples at t = 0 (initialization event) and at t = k period - latency, k >= 1
     (periodic discrete update), so a control decision at k period sees an image
     `latency` seconds old. Sample k draws its noise from
@@ -57,6 +67,26 @@ class BallVisionEstimator(LeafSystem):
             raise ValueError(f"BallVisionEstimator: hold_time must be >= 0, got {config.hold_time}")
         if config.noise_std < 0 or config.seed < 0:
             raise ValueError("BallVisionEstimator: noise_std and seed must be >= 0")
+        if config.velocity_estimator not in ("finite_difference", "kalman"):
+            raise ValueError(
+                "BallVisionEstimator: velocity_estimator must be 'finite_difference' or "
+                f"'kalman', got {config.velocity_estimator!r}"
+            )
+        if not (config.kalman_acceleration_std >= 0 and config.kalman_initial_velocity_std >= 0):
+            raise ValueError(
+                "BallVisionEstimator: kalman_acceleration_std and kalman_initial_velocity_std "
+                "must be >= 0"
+            )
+        if config.velocity_estimator == "kalman" and not (
+            config.noise_std > 0 or config.kalman_initial_velocity_std > 0
+        ):
+            raise ValueError(
+                "BallVisionEstimator: the Kalman filter needs noise_std > 0 or "
+                "kalman_initial_velocity_std > 0"
+            )
+        self._initial_velocity = 0.0
+        if initial_state is not None and np.isfinite(initial_state[1]):
+            self._initial_velocity = float(initial_state[1])
         self.config = config
 
         self._true = self.DeclareVectorInputPort("true_ball_state", 2)
@@ -69,6 +99,8 @@ class BallVisionEstimator(LeafSystem):
         # the newest estimate (last valid sample, or 0 for initial_state; NaN: none)]
         fresh = np.nan if initial_state is None else 0.0
         self._memory = self.DeclareDiscreteState(np.array([np.nan, np.nan, 0.0, 0.0, fresh]))
+        # Kalman filter: [d, d_dot, P00, P01, P11] after the last valid sample.
+        self._filter = self.DeclareDiscreteState(np.full(5, np.nan))
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
         self.DeclarePeriodicDiscreteUpdateEvent(
             config.period, config.period - config.latency, self._sample
@@ -97,6 +129,18 @@ class BallVisionEstimator(LeafSystem):
             memory.SetFromVector([d_last, t_last, have_last, count, t_fresh])
             return
         d = float(np.clip(d_true + cfg.noise_std * noise, 0.0, 1.0))
+        if cfg.velocity_estimator == "kalman":
+            x, P = self._kalman_step(
+                context.get_discrete_state(self._filter).CopyToVector(),
+                d,
+                t - t_last if have_last else None,
+            )
+            discrete_state.get_mutable_vector(self._filter).SetFromVector(
+                [x[0], x[1], P[0, 0], P[0, 1], P[1, 1]]
+            )
+            measurement.SetFromVector([float(np.clip(x[0], 0.0, 1.0)), x[1], 1.0])
+            memory.SetFromVector([d, t, 1.0, count, t])
+            return
         if have_last and t > t_last:
             difference = (d - d_last) / (t - t_last)
             previous = d_dot_old if np.isfinite(d_dot_old) else difference
@@ -105,3 +149,25 @@ class BallVisionEstimator(LeafSystem):
             d_dot = d_dot_old if np.isfinite(d_dot_old) else 0.0
         measurement.SetFromVector([d, d_dot, 1.0])
         memory.SetFromVector([d, t, 1.0, count, t])
+
+    def _kalman_step(
+        self, previous: np.ndarray, z: float, dt: float | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One predict (over dt; None = start afresh) and update with measurement z."""
+        cfg = self.config
+        r = cfg.noise_std**2
+        if dt is None or not np.all(np.isfinite(previous)):
+            x = np.array([z, self._initial_velocity])
+            return x, np.diag([r, cfg.kalman_initial_velocity_std**2])
+        x = previous[:2].copy()
+        P = np.array([[previous[2], previous[3]], [previous[3], previous[4]]])
+        F = np.array([[1.0, dt], [0.0, 1.0]])
+        g = np.array([0.5 * dt * dt, dt])
+        x = F @ x
+        P = F @ P @ F.T + cfg.kalman_acceleration_std**2 * np.outer(g, g)
+        s = P[0, 0] + r
+        k = P[:, 0] / s
+        x = x + k * (z - x[0])
+        P = P - np.outer(k, P[0, :])
+        P = 0.5 * (P + P.T)
+        return x, P
