@@ -244,6 +244,11 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> None:
             fail(f"human.look_away[{i}]", f"needs [t_start, t_end], got {interval}")
     if not (math.isfinite(scenario.safety.max_wrist_force) and scenario.safety.max_wrist_force > 0):
         fail("safety.max_wrist_force", f"must be > 0 N, got {scenario.safety.max_wrist_force}")
+    if scenario.vision.velocity_estimator not in ("finite_difference", "kalman"):
+        fail(
+            "vision.velocity_estimator",
+            f"'{scenario.vision.velocity_estimator}' is not one of finite_difference, kalman",
+        )
     if not 0.0 <= scenario.vision.dropout_probability <= 1.0:
         fail("vision.dropout_probability", "must be in [0, 1]")
     if scenario.vision.period <= 0:

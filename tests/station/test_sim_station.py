@@ -114,6 +114,9 @@ def test_a_mistyped_key_is_named(tmp_path):
     path.write_text("safety:\n  max_wrist_force: -5\n")
     with pytest.raises(ScenarioError, match="safety.max_wrist_force"):
         load_scenario(path)
+    path.write_text("vision:\n  velocity_estimator: kalmann\n")
+    with pytest.raises(ScenarioError, match="vision.velocity_estimator"):
+        load_scenario(path)
     path.write_text("lcm:\n  max_wrist_force: 60\n")  # moved to safety:
     with pytest.raises(ScenarioError, match="max_wrist_force"):
         load_scenario(path)
