@@ -108,17 +108,21 @@ class UCBPolicy(Policy):
     def reset(self, seed: int | None = None) -> None:
         self.previous = None
 
-    def ucb_over_actions(self, state: np.ndarray):
-        """f(a) -> (J (K,), dJ/da (K, 3)), J = the residual's Q_UCB in the GP's scaled units
-        (times target_scale, plus the prior mean, = cost units) + the action penalty, and
-        the slice, for a fixed state (7,)."""
-        sl = ActionSlice(
+    def _action_slice(self, state: np.ndarray) -> ActionSlice:
+        """Q's GP as a function of the action at a fixed state (7,), with its variance."""
+        return ActionSlice(
             self.model,
             np.asarray(state, dtype=float) / self.input_scale[:STATE_DIM],
             with_variance=True,
             prune=self.settings.prune,
             max_variance_points=self.settings.max_variance_points,
         )
+
+    def ucb_over_actions(self, state: np.ndarray):
+        """f(a) -> (J (K,), dJ/da (K, 3)), J = the residual's Q_UCB in the GP's scaled units
+        (times target_scale, plus the prior mean, = cost units) + the action penalty, and
+        the slice, for a fixed state (7,)."""
+        sl = self._action_slice(state)
         sa = self.input_scale[STATE_DIM:]
         delta = self.settings.delta
         lam = np.asarray(self.settings.action_penalty, dtype=float)
@@ -134,13 +138,7 @@ class UCBPolicy(Policy):
 
     def q_ucb(self, state: np.ndarray, action: np.ndarray) -> tuple[float, float]:
         """(m, sigma) of Q at one state-action pair, cost units."""
-        sl = ActionSlice(
-            self.model,
-            np.asarray(state, dtype=float) / self.input_scale[:STATE_DIM],
-            with_variance=True,
-            prune=self.settings.prune,
-            max_variance_points=self.settings.max_variance_points,
-        )
+        sl = self._action_slice(state)
         m, s, _, _ = sl.mean_std(np.reshape(action, (1, ACTION_DIM)) / self.input_scale[STATE_DIM:])
         m0 = self.prior_mean(state)
         return float(m[0] * self.target_scale + m0), float(s[0] * self.target_scale)
