@@ -24,10 +24,11 @@ from drake_phri.gp import GaussianProcess
 from drake_phri.learning import artifacts
 from drake_phri.learning.action_slice import ActionSlice, SEARDModel
 from drake_phri.learning.costs import QuadraticCost
+from drake_phri.learning.q_function import check_q_model_arrays, q_model_arrays
 from drake_phri.learning.rprop import RpropSettings
 from drake_phri.learning.search import SearchSettings, minimise_over_actions
 from drake_phri.learning.station import Decision, Policy
-from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_XI, INPUT_DIM, STATE_DIM
+from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_XI, STATE_DIM
 
 KIND = "policy"
 
@@ -160,18 +161,7 @@ class UCBPolicy(Policy):
 
     # ------------------------------------------------------------------ artifacts
     def to_arrays(self) -> dict[str, np.ndarray]:
-        gp = self.gp
-        return {
-            "Z": gp.X_train_,
-            "y": gp.y_train_,
-            "lengthscales": gp.lengthscales_,
-            "signal_std": np.array(gp.signal_std_),
-            "noise_std": np.array(gp.noise_std_),
-            "input_scale": self.input_scale,
-            "target_scale": np.array(self.target_scale),
-            "prior_weights": self.prior_cost.weights,
-            "prior_gain": np.array(self.prior_gain),
-        }
+        return q_model_arrays(self)
 
     def save(self, path: str | Path, meta: dict | None = None) -> None:
         m = {"settings": asdict(self.settings), **(meta or {})}
@@ -183,18 +173,14 @@ class UCBPolicy(Policy):
         arrays, meta = artifacts.load_npz(path, KIND)
         try:
             settings = _settings_from_dict(meta["settings"])
-            Z, y = arrays["Z"], arrays["y"]
-            if Z.ndim != 2 or Z.shape[1] != INPUT_DIM or y.shape != (Z.shape[0],):
-                raise ValueError(f"arrays 'Z' {Z.shape} / 'y' {y.shape} must be (N, 10) / (N,)")
-            if arrays["input_scale"].shape != (INPUT_DIM,):
-                raise ValueError(f"array 'input_scale' must be ({INPUT_DIM},)")
+            Z, y, input_scale = check_q_model_arrays(arrays)
             return UCBPolicy(
                 Z,
                 y,
                 arrays["lengthscales"],
                 float(arrays["signal_std"]),
                 float(arrays["noise_std"]),
-                arrays["input_scale"],
+                input_scale,
                 float(arrays["target_scale"]),
                 settings,
                 arrays["prior_weights"],

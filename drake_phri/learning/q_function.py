@@ -283,18 +283,7 @@ class GPQFunction:
 
     # ------------------------------------------------------------------ artifacts
     def to_arrays(self) -> dict[str, np.ndarray]:
-        gp = self.gp
-        return {
-            "Z": gp.X_train_,
-            "y": gp.y_train_,
-            "input_scale": self.input_scale,
-            "target_scale": np.array(self.target_scale),
-            "lengthscales": gp.lengthscales_,
-            "signal_std": np.array(gp.signal_std_),
-            "noise_std": np.array(gp.noise_std_),
-            "prior_weights": self.prior_cost.weights,
-            "prior_gain": np.array(self.prior_gain),
-        }
+        return q_model_arrays(self)
 
     def save(self, path: str | Path) -> None:
         meta = {"config": asdict(self.config), "seed": self.seed, "counts": self.counts}
@@ -309,14 +298,7 @@ class GPQFunction:
         q.prior_gain = float(arrays["prior_gain"])
         if counts:
             q.counts = {k: int(counts.get(k, 0)) for k in q.counts}
-        Z, y = np.asarray(arrays["Z"], float), np.asarray(arrays["y"], float)
-        if Z.ndim != 2 or Z.shape[1] != INPUT_DIM or y.shape != (Z.shape[0],):
-            raise ValueError(f"arrays 'Z' {Z.shape} / 'y' {y.shape} must be (N, 10) / (N,)")
-        q.input_scale = np.asarray(arrays["input_scale"], float)
-        if q.input_scale.shape != (INPUT_DIM,):
-            raise ValueError(
-                f"array 'input_scale' must be ({INPUT_DIM},), got {q.input_scale.shape}"
-            )
+        Z, y, q.input_scale = check_q_model_arrays(arrays)
         q.target_scale = float(arrays["target_scale"])
         gp = q._new_gp(q.seed)
         gp.set_hyperparameters(
@@ -337,3 +319,32 @@ class GPQFunction:
             if isinstance(err, artifacts.ArtifactError):
                 raise
             raise artifacts.ArtifactError(f"{path}: bad Q-function content ({err})") from None
+
+
+def q_model_arrays(q) -> dict[str, np.ndarray]:
+    """The arrays that define a Q model (its GP, scalings and prior mean), shared by the
+    Q-function and the UCB policy artifacts: q has gp, input_scale, target_scale,
+    prior_cost and prior_gain."""
+    gp = q.gp
+    return {
+        "Z": gp.X_train_,
+        "y": gp.y_train_,
+        "input_scale": q.input_scale,
+        "target_scale": np.array(q.target_scale),
+        "lengthscales": gp.lengthscales_,
+        "signal_std": np.array(gp.signal_std_),
+        "noise_std": np.array(gp.noise_std_),
+        "prior_weights": q.prior_cost.weights,
+        "prior_gain": np.array(q.prior_gain),
+    }
+
+
+def check_q_model_arrays(arrays: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Z, y, input_scale) of q_model_arrays() output; ValueError naming a bad array."""
+    Z, y = np.asarray(arrays["Z"], float), np.asarray(arrays["y"], float)
+    if Z.ndim != 2 or Z.shape[1] != INPUT_DIM or y.shape != (Z.shape[0],):
+        raise ValueError(f"arrays 'Z' {Z.shape} / 'y' {y.shape} must be (N, 10) / (N,)")
+    input_scale = np.asarray(arrays["input_scale"], float)
+    if input_scale.shape != (INPUT_DIM,):
+        raise ValueError(f"array 'input_scale' must be ({INPUT_DIM},), got {input_scale.shape}")
+    return Z, y, input_scale
