@@ -93,7 +93,12 @@ class HumanPartnerConfig:
     update_period: float = 0.01  # s, the human's internal loop (delay line, reaching)
     reach_time: float = 0.4  # s, 95 % time of the critically damped (smooth) reaching
     follow_time_constant: float = 0.5  # s, follower: horizontal reference yields to the plank
-    weight_support: float = 0.5  # share of plank + ball weight carried as feedforward force
+    # Share of the plank + ball weight the hands carry as a feed-forward force. 0: the arm's
+    # inverse-dynamics model already carries the whole plank (and the ball at its centre),
+    # so an extra feed-forward has no load to balance and lifts the hands by about
+    # support / K (0.5 lifted them 9 mm, which moved the equal partner's rest point 0.05
+    # off the goal); the impedance carries whatever load does reach the hands.
+    weight_support: float = 0.0
 
 
 @dataclass

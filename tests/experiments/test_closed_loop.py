@@ -62,6 +62,19 @@ def test_pd_robot_and_equal_partner_reach_and_hold_a_new_goal(pd_equal):
 
 
 @pytest.mark.slow
+def test_equal_partner_alone_brings_the_ball_to_the_goal_itself():
+    """With a robot that holds still, the equal partner's rest point is the goal: nothing
+    in the station biases its hands' height (a feed-forward weight support on top of the
+    arm's own compensation of the plank used to lift them 9 mm and leave the ball 0.05
+    short of the goal)."""
+    _, _, log = _run(_scenario("equal"), "passive", duration=20.0)
+    tail = log["t"] >= 15.0
+    error = log["true_ball_state"][tail, 0] - GOAL
+    assert abs(np.mean(error)) < 0.02, np.mean(error)
+    assert np.max(np.abs(error)) < BAND
+
+
+@pytest.mark.slow
 def test_passive_robot_and_passive_partner_do_not():
     _, _, log = _run(_scenario("passive"), "passive")
     assert _settle_time(log) > 10.0
