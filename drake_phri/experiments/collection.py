@@ -22,6 +22,7 @@ from pydrake.systems.analysis import Simulator
 from drake_phri.experiments.closed_loop import build_closed_loop
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.station import Policy, Station
+from drake_phri.learning.vectors import POSE_INDICES
 from drake_phri.station.scenario import Scenario
 from drake_phri.systems.q_policy_system import QPolicySystem
 
@@ -106,6 +107,13 @@ class SimulatedStation(Station):
         if s.shape[0] != num_steps + 1:
             raise RuntimeError(f"collect: expected {num_steps + 1} logged states, got {len(s)}")
         return Transitions.from_trajectory(s, a, episode)
+
+    def start_pose(self) -> np.ndarray | None:
+        """The pose logged at t = 0 of the latest collect (before the first action; every
+        run starts from the scenario's arm configuration)."""
+        if self.last_log is None:
+            return None
+        return np.array(self.last_log["s"][0, list(POSE_INDICES)], dtype=float)
 
 
 def executed_actions(actions: np.ndarray, status: np.ndarray, max_velocity) -> np.ndarray:

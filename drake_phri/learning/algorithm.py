@@ -36,6 +36,7 @@ from drake_phri.learning.policy import ExplorationPolicy, GreedyQPolicy, UCBPoli
 from drake_phri.learning.q_function import GPQFunction
 from drake_phri.learning.search import search_coordinates
 from drake_phri.learning.station import Policy, Station
+from drake_phri.learning.vectors import POSE_INDICES
 
 _PURPOSES = {"collect": 1, "forward_model": 2, "q": 3, "episodes": 4, "exploration": 5}
 
@@ -77,10 +78,29 @@ class Learner:
         config.validate()
         self.config = config
         self.station = station
-        self.cost = QuadraticCost(config.cost_weights)
+        self.task_cost = QuadraticCost(config.cost_weights)  # the paper's c(s), for the curve
         self.xi = np.asarray(config.ucb.xi, dtype=float)
         self.progress = progress or _no_progress
         self.progress_or_none = progress
+
+    def cost(self, state: LearnerState) -> QuadraticCost:
+        """The cost Q learns: the task cost plus the pose term (costs.py) about
+        config.pose_reference, or, when that is None, about the station's start pose
+        (Station.start_pose after the first collect, else the pose of the first collected
+        state). Once Q exists it is Q's own prior cost, which its artifact stores, so a
+        resumed run keeps the reference it started with."""
+        if state.q is not None:
+            return state.q.prior_cost
+        c = self.config
+        if c.pose_reference is not None:
+            reference = np.asarray(c.pose_reference, dtype=float)
+        else:
+            reference = self.station.start_pose()
+            if reference is None:
+                if not state.data:
+                    raise RuntimeError("the pose reference comes from the data: collect first")
+                reference = state.data[0].states[0, list(POSE_INDICES)]
+        return QuadraticCost(c.cost_weights, c.pose_weights, reference)
 
     def exploration_policy(self, iteration: int) -> ExplorationPolicy:
         return ExplorationPolicy(
@@ -105,6 +125,7 @@ class Learner:
             )
         state.data.append(new)
         data = state.all_data
+        cost = self.cost(state)
         timings["collect"] = time.perf_counter() - t0
 
         # 2. forward model
@@ -120,13 +141,13 @@ class Learner:
         t0 = time.perf_counter()
         q_seed = iteration_seed(c.seed, it, "q")
         if state.q is None:
-            q = GPQFunction(c.q, c.seed, c.cost_weights, c.gamma)
+            q = GPQFunction(c.q, c.seed, cost, c.gamma)
             mu, cov = fm.predict_batch(data.states, data.actions)
-            q.initialise(data.inputs, self.cost.expected(mu, cov), seed=q_seed)
+            q.initialise(data.inputs, cost.expected(mu, cov), seed=q_seed)
             state.initial_policy = UCBPolicy.from_q(q, c.ucb)
         else:
             q = state.q
-            backup = self.backup_function(q, fm, data)
+            backup = self.backup_function(q, fm, data, cost)
             for k in range(len(new)):
                 q.update(new.inputs[k], backup)
             if not c.refit_after_episodes:
@@ -135,7 +156,7 @@ class Learner:
 
         # 4. simulated episodes
         t0 = time.perf_counter()
-        stats = self.simulate_episodes(q, fm, data, it)
+        stats = self.simulate_episodes(q, fm, data, it, cost)
         timings["episodes"] = time.perf_counter() - t0
         if c.refit_after_episodes and c.episodes > 0:
             t0 = time.perf_counter()
@@ -150,7 +171,7 @@ class Learner:
             "iteration": it,
             "collected": len(new),
             "total_data": len(data),
-            "collected_mean_cost": float(np.mean(self.cost(new.next_states))),
+            "collected_mean_cost": float(np.mean(self.task_cost(new.next_states))),
             "q_points": state.q.size,
             "q_counts": dict(q.counts),
             "episode_mean_target": stats["mean_target"],
@@ -159,18 +180,20 @@ class Learner:
         state.curve.append(entry)
         return entry
 
-    def backup_function(self, q: GPQFunction, fm: ForwardModel, data: Transitions):
+    def backup_function(
+        self, q: GPQFunction, fm: ForwardModel, data: Transitions, cost: QuadraticCost
+    ):
         """x = [s, a] -> E[c(s')] + gamma min_a' E[Q(s', a')], s' ~ fm(s, a), kept in
         [0, cap]: costs are >= 0, and cap = 2 max c(s' in data) / (1 - gamma) bounds Q by
         twice the worst discounted cost seen, so a bad GP extrapolation cannot feed on
         itself."""
         c = self.config
-        cap = 2.0 * float(np.max(self.cost(data.next_states))) / (1.0 - c.gamma)
+        cap = 2.0 * float(np.max(cost(data.next_states))) / (1.0 - c.gamma)
         cap = max(cap, 1e-12)
 
         def backup(x: np.ndarray) -> float:
             mu, cov = fm.predict(x[:7], x[7:])
-            v = q.backup(mu, cov, self.cost, c.gamma, self.xi, c.search)
+            v = q.backup(mu, cov, cost, c.gamma, self.xi, c.search)
             return float(min(max(v, 0.0), cap))
 
         return backup
@@ -183,12 +206,14 @@ class Learner:
         v = rng.uniform(-xi_v, xi_v)
         return v if s.pivot_arm == 0.0 else B @ v
 
-    def simulate_episodes(self, q: GPQFunction, fm: ForwardModel, data: Transitions, it: int):
+    def simulate_episodes(
+        self, q: GPQFunction, fm: ForwardModel, data: Transitions, it: int, cost: QuadraticCost
+    ):
         """E epsilon-greedy episodes of H steps on the forward model, updating q."""
         c = self.config
         rng = np.random.default_rng(iteration_seed(c.seed, it, "episodes"))
         greedy = GreedyQPolicy(q, self.xi, c.search, c.ucb.action_penalty)
-        backup = self.backup_function(q, fm, data)
+        backup = self.backup_function(q, fm, data, cost)
         targets = []
         for _ in self.progress(range(c.episodes), desc=f"iteration {it}: episodes", leave=False):
             s = data.states[rng.integers(len(data))].copy()

@@ -8,6 +8,7 @@ inverse (for metadata JSON).
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from dataclasses import dataclass, field
@@ -17,7 +18,7 @@ from drake_phri.learning.costs import PAPER_WEIGHTS
 from drake_phri.learning.forward_model import ForwardModelConfig
 from drake_phri.learning.policy import ExplorationSettings, UCBSettings
 from drake_phri.learning.q_function import QConfig
-from drake_phri.learning.search import SearchSettings
+from drake_phri.learning.search import SearchSettings, pivot_search
 
 
 @dataclass
@@ -31,6 +32,11 @@ class LearningConfig:
     epsilon: float = 0.2  # epsilon-greedy exploration in the simulated episodes
     gamma: float = 0.2
     cost_weights: tuple[float, float, float] = PAPER_WEIGHTS
+    # Ours (zeros = the paper's cost): weights of the cost's pose term on [x, z, theta]
+    # (1/m^2, 1/m^2, 1/rad^2; costs.py says why), about pose_reference [x, z, theta]
+    # (m, m, rad; None = the pose of the first collected state, the station's start pose).
+    pose_weights: tuple[float, float, float] = (10.0, 10.0, 0.0)
+    pose_reference: tuple[float, float, float] | None = None
     # Refit Q's hyperparameters after the simulated episodes (True: the new policy uses
     # hyperparameters that saw the episodes' targets) or before them (False).
     refit_after_episodes: bool = True
@@ -38,7 +44,7 @@ class LearningConfig:
     exploration: ExplorationSettings = field(default_factory=ExplorationSettings)
     forward_model: ForwardModelConfig = field(default_factory=ForwardModelConfig)
     q: QConfig = field(default_factory=QConfig)
-    search: SearchSettings = field(default_factory=SearchSettings)  # min_a' E[Q] and greedy
+    search: SearchSettings = field(default_factory=pivot_search)  # min_a' E[Q] and greedy
 
     def validate(self) -> None:
         def fail(key: str, why: str) -> None:
@@ -55,10 +61,23 @@ class LearningConfig:
             fail("gamma", f"must be in [0, 1), got {self.gamma}")
         if len(self.cost_weights) != 3 or any(w < 0 for w in self.cost_weights):
             fail("cost_weights", "needs 3 values >= 0 for [delta_d, d_dot, tau]")
+        if len(self.pose_weights) != 3 or any(not w >= 0 for w in self.pose_weights):
+            fail("pose_weights", "needs 3 values >= 0 for [x, z, theta]")
+        if self.pose_reference is not None and (
+            len(self.pose_reference) != 3 or not all(map(math.isfinite, self.pose_reference))
+        ):
+            fail("pose_reference", "needs 3 finite values [x, z, theta] or null")
         if len(self.ucb.xi) != 3 or any(v <= 0 for v in self.ucb.xi):
             fail("ucb.xi", "needs 3 positive bounds")
         if self.q.budget < 2:
             fail("q.budget", "must be >= 2")
+        if not self.q.prior_period >= 0.0:
+            fail("q.prior_period", f"must be >= 0 s, got {self.q.prior_period}")
+        if not self.forward_model.control_period > 0.0:
+            fail(
+                "forward_model.control_period",
+                f"must be > 0 s, got {self.forward_model.control_period}",
+            )
 
 
 def _convert(tp: Any, value: Any, where: str) -> Any:

@@ -1,10 +1,16 @@
 """The GP forward model: 6 independent GPs predict the change of [x, z, theta, d, d_dot, tau]
 over one control period from the 10-vector [s, a].
 
+Known part (ours, off by default: `commanded_pose_change`): the action is the end-effector
+velocity, so the pose entries [x, z, theta] change by about control_period * a. The GPs of
+those three entries model the change minus that commanded motion (how the arm, loaded by
+the plank and the partner, deviates from it); the other three model the whole change.
+
 Conditioning: each GP works in standardised coordinates. Inputs are shifted and scaled by
-the per-column mean and std of the training inputs, targets (the changes) by their own
-mean and std; predictions are mapped back. The standardised targets have a zero prior mean,
-so far from the data a GP predicts the average change seen in the data.
+the per-column mean and std of the training inputs, targets (the changes less their known
+part) by their own mean and std; predictions are mapped back. The standardised targets
+have a zero prior mean, so far from the data a GP predicts the known part plus the
+average of the rest seen in the data.
 
 Hyperparameters are learned by marginal likelihood, on a seeded random subset of at most
 `max_fit_points` transitions when there are more (the posterior always uses all data);
@@ -27,7 +33,16 @@ import numpy as np
 from drake_phri.gp import GaussianProcess
 from drake_phri.learning import artifacts
 from drake_phri.learning.data import Transitions
-from drake_phri.learning.vectors import ACTION_DIM, DELTA_D, INPUT_DIM, MODELLED, STATE_DIM, D
+from drake_phri.learning.vectors import (
+    ACTION_DIM,
+    D_DOT,
+    DELTA_D,
+    INPUT_DIM,
+    MODELLED,
+    POSE_INDICES,
+    STATE_DIM,
+    D,
+)
 
 KIND = "forward_model"
 
@@ -44,6 +59,24 @@ class ForwardModelConfig:
     signal_std_bounds: tuple[float, float] = (1e-3, 10.0)
     noise_std_bounds: tuple[float, float] = (1e-3, 2.0)
     include_noise: bool = True  # the next-state covariance includes the GP noise variance
+    control_period: float = 0.25  # s, of the data (must equal the scenario's)
+    # Ours, off by default (False = the GPs model the whole change): the GPs of x, z and
+    # theta model the change minus control_period * [x_dot, z_dot, theta_dot], the motion
+    # the velocity command asks for, so far from the data the pose still moves as
+    # commanded instead of by the data's average change. Measured with the equal partner
+    # at 4 seeds it did not make the trained policy more reliable, and where the known
+    # part explains the whole change the GPs fit white noise and their variance is
+    # overconfident (80 points, 10 inputs).
+    commanded_pose_change: bool = False
+    # Ours, off by default (every GP sees [s, a]): the GPs of d and d_dot see the state
+    # with the pose at mid-period, p + control_period / 2 * a, instead of the action. The
+    # ball rolls with the plank's mean pitch over the period, so this ties the action's
+    # effect inside its period to the well identified effect of the pitch; a separate
+    # action input is second order in the period and below the vision noise in 150
+    # samples (one fitted slope of d_dot on the command had the wrong sign). Measured with
+    # the equal partner at 4 seeds: the initialised-only policy got better, the trained one
+    # worse, so it stays off.
+    ball_sees_mid_pose: bool = False
 
 
 def _safe_std(a: np.ndarray) -> np.ndarray:
@@ -81,10 +114,10 @@ class ForwardModel:
         seed = self.seed if seed is None else int(seed)
         X = data.inputs
         dY = data.next_states[:, MODELLED] - data.states[:, MODELLED]
+        R = dY - self.commanded_change(data.actions)
         self.x_mean, self.x_std = X.mean(axis=0), _safe_std(X)
-        self.y_mean, self.y_std = dY.mean(axis=0), _safe_std(dY)
-        Z = (X - self.x_mean) / self.x_std
-        Yz = (dY - self.y_mean) / self.y_std
+        self.y_mean, self.y_std = R.mean(axis=0), _safe_std(R)
+        Yz = (R - self.y_mean) / self.y_std
         rng = np.random.default_rng(seed)
         n = len(data)
         m = min(n, int(self.config.max_fit_points))
@@ -98,9 +131,10 @@ class ForwardModel:
             gp = self._new_gp(j, seed)
             if old is not None:
                 gp.set_hyperparameters(old[j].lengthscales_, old[j].signal_std_, old[j].noise_std_)
-            gp.fit(Z[subset], Yz[subset, j])
+            Zj = self._gp_inputs(j, X)
+            gp.fit(Zj[subset], Yz[subset, j])
             if m < n:
-                gp.set_data(Z, Yz[:, j])
+                gp.set_data(Zj, Yz[:, j])
             gps.append(gp)
         self.gps = gps
         self.X_raw, self.dY_raw = X.copy(), dY.copy()
@@ -109,6 +143,29 @@ class ForwardModel:
     @property
     def is_fitted(self) -> bool:
         return len(self.gps) == len(MODELLED)
+
+    def _gp_inputs(self, j: int, X: np.ndarray) -> np.ndarray:
+        """The standardised inputs GP j sees for raw [s, a] X (M, 10): all of it, or, for
+        the d and d_dot GPs when config.ball_sees_mid_pose, the state with its pose at
+        mid-period and the action columns at 0."""
+        Z = (X - self.x_mean) / self.x_std
+        if not self.config.ball_sees_mid_pose or MODELLED[j] not in (D, D_DOT):
+            return Z
+        pose = list(POSE_INDICES)
+        mid = X[:, pose] + 0.5 * self.config.control_period * X[:, STATE_DIM:]
+        Z[:, pose] = (mid - self.x_mean[pose]) / self.x_std[pose]
+        Z[:, STATE_DIM:] = 0.0
+        return Z
+
+    def commanded_change(self, actions: np.ndarray) -> np.ndarray:
+        """The known part of the change (M, 6): control_period * a on [x, z, theta] with
+        config.commanded_pose_change (else 0), 0 on [d, d_dot, tau]; the GPs model the
+        rest."""
+        A = np.atleast_2d(np.asarray(actions, dtype=float))
+        known = np.zeros((A.shape[0], len(MODELLED)))
+        if self.config.commanded_pose_change:
+            known[:, :ACTION_DIM] = self.config.control_period * A
+        return known
 
     # ------------------------------------------------------------------ prediction
     def predict_change(
@@ -124,12 +181,14 @@ class ForwardModel:
                 f"forward model: states must be (M, {STATE_DIM}) and actions (M, {ACTION_DIM}), "
                 f"got {S.shape} and {A.shape}"
             )
-        Z = (np.hstack([S, A]) - self.x_mean) / self.x_std
-        mean = np.empty((Z.shape[0], len(MODELLED)))
+        X = np.hstack([S, A])
+        mean = self.commanded_change(A)
         var = np.empty_like(mean)
         for j, gp in enumerate(self.gps):
-            m, s = gp.predict(Z, return_std=True, include_noise=self.config.include_noise)
-            mean[:, j] = self.y_mean[j] + self.y_std[j] * m
+            m, s = gp.predict(
+                self._gp_inputs(j, X), return_std=True, include_noise=self.config.include_noise
+            )
+            mean[:, j] += self.y_mean[j] + self.y_std[j] * m
             var[:, j] = (self.y_std[j] * s) ** 2
         return mean, var
 
@@ -211,13 +270,12 @@ class ForwardModel:
         ls = arrays["lengthscales"]
         if ls.shape != (n_out, INPUT_DIM) or fm.x_mean.shape != (INPUT_DIM,):
             raise ValueError(f"array 'lengthscales' must be ({n_out}, {INPUT_DIM}), got {ls.shape}")
-        Z = (X - fm.x_mean) / fm.x_std
-        Yz = (dY - fm.y_mean) / fm.y_std
+        Yz = (dY - fm.commanded_change(X[:, STATE_DIM:]) - fm.y_mean) / fm.y_std
         for j in range(n_out):
             gp = fm._new_gp(j, seed)
             gp.set_hyperparameters(
                 ls[j], float(arrays["signal_std"][j]), float(arrays["noise_std"][j])
             )
-            gp.set_data(Z, Yz[:, j])
+            gp.set_data(fm._gp_inputs(j, X), Yz[:, j])
             fm.gps.append(gp)
         return fm

@@ -25,8 +25,9 @@ from drake_phri.learning import artifacts
 from drake_phri.learning.action_slice import ActionSlice, SEARDModel
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.q_function import check_q_model_arrays, q_model_arrays
+from drake_phri.learning.q_prior import QPrior
 from drake_phri.learning.rprop import RpropSettings
-from drake_phri.learning.search import SearchSettings, minimise_over_actions
+from drake_phri.learning.search import SearchSettings, minimise_over_actions, pivot_search
 from drake_phri.learning.station import Decision, Policy
 from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_XI, STATE_DIM
 
@@ -47,7 +48,7 @@ class UCBSettings:
     # along itself pushes the ball (inertia) but also pulls on the human's grip, which the
     # task cost does not see, so a Q-greedy policy would keep pulling until the safety stop.
     action_penalty: tuple[float, float, float] = (0.1, 0.01, 0.01)
-    search: SearchSettings = field(default_factory=SearchSettings)
+    search: SearchSettings = field(default_factory=pivot_search)
 
 
 class UCBPolicy(Policy):
@@ -63,8 +64,7 @@ class UCBPolicy(Policy):
         input_scale: np.ndarray,
         target_scale: float,
         settings: UCBSettings | None = None,
-        prior_weights=(0.0, 0.0, 0.0),
-        prior_gain: float = 0.0,
+        prior: QPrior | None = None,
     ) -> None:
         self.settings = settings or UCBSettings()
         self.xi = np.asarray(self.settings.xi, dtype=float)
@@ -76,14 +76,17 @@ class UCBPolicy(Policy):
         self.target_scale = float(target_scale)
         noise_var = gp.noise_std_**2 + gp.jitter_
         self.model = SEARDModel(gp.X_train_, gp.alpha_, gp.lengthscales_, gp.signal_std_, noise_var)
-        self.prior_cost = QuadraticCost(prior_weights)
-        self.prior_gain = float(prior_gain)
+        self.prior = prior if prior is not None else QPrior(QuadraticCost(), 0.0, 0.0)
         self.previous: np.ndarray | None = None
         self.last_active = 0
 
-    def prior_mean(self, state: np.ndarray) -> float:
-        """Q's prior mean m0(s) = prior_gain c(s) (0 for the paper's zero-mean Q)."""
-        return self.prior_gain * float(self.prior_cost(state))
+    @property
+    def prior_cost(self) -> QuadraticCost:
+        return self.prior.cost
+
+    def prior_mean(self, state: np.ndarray, action: np.ndarray) -> float:
+        """Q's prior mean m0(s, a) (q_prior.py; 0 for the paper's zero-mean Q)."""
+        return float(self.prior(np.concatenate([state, action])))
 
     @staticmethod
     def from_q(q, settings: UCBSettings | None = None) -> UCBPolicy:
@@ -98,8 +101,7 @@ class UCBPolicy(Policy):
             q.input_scale,
             q.target_scale,
             settings,
-            q.prior_cost.weights,
-            q.prior_gain,
+            q.prior,
         )
 
     @property
@@ -120,20 +122,24 @@ class UCBPolicy(Policy):
         )
 
     def ucb_over_actions(self, state: np.ndarray):
-        """f(a) -> (J (K,), dJ/da (K, 3)), J = the residual's Q_UCB in the GP's scaled units
-        (times target_scale, plus the prior mean, = cost units) + the action penalty, and
-        the slice, for a fixed state (7,)."""
+        """f(a) -> (J (K,), dJ/da (K, 3)), J = Q_UCB / target_scale (the GP's residual and
+        sigma in its scaled units plus the prior mean m0(s, a) / target_scale) + the action
+        penalty, and the slice, for a fixed state (7,)."""
         sl = self._action_slice(state)
         sa = self.input_scale[STATE_DIM:]
         delta = self.settings.delta
         lam = np.asarray(self.settings.action_penalty, dtype=float)
         ixi2 = 1.0 / self.xi**2
+        prior = self.prior.over_actions(state)
+        ts = self.target_scale
 
         def f(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             a = np.atleast_2d(a)
             m, s, gm, gs = sl.mean_std(a / sa)
+            m0, g0 = prior(a)
             pen = np.sum(lam * a * a * ixi2, axis=1)
-            return m - delta * s + pen, (gm - delta * gs) / sa + 2.0 * lam * a * ixi2
+            value = m + m0 / ts - delta * s + pen
+            return value, (gm - delta * gs) / sa + g0 / ts + 2.0 * lam * a * ixi2
 
         return f, sl
 
@@ -141,7 +147,7 @@ class UCBPolicy(Policy):
         """(m, sigma) of Q at one state-action pair, cost units."""
         sl = self._action_slice(state)
         m, s, _, _ = sl.mean_std(np.reshape(action, (1, ACTION_DIM)) / self.input_scale[STATE_DIM:])
-        m0 = self.prior_mean(state)
+        m0 = self.prior_mean(state, np.reshape(action, ACTION_DIM))
         return float(m[0] * self.target_scale + m0), float(s[0] * self.target_scale)
 
     def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
@@ -157,7 +163,7 @@ class UCBPolicy(Policy):
         m, s, _, _ = sl.mean_std(a[None] / self.input_scale[STATE_DIM:])
         self.previous = a
         ts = self.target_scale
-        return Decision(a, float(m[0] * ts + self.prior_mean(state)), float(s[0] * ts), True)
+        return Decision(a, float(m[0] * ts + self.prior_mean(state, a)), float(s[0] * ts), True)
 
     # ------------------------------------------------------------------ artifacts
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -183,8 +189,7 @@ class UCBPolicy(Policy):
                 input_scale,
                 float(arrays["target_scale"]),
                 settings,
-                arrays["prior_weights"],
-                float(arrays["prior_gain"]),
+                QPrior.from_arrays(arrays),
             )
         except (KeyError, TypeError, ValueError) as err:
             if isinstance(err, artifacts.ArtifactError):
@@ -274,5 +279,13 @@ class GreedyQPolicy(Policy):
         state = np.asarray(state, dtype=float)
         if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
             return Decision.invalid()
-        a, v = minimise_over_actions(self.q.mean_over_actions(state), self.xi, self.search)
-        return Decision(a, v, float("nan"))
+        f = self.q.mean_over_actions(state)
+        lam = self.action_penalty / self.xi**2
+
+        def objective(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            m, g = f(a)
+            a = np.atleast_2d(a)
+            return m + np.sum(lam * a * a, axis=1), g + 2.0 * lam * a
+
+        a, _ = minimise_over_actions(objective, self.xi, self.search)
+        return Decision(a, float(f(a[None])[0][0] * self.q.target_scale), float("nan"))

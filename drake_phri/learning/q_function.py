@@ -1,13 +1,16 @@
-"""The GP Q-function: a zero-mean GP over [s, a] with a bounded budget of points.
+"""The GP Q-function: a GP over [s, a] with a known prior mean and a bounded budget of points.
 
 Prior mean (our improvement; `QConfig.prior`): "zero" is the paper's zero-mean GP. The
-default "state_cost" gives Q the prior mean m0(s) = c(s) / (1 - gamma), the discounted cost
-of staying in s, and the GP models the residual Q - m0. The action changes Q by a small
-fraction of Q's range over the states (one control period moves the ball little), and a
-zero-mean GP spends its fit on the large state-dependent part; the residual keeps the
-state-independent part of the range out of the GP. Away from the data Q falls back to m0
-instead of 0 (a zero mean makes unexplored actions look free). m0 is known in closed form,
-also in expectation: E[m0(s')] = E[c(s')] / (1 - gamma), and it does not depend on a.
+default "state_cost" gives Q the prior mean m0(s, a) = c(s + T [a, 0]) / (1 - gamma)
+(q_prior.py): the discounted cost of staying for ever where the command's pose change
+over T = `prior_period` leads (T = 0: the cost of staying in s), and the GP models the
+residual Q - m0. The action changes Q by a small fraction of Q's range over the states
+(one control period moves the ball little), and a zero-mean GP spends its fit on the
+large state-dependent part; the residual keeps the state-dependent part of the range out
+of the GP. Away from the data Q falls back to m0 instead of 0 (a zero mean makes
+unexplored actions look free), and m0 carries the cost's pose term (costs.py) exactly,
+also as a function of the action. m0 is known in closed form, also in expectation, with
+its action gradient, so every search over actions minimises the GP part plus m0.
 
 Coordinates: the GP sees inputs x / input_scale (per-column scale, refreshed at each
 hyperparameter refit from the current points' spread) and targets (Q - m0) / target_scale
@@ -42,7 +45,8 @@ import numpy as np
 from drake_phri.gp import GaussianProcess
 from drake_phri.learning import artifacts
 from drake_phri.learning.action_slice import ActionSlice, SEARDModel
-from drake_phri.learning.costs import PAPER_WEIGHTS, QuadraticCost
+from drake_phri.learning.costs import QuadraticCost
+from drake_phri.learning.q_prior import QPrior
 from drake_phri.learning.search import SearchSettings, minimise_over_actions
 from drake_phri.learning.vectors import INPUT_DIM, STATE_DIM
 
@@ -62,7 +66,10 @@ class QConfig:
     signal_std_bounds: tuple[float, float] = (1e-2, 100.0)
     noise_std_bounds: tuple[float, float] = (1e-3, 1.0)
     prune: float = 1e-12  # ActionSlice pruning level (relative kernel value)
-    prior: str = "state_cost"  # "state_cost": prior mean c(s) / (1 - gamma); "zero": paper
+    prior: str = "state_cost"  # "state_cost": prior mean (q_prior.py); "zero": the paper's
+    # s: the state_cost prior takes c at the pose the command reaches after this long (the
+    # control period; must equal the scenario's); 0 = c(s / (1 - gamma)) at s itself.
+    prior_period: float = 0.25
 
 
 def _safe_scale(X: np.ndarray) -> np.ndarray:
@@ -71,13 +78,13 @@ def _safe_scale(X: np.ndarray) -> np.ndarray:
 
 
 class GPQFunction:
-    """Q(s, a) as a zero-mean GP; see the module docstring for the update and the budget."""
+    """Q(s, a) as a GP; see the module docstring for the prior mean, the update and the budget."""
 
     def __init__(
         self,
         config: QConfig | None = None,
         seed: int = 0,
-        cost_weights=PAPER_WEIGHTS,
+        cost: QuadraticCost | None = None,
         gamma: float = 0.2,
     ) -> None:
         self.config = config or QConfig()
@@ -89,16 +96,18 @@ class GPQFunction:
         self.target_scale = 1.0
         self.counts = {"joined": 0, "replaced": 0, "retargeted": 0}
         self.last_value = float("nan")  # the target the last update wrote
-        self.prior_cost = QuadraticCost(cost_weights)
-        self.prior_gain = 1.0 / (1.0 - gamma) if self.config.prior == "state_cost" else 0.0
+        gain = 1.0 / (1.0 - gamma) if self.config.prior == "state_cost" else 0.0
+        cost = cost if cost is not None else QuadraticCost()
+        self.prior = QPrior(cost, gain, self.config.prior_period)
 
-    def prior_mean(self, states: np.ndarray) -> np.ndarray | float:
-        """m0(s) = prior_gain c(s) for states (7,) or (N, 7)."""
-        return self.prior_gain * self.prior_cost(states)
+    @property
+    def prior_cost(self) -> QuadraticCost:
+        """The cost Q was built with (its prior's; also with the zero prior)."""
+        return self.prior.cost
 
-    def expected_prior_mean(self, mean: np.ndarray, cov: np.ndarray) -> float:
-        """E[m0(s)] for s ~ N(mean, cov), closed form."""
-        return self.prior_gain * self.prior_cost.expected(mean, cov)
+    def prior_mean(self, inputs: np.ndarray) -> np.ndarray | float:
+        """m0(s, a) (q_prior.py) at raw [s, a] (10,) or (N, 10)."""
+        return self.prior(inputs)
 
     # ------------------------------------------------------------------ set-up
     def _new_gp(self, seed: int) -> GaussianProcess:
@@ -125,7 +134,7 @@ class GPQFunction:
     @property
     def targets(self) -> np.ndarray:
         """The Q targets (N,) in cost units (residual + prior mean)."""
-        return self.residuals + self.prior_mean(self.inputs[:, :STATE_DIM])
+        return self.residuals + self.prior_mean(self.inputs)
 
     @property
     def residuals(self) -> np.ndarray:
@@ -148,7 +157,7 @@ class GPQFunction:
             keep = np.sort(np.random.default_rng(seed).choice(n, self.config.budget, replace=False))
             inputs, targets = inputs[keep], targets[keep]
         self.gp = None
-        self._fit(inputs, targets - self.prior_mean(inputs[:, :STATE_DIM]), seed)
+        self._fit(inputs, targets - self.prior_mean(inputs), seed)
 
     def refit(self, seed: int | None = None) -> None:
         """Refits the hyperparameters (and the scales) on the current points and targets."""
@@ -190,7 +199,7 @@ class GPQFunction:
         """Q mean (M,) (and latent std) at raw [s, a] (M, 10), in cost units."""
         X = np.atleast_2d(np.asarray(inputs, dtype=float))
         Z = X / self.input_scale
-        m0 = self.prior_mean(X[:, :STATE_DIM])
+        m0 = self.prior_mean(X)
         if return_std:
             m, s = self.gp.predict(Z, return_std=True)
             return m * self.target_scale + m0, s * self.target_scale
@@ -202,16 +211,19 @@ class GPQFunction:
         return ActionSlice(self.model(), np.asarray(state_mean) / sc, cov, prune=self.config.prune)
 
     def mean_over_actions(self, state_mean: np.ndarray, state_cov: np.ndarray | None = None):
-        """f(a) -> (E[residual(s, a)] (K,), gradient (K, 3)) for s ~ N(state_mean,
-        state_cov) (a fixed state when state_cov is None); a in raw units, the residual
-        Q - m0 in the GP's scaled units (times target_scale, plus E[m0], gives E[Q]; m0
-        does not depend on a, so the argmin over a is the same)."""
+        """f(a) -> (E[Q(s, a)] / target_scale (K,), gradient (K, 3)) for s ~ N(state_mean,
+        state_cov) (a fixed state when state_cov is None); a in raw units: the GP's
+        residual in its scaled units plus E[m0(s, a)] / target_scale."""
         sl = self._slice(state_mean, state_cov)
         sa = self.input_scale[STATE_DIM:]
+        prior = self.prior.over_actions(state_mean, state_cov)
+        ts = self.target_scale
 
         def f(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            m, g = sl.mean(np.atleast_2d(a) / sa)
-            return m, g / sa
+            a = np.atleast_2d(a)
+            m, g = sl.mean(a / sa)
+            m0, g0 = prior(a)
+            return m + m0 / ts, g / sa + g0 / ts
 
         return f
 
@@ -220,8 +232,7 @@ class GPQFunction:
     ) -> tuple[float, np.ndarray]:
         """min_a' E[Q(s', a')] for s' ~ N(state_mean, state_cov): (value, a')."""
         a, v = minimise_over_actions(self.mean_over_actions(state_mean, state_cov), xi, search)
-        m0 = 0.0 if self.prior_gain == 0.0 else self.expected_prior_mean(state_mean, state_cov)
-        return v * self.target_scale + m0, a
+        return v * self.target_scale, a
 
     def backup(
         self,
@@ -267,7 +278,7 @@ class GPQFunction:
             v = float(value_at(at))
         if not np.isfinite(v):
             raise ValueError(f"Q update: non-finite value {v} at {at}")
-        y = (v - self.prior_mean(at[:STATE_DIM])) / self.target_scale
+        y = (v - self.prior_mean(at)) / self.target_scale
         if i is None:
             gp.add_points(z[None], np.array([y]))
             what = "joined"
@@ -294,8 +305,8 @@ class GPQFunction:
         arrays: dict, config: QConfig, seed: int, counts: dict | None = None
     ) -> GPQFunction:
         """Rebuilds a Q-function (fresh factorisation) from to_arrays() output."""
-        q = GPQFunction(config, seed, arrays["prior_weights"])
-        q.prior_gain = float(arrays["prior_gain"])
+        q = GPQFunction(config, seed)
+        q.prior = QPrior.from_arrays(arrays)
         if counts:
             q.counts = {k: int(counts.get(k, 0)) for k in q.counts}
         Z, y, q.input_scale = check_q_model_arrays(arrays)
@@ -323,8 +334,8 @@ class GPQFunction:
 
 def q_model_arrays(q) -> dict[str, np.ndarray]:
     """The arrays that define a Q model (its GP, scalings and prior mean), shared by the
-    Q-function and the UCB policy artifacts: q has gp, input_scale, target_scale,
-    prior_cost and prior_gain."""
+    Q-function and the UCB policy artifacts: q has gp, input_scale, target_scale and
+    prior (QPrior)."""
     gp = q.gp
     return {
         "Z": gp.X_train_,
@@ -334,8 +345,7 @@ def q_model_arrays(q) -> dict[str, np.ndarray]:
         "lengthscales": gp.lengthscales_,
         "signal_std": np.array(gp.signal_std_),
         "noise_std": np.array(gp.noise_std_),
-        "prior_weights": q.prior_cost.weights,
-        "prior_gain": np.array(q.prior_gain),
+        **q.prior.to_arrays(),
     }
 
 

@@ -6,8 +6,11 @@ any), the zero action, and the best `n_grid_starts` points of a small grid of al
 (`grid_levels` per axis). The same search serves the policy (argmin Q_UCB) and the
 Q update (min_a' E[Q(s', a')]).
 
-Search coordinates (ours; the defaults pivot_arm = 0, deviation_fraction = 1 are the paper's
-search over a itself). The plank's pitch is set by the two grip heights, so of the robot's
+Search coordinates (ours; SearchSettings' own defaults pivot_arm = 0, deviation_fraction = 1
+are the paper's search over a itself; the learning config defaults to `pivot_search()`,
+pivot_arm = 1 m, deviation_fraction = 0: with the paper's coordinates learned policies
+tripped the 60 N wrist-force stop in most measured runs, with these in none).
+The plank's pitch is set by the two grip heights, so of the robot's
 end motions only turning the plank about the partner's grip, z_dot = L theta_dot (L =
 pivot_arm, robot grip -> partner's grip), leaves the partner's grip unstrained. With
 pivot_arm = L > 0 the search runs over v = [x_dot, z_dot - L theta_dot, theta_dot], each
@@ -40,6 +43,12 @@ class SearchSettings:
     )
     pivot_arm: float = 0.0  # m, L of the search coordinates (0 = search over a itself)
     deviation_fraction: float = 1.0  # f: strain-rate bounds as a fraction of xi
+
+
+def pivot_search() -> SearchSettings:
+    """The learning config's default: the pivot family about the partner's grip 1 m away
+    (the plank's length), no strain rates (module docstring)."""
+    return SearchSettings(pivot_arm=1.0, deviation_fraction=0.0)
 
 
 def search_coordinates(

@@ -57,3 +57,9 @@ class Station(ABC):
         `seed` selects this run's random draws (noise, start condition) where the station
         has any; `episode` is stored in the returned Transitions.episode.
         """
+
+    def start_pose(self) -> np.ndarray | None:
+        """The end-effector pose [x, z, theta] (m, m, rad) the latest collection run started
+        from, measured before its first action; None where the station does not know it
+        (Algorithm 1 then takes the pose of the first collected state)."""
+        return None

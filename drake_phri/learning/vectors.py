@@ -19,6 +19,8 @@ X, Z, THETA, DELTA_D, D, D_DOT, TAU = range(STATE_DIM)
 MODELLED: tuple[int, ...] = (X, Z, THETA, D, D_DOT, TAU)
 # The state entries the cost weighs: [delta_d, d_dot, tau].
 COST_INDICES: tuple[int, ...] = (DELTA_D, D_DOT, TAU)
+# The end-effector pose [x, z, theta] (the cost's optional pose term).
+POSE_INDICES: tuple[int, ...] = (X, Z, THETA)
 
 # Default bounds xi on the action (m/s, m/s, rad/s).
 DEFAULT_XI: tuple[float, float, float] = (0.1, 0.1, 0.2)

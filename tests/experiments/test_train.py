@@ -98,6 +98,11 @@ def test_refuses_to_overwrite_and_checks_the_config_on_resume(trained, small_con
     bad.write_text("episodes: 3\nq: {budjet: 5}\n")
     with pytest.raises(TrainingError, match="q.budjet"):
         load_training_config(bad)
+    period = tmp_path / "period.yaml"
+    period.write_text("q: {prior_period: 0.1}\n")
+    mismatched, _ = load_training_config(period)
+    with pytest.raises(TrainingError, match="q.prior_period"):
+        TrainingRun(tmp_path / "new", sc, str(SCENARIO), mismatched, collection)
 
 
 def _train_cmd(out, config, iterations=3):
@@ -201,21 +206,18 @@ def test_transitions_pair_states_with_the_executed_commands():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known (issue 5 follow-up): at seed 0 the initialised-only policy trips the "
-    "SafetyFilter's wrist-force stop ~1.3 s into every trial (grip strain: commanded z and "
-    "theta that do not turn the plank about the partner's grip), the trained one in some; "
-    "the test used to pass only because the equal partner settles the ball alone once the "
-    "robot is stopped. Without stops the trained Q does not beat the initialised-only Q",
-)
 def test_learning_works_with_the_equal_partner(tmp_path):
     """3 iterations of Algorithm 1 at the default sizes (T = 150, E = 30, H = 10) with the
     `equal` partner: on 5 seeded goal-step trials no policy trips the SafetyFilter's
     force stop (a stopped robot leaves the task to the partner, which says nothing about
     the policy), the trained policy's mean return (sum of c(s_k) after the step) is below
     the initialised-only Q's, and the ball settles within +-0.05 of the goal in every
-    trial."""
+    trial.
+
+    At training seed 0 (this test) it holds with a margin of about 0.14 (0.69 against
+    0.83); it does not hold at every seed (docs/learning.md: 2 of 4 seeds beat the
+    initialised-only Q), so a change that flips it needs that table remeasured, not a
+    new seed here."""
     from drake_phri.experiments.evaluate import make_trials
     from drake_phri.learning.config import config_from_dict
     from drake_phri.systems.safety_filter import SafetyStatus

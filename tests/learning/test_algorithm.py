@@ -62,9 +62,7 @@ def test_the_same_seed_gives_the_same_run_and_another_seed_does_not():
 def test_q_targets_stay_in_the_cap():
     state, _ = _run(2)
     data = state.all_data
-    from drake_phri.learning.costs import QuadraticCost
-
-    cap = 2 * QuadraticCost().__call__(data.next_states).max() / 0.8
+    cap = 2 * state.q.prior_cost(data.next_states).max() / 0.8  # the cost Q learns
     assert np.all(state.q.targets >= -1e-6) and np.all(state.q.targets <= cap + 1e-6)
 
 
@@ -101,3 +99,29 @@ def test_exploration_policy_differs_per_iteration():
     a1 = learner.exploration_policy(1).decide(s).action
     assert isinstance(learner.exploration_policy(0), ExplorationPolicy)
     assert not np.array_equal(a0, a1)
+
+
+class StartPoseStation(RecordingStation):
+    def start_pose(self):
+        return np.array([0.61, 0.92, 0.01])
+
+
+def test_pose_reference_is_the_start_pose_and_survives_a_rebuild():
+    """The cost's pose term pulls toward config.pose_reference, else the station's start
+    pose, else the first collected state's pose; Q and the policy carry it."""
+    state, _ = _run(1)
+    np.testing.assert_array_equal(state.q.prior_cost.pose_reference, state.data[0].states[0, :3])
+    np.testing.assert_array_equal(state.policy.prior_cost.pose_weights, [10.0, 10.0, 0.0])
+    learner = Learner(config_from_dict(SMALL), StartPoseStation())
+    s = LearnerState()
+    learner.run_iteration(s)
+    np.testing.assert_array_equal(s.q.prior_cost.pose_reference, [0.61, 0.92, 0.01])
+    # later iterations (and a resumed run, whose Q comes from its artifact) keep Q's cost
+    learner.run_iteration(s)
+    np.testing.assert_array_equal(learner.cost(s).pose_reference, [0.61, 0.92, 0.01])
+    given, _ = _run(1, pose_reference=[0.5, 1.0, 0.0])
+    np.testing.assert_array_equal(given.q.prior_cost.pose_reference, [0.5, 1.0, 0.0])
+    with pytest.raises(ValueError, match="pose_weights"):
+        config_from_dict({"pose_weights": [1.0, -1.0, 0.0]})
+    with pytest.raises(ValueError, match="pose_reference"):
+        config_from_dict({"pose_reference": [0.5, float("nan"), 0.0]})

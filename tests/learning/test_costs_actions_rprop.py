@@ -29,11 +29,49 @@ def test_expected_cost_matches_monte_carlo():
     assert abs(c.expected(mu, S) - vals.mean()) < 5 * vals.std() / np.sqrt(len(vals))
 
 
+def test_pose_term_adds_the_weighted_squared_pose_offset():
+    ref = np.array([0.8, 0.95, 0.01])
+    c = QuadraticCost(FORCE_WEIGHTS, (10.0, 20.0, 5.0), ref)
+    s = np.array([0.5, 0.9, 0.1, -0.2, 0.3, 0.4, 2.0])
+    task = QuadraticCost(FORCE_WEIGHTS)(s)
+    assert c(s) == pytest.approx(task + 10.0 * 0.09 + 20.0 * 0.0025 + 5.0 * 0.0081)
+    # at the reference pose the pose term vanishes
+    at_ref = s.copy()
+    at_ref[:3] = ref
+    assert c(at_ref) == pytest.approx(QuadraticCost(FORCE_WEIGHTS)(at_ref))
+
+
+def test_expected_cost_with_pose_term_matches_monte_carlo():
+    rng = np.random.default_rng(1)
+    c = QuadraticCost(FORCE_WEIGHTS, (10.0, 20.0, 5.0), (0.8, 0.95, 0.0))
+    mu = rng.normal(size=7)
+    G = 0.3 * rng.normal(size=(7, 7))
+    S = G @ G.T
+    samples = rng.multivariate_normal(mu, S, size=400_000)
+    vals = c(samples)
+    assert abs(c.expected(mu, S) - vals.mean()) < 5 * vals.std() / np.sqrt(len(vals))
+    batch = c.expected(np.vstack([mu, mu + 0.1]), np.stack([S, S]))
+    assert batch[0] == pytest.approx(c.expected(mu, S))
+
+
+def test_cost_arrays_round_trip():
+    c = QuadraticCost(FORCE_WEIGHTS, (10.0, 20.0, 0.0), (0.8, 0.95, -0.01))
+    back = QuadraticCost.from_arrays(c.to_arrays("prior_"), "prior_")
+    s = np.array([0.5, 0.9, 0.1, -0.2, 0.3, 0.4, 2.0])
+    assert back(s) == c(s)
+    with pytest.raises(KeyError):
+        QuadraticCost.from_arrays({"prior_weights": c.weights}, "prior_")
+
+
 def test_cost_rejects_bad_weights_and_states():
     with pytest.raises(ValueError, match="weights"):
         QuadraticCost([1.0, -1.0, 0.0])
     with pytest.raises(ValueError, match="7 entries"):
         QuadraticCost()(np.zeros(6))
+    with pytest.raises(ValueError, match="pose_weights"):
+        QuadraticCost(FORCE_WEIGHTS, (1.0, -2.0, 0.0))
+    with pytest.raises(ValueError, match="pose_reference"):
+        QuadraticCost(FORCE_WEIGHTS, (1.0, 1.0, 0.0), (0.0, np.nan, 0.0))
 
 
 XI = np.array([0.1, 0.1, 0.2])

@@ -44,11 +44,21 @@ def test_delta_d_follows_d(fitted):
     assert np.all(np.linalg.eigvalsh(cov) > -1e-15)
 
 
-def test_matches_a_plain_gp_on_standardised_data(fitted):
+@pytest.mark.parametrize("mid_pose", [False, True])
+def test_matches_a_plain_gp_on_standardised_data(fitted, mid_pose):
+    """d_dot's GP is a plain GP on the standardised inputs; with ball_sees_mid_pose its
+    inputs are the state with the pose at mid-period and the action columns at 0."""
     fm, train = fitted
-    X = train.inputs
+    if mid_pose:
+        fm = ForwardModel(ForwardModelConfig(n_restarts=0, ball_sees_mid_pose=True)).fit(train)
+    X = train.inputs.copy()
     dY = train.next_states[:, MODELLED] - train.states[:, MODELLED]
-    Z = (X - X.mean(0)) / X.std(0)
+    mean_x, std_x = X.mean(0), X.std(0)
+    if mid_pose:
+        X[:, :3] += 0.5 * 0.25 * X[:, 7:]
+    Z = (X - mean_x) / std_x
+    if mid_pose:
+        Z[:, 7:] = 0.0
     j = 4  # d_dot
     yz = (dY[:, j] - dY[:, j].mean()) / dY[:, j].std()
     gp = GaussianProcess(optimize=False)
@@ -59,6 +69,30 @@ def test_matches_a_plain_gp_on_standardised_data(fitted):
     mean, var = fm.predict_change(train.states[:5], train.actions[:5])
     np.testing.assert_allclose(mean[:, j], dY[:, j].mean() + dY[:, j].std() * m, rtol=1e-9)
     np.testing.assert_allclose(var[:, j], (dY[:, j].std() * s) ** 2, rtol=1e-9)
+
+
+def test_pose_moves_as_commanded_far_from_the_data(fitted):
+    """With commanded_pose_change the pose GPs model the change less control_period * a:
+    where the GPs know nothing (a state far outside the data) x, z and theta still move
+    as commanded; without the known part (the default) the model predicts the data's
+    average change whatever the command."""
+    plain, train = fitted
+    fm = ForwardModel(ForwardModelConfig(n_restarts=1, commanded_pose_change=True)).fit(train)
+    far = train.states[0] + 1e3 * fm.x_std[:7]  # beyond every lengthscale (<= 100 std)
+    a = np.array([0.08, -0.06, 0.15])
+    change, _ = fm.predict_change(far, a)
+    residual_mean = fm.y_mean[:3]  # the GPs' prior: the data's average residual
+    np.testing.assert_allclose(change[0, :3], 0.25 * a + residual_mean, atol=1e-6)
+    assert not plain.config.commanded_pose_change  # the default: no known part
+    change0, _ = plain.predict_change(far, a)
+    dY = train.next_states[:, :3] - train.states[:, :3]
+    np.testing.assert_allclose(change0[0, :3], dY.mean(axis=0), atol=1e-6)
+    # Near the data both fit the toy's exact kinematics x' = x + 0.25 a
+    for model in (fm, plain):
+        near, _ = model.predict_change(train.states[:20], train.actions[:20])
+        np.testing.assert_allclose(near[:, :3], 0.25 * train.actions[:20], atol=2e-3)
+    back = ForwardModel.from_arrays(fm.to_arrays(), fm.config, fm.seed)
+    np.testing.assert_array_equal(back.predict_change(far, a)[0], change)
 
 
 def test_save_load_gives_identical_predictions(fitted, tmp_path):

@@ -12,6 +12,7 @@ from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
 from drake_phri.learning.policy import ExplorationPolicy, UCBPolicy, UCBSettings
 from drake_phri.learning.q_function import GPQFunction, QConfig
+from drake_phri.learning.search import SearchSettings
 
 XI = np.array([0.1, 0.1, 0.2])
 
@@ -21,9 +22,24 @@ def policy():
     data = toy_data(150, seed=4)
     fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
     mu, cov = fm.predict_batch(data.states, data.actions)
-    q = GPQFunction(QConfig(n_restarts=0), cost_weights=(1.0, 0.2, 0.0), gamma=0.2)
+    q = GPQFunction(QConfig(n_restarts=0), cost=QuadraticCost((1.0, 0.2, 0.0)), gamma=0.2)
     q.initialise(data.inputs, QuadraticCost().expected(mu, cov))
-    return UCBPolicy.from_q(q, UCBSettings(max_variance_points=1000)), data
+    # The paper's search over the whole box (the learning config's default is the pivot line).
+    settings = UCBSettings(max_variance_points=1000, search=SearchSettings())
+    return UCBPolicy.from_q(q, settings), data
+
+
+@pytest.fixture(scope="module")
+def pose_policy():
+    """The defaults: a cost with a pose term (Q's prior mean then depends on the action)
+    and the search on the pivot line about the partner's grip."""
+    data = toy_data(150, seed=4)
+    fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
+    mu, cov = fm.predict_batch(data.states, data.actions)
+    cost = QuadraticCost((1.0, 0.2, 0.0), (10.0, 10.0, 0.0), data.states[:, :3].mean(axis=0))
+    q = GPQFunction(QConfig(n_restarts=0), cost=cost, gamma=0.2)
+    q.initialise(data.inputs, cost.expected(mu, cov))
+    return UCBPolicy.from_q(q, UCBSettings(max_variance_points=1000)), data, cost
 
 
 finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
@@ -84,9 +100,41 @@ def test_decision_is_at_least_as_good_as_a_fine_grid(policy, penalty):
     pol.settings.action_penalty = (0.1, 0.01, 0.01)
 
 
-def test_ucb_gradient_matches_finite_differences(policy):
-    pol, data = policy
-    f, _ = pol.ucb_over_actions(data.states[7])
+def test_default_decision_turns_the_plank_about_the_partner_and_beats_the_line(pose_policy):
+    """On the pivot line (x_dot = 0, z_dot = 1 m * theta_dot) the decision is at least as
+    good as a fine grid of the line, with Q's prior mean c(s + 0.25 [a, 0]) / (1 - gamma)
+    computed here from the cost."""
+    pol, data, cost = pose_policy
+    line = np.linspace(-1, 1, 41)[:, None] * np.array([0.0, 0.1, 0.1])
+
+    def objective(s, actions):
+        gp = GaussianProcess(optimize=False)
+        gp.set_hyperparameters(pol.gp.lengthscales_, pol.gp.signal_std_, pol.gp.noise_std_)
+        gp.set_data(pol.gp.X_train_, pol.gp.y_train_)
+        m, sd = gp.predict(np.hstack([np.tile(s, (len(actions), 1)), actions]) / pol.input_scale,
+                           return_std=True)
+        moved = np.tile(s, (len(actions), 1))
+        moved[:, :3] += 0.25 * actions
+        m0 = cost(moved) / 0.8
+        penalty = np.sum(np.asarray(pol.settings.action_penalty) * (actions / XI) ** 2, axis=1)
+        return m0 / pol.target_scale + m - pol.settings.delta * sd + penalty
+
+    for k in (0, 40, 80, 120):
+        pol.reset()
+        s = data.states[k].copy()
+        s[1] += 0.02 * (k / 40 - 1.5)  # away from the reference height too
+        d = pol.decide(s)
+        assert d.action[0] == 0.0 and d.action[1] == pytest.approx(d.action[2], rel=1e-12)
+        values = objective(s, np.vstack([d.action, line]))
+        assert values[0] <= values[1:].min() + 1e-3 * abs(values[1:].min()) + 1e-9
+
+
+@pytest.mark.parametrize("which", ["policy", "pose_policy"])
+def test_ucb_gradient_matches_finite_differences(which, request):
+    pol, data = request.getfixturevalue(which)[:2]
+    s = data.states[7].copy()
+    s[1] += 0.03  # off the pose reference: the prior's action gradient is not 0
+    f, _ = pol.ucb_over_actions(s)
     a = np.array([[0.02, -0.03, 0.05], [-0.08, 0.01, -0.15]])
     _, g = f(a)
     h = 1e-6
@@ -97,8 +145,9 @@ def test_ucb_gradient_matches_finite_differences(policy):
         np.testing.assert_allclose(g[:, j], fd, rtol=1e-4, atol=1e-6 * np.abs(g).max())
 
 
-def test_save_load_gives_identical_actions(policy, tmp_path):
-    pol, data = policy
+@pytest.mark.parametrize("which", ["policy", "pose_policy"])
+def test_save_load_gives_identical_actions(which, request, tmp_path):
+    pol, data = request.getfixturevalue(which)[:2]
     pol.save(tmp_path / "policy.npz")
     back = UCBPolicy.load(tmp_path / "policy.npz")
     pol.reset()

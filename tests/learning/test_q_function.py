@@ -12,15 +12,26 @@ from drake_phri.learning.q_function import GPQFunction, QConfig
 XI = np.array([0.1, 0.1, 0.2])
 
 
-@pytest.fixture(scope="module")
-def setup():
+def _setup(with_pose: bool):
     data = toy_data(160, seed=3)
     fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
-    cost = QuadraticCost(FORCE_WEIGHTS)
+    pose = ((20.0, 30.0, 5.0), data.states[:, :3].mean(axis=0)) if with_pose else ()
+    cost = QuadraticCost(FORCE_WEIGHTS, *pose)
     mu, cov = fm.predict_batch(data.states, data.actions)
-    q = GPQFunction(QConfig(budget=200, n_restarts=0))
+    q = GPQFunction(QConfig(budget=200, n_restarts=0), cost=cost)
     q.initialise(data.inputs, cost.expected(mu, cov))
     return data, fm, cost, q
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return _setup(with_pose=False)
+
+
+@pytest.fixture(scope="module")
+def pose_setup():
+    """A cost with a pose term: Q's prior mean then depends on the action (q_prior.py)."""
+    return _setup(with_pose=True)
 
 
 def test_initial_targets_are_the_immediate_expected_costs(setup):
@@ -30,8 +41,9 @@ def test_initial_targets_are_the_immediate_expected_costs(setup):
     assert q.targets[7] == pytest.approx(cost.expected(mu, cov), rel=1e-12)
 
 
-def test_update_target_matches_monte_carlo(setup):
-    data, fm, cost, q = setup
+@pytest.mark.parametrize("which", ["setup", "pose_setup"])
+def test_update_target_matches_monte_carlo(which, request):
+    data, fm, cost, q = request.getfixturevalue(which)
     rng = np.random.default_rng(0)
     gamma = 0.5
     s, a = data.states[11], data.actions[11]
@@ -64,7 +76,7 @@ def _fresh_gp_predictions(q, X):
     g = q.gp
     gp.set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
     gp.set_data(g.X_train_, g.y_train_)
-    return gp.predict(X / q.input_scale) * q.target_scale + q.prior_mean(X[:, :7])
+    return gp.predict(X / q.input_scale) * q.target_scale + q.prior_mean(X)
 
 
 def test_novelty_rule_and_incremental_updates_match_a_refactorised_gp(setup):
@@ -107,12 +119,25 @@ def test_zero_prior_is_the_papers_zero_mean_gp(setup):
     mu, cov = fm.predict_batch(data.states, data.actions)
     q = GPQFunction(QConfig(n_restarts=0, prior="zero"))
     q.initialise(data.inputs, cost.expected(mu, cov))
-    assert q.prior_gain == 0.0
+    assert q.prior.gain == 0.0
     far = data.inputs[0] + 100 * q.input_scale * np.r_[np.ones(7), 0, 0, 0]
     assert abs(q.predict(far[None])[0]) < 1e-9  # far from data: the prior mean 0
-    q2 = GPQFunction(QConfig(n_restarts=0), cost_weights=cost.weights, gamma=0.2)
+    q2 = GPQFunction(QConfig(n_restarts=0), cost=cost, gamma=0.2)
     q2.initialise(data.inputs, cost.expected(mu, cov))
     assert q2.predict(far[None])[0] == pytest.approx(cost(far[:7]) / 0.8, rel=1e-9)
+
+
+def test_prior_mean_is_the_cost_at_the_commanded_pose(pose_setup):
+    """Far from the data Q is m0(s, a) = c(s + T [a, 0]) / (1 - gamma): the pose term's pull
+    toward the reference acts through the action even where the GP knows nothing."""
+    data, _, cost, q = pose_setup
+    far = data.inputs[0] + 100 * q.input_scale * np.r_[0, 0, 0, 1, 1, 1, 1, 0, 0, 0]
+    T = q.config.prior_period
+    for a in (np.zeros(3), np.array([0.05, -0.08, 0.15])):
+        x = np.r_[far[:7], a]
+        moved = x[:7].copy()
+        moved[:3] += T * a
+        assert q.predict(x[None])[0] == pytest.approx(cost(moved) / 0.8, rel=1e-9)
 
 
 def test_refit_keeps_points_and_predicts_the_targets(setup):
