@@ -18,15 +18,24 @@ def test_cost_of_a_state_is_the_weighted_square():
     np.testing.assert_allclose(c(np.vstack([s, 2 * s])), [c(s), c(2 * s)])
 
 
-def test_expected_cost_matches_monte_carlo():
+@pytest.mark.parametrize(
+    "cost",
+    [
+        QuadraticCost(FORCE_WEIGHTS),
+        QuadraticCost(FORCE_WEIGHTS, (10.0, 20.0, 5.0), (0.8, 0.95, 0.0)),
+    ],
+    ids=["task", "with_pose_term"],
+)
+def test_expected_cost_matches_monte_carlo(cost):
     rng = np.random.default_rng(0)
-    c = QuadraticCost(FORCE_WEIGHTS)
     mu = rng.normal(size=7)
     G = 0.3 * rng.normal(size=(7, 7))
     S = G @ G.T
     samples = rng.multivariate_normal(mu, S, size=400_000)
-    vals = c(samples)
-    assert abs(c.expected(mu, S) - vals.mean()) < 5 * vals.std() / np.sqrt(len(vals))
+    vals = cost(samples)
+    assert abs(cost.expected(mu, S) - vals.mean()) < 5 * vals.std() / np.sqrt(len(vals))
+    batch = cost.expected(np.vstack([mu, mu + 0.1]), np.stack([S, S]))
+    assert batch[0] == pytest.approx(cost.expected(mu, S))
 
 
 def test_pose_term_adds_the_weighted_squared_pose_offset():
@@ -39,19 +48,6 @@ def test_pose_term_adds_the_weighted_squared_pose_offset():
     at_ref = s.copy()
     at_ref[:3] = ref
     assert c(at_ref) == pytest.approx(QuadraticCost(FORCE_WEIGHTS)(at_ref))
-
-
-def test_expected_cost_with_pose_term_matches_monte_carlo():
-    rng = np.random.default_rng(1)
-    c = QuadraticCost(FORCE_WEIGHTS, (10.0, 20.0, 5.0), (0.8, 0.95, 0.0))
-    mu = rng.normal(size=7)
-    G = 0.3 * rng.normal(size=(7, 7))
-    S = G @ G.T
-    samples = rng.multivariate_normal(mu, S, size=400_000)
-    vals = c(samples)
-    assert abs(c.expected(mu, S) - vals.mean()) < 5 * vals.std() / np.sqrt(len(vals))
-    batch = c.expected(np.vstack([mu, mu + 0.1]), np.stack([S, S]))
-    assert batch[0] == pytest.approx(c.expected(mu, S))
 
 
 def test_cost_arrays_round_trip():
