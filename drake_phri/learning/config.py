@@ -71,6 +71,8 @@ class LearningConfig:
             fail("ucb.xi", "needs 3 positive bounds")
         if self.q.budget < 2:
             fail("q.budget", "must be >= 2")
+        if not self.q.backup_pessimism >= 0.0:
+            fail("q.backup_pessimism", f"must be >= 0, got {self.q.backup_pessimism}")
         if not self.q.prior_period >= 0.0:
             fail("q.prior_period", f"must be >= 0 s, got {self.q.prior_period}")
         if not self.forward_model.control_period > 0.0:

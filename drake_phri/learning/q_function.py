@@ -20,7 +20,9 @@ Update (model-based Q-learning, as in the paper):
   Q(s, a) <- E[c(s')] + gamma min_a' E[Q(s', a')],  s' ~ N(mu, Sigma) from the forward model,
 with E[c] in closed form (QuadraticCost.expected) and E[Q(s', a')] in closed form (the
 expected SE kernel with input covariance diag(Sigma, 0), see action_slice.py), minimised
-over a' by the iRprop+ action search with analytic gradients.
+over a' by the iRprop+ action search with analytic gradients. Ours: with
+`backup_pessimism` k > 0 (default 1) the minimised function is E[Q(s', a')] + k sigma(mean
+s', a'), a pessimistic backup against the optimism of a min over noisy estimates.
 
 Budget and novelty rule (our improvement over refitting the GP after every update): a new
 (x, value) with predictive variance v(x) of the latent Q (relative to sf^2):
@@ -70,6 +72,12 @@ class QConfig:
     # s: the state_cost prior takes c at the pose the command reaches after this long (the
     # control period; must equal the scenario's); 0 = c(s / (1 - gamma)) at s itself.
     prior_period: float = 0.25
+    # Ours (0 = the paper's min_a' E[Q]): the backup takes min_a' E[Q(s', a')] + k sigma,
+    # sigma = Q's latent std at the mean next state (on its 128 nearest points, an upper
+    # bound beyond that), so thinly covered regions do not look good through a min over
+    # noisy estimates. With k = 1 the trained policy met the acceptance criterion at 3 of 4
+    # training seeds, with k = 0 at 1 of 4 (docs/learning.md).
+    backup_pessimism: float = 1.0
 
 
 def _safe_scale(X: np.ndarray) -> np.ndarray:
@@ -230,8 +238,27 @@ class GPQFunction:
     def min_expected(
         self, state_mean, state_cov, xi, search: SearchSettings | None = None
     ) -> tuple[float, np.ndarray]:
-        """min_a' E[Q(s', a')] for s' ~ N(state_mean, state_cov): (value, a')."""
-        a, v = minimise_over_actions(self.mean_over_actions(state_mean, state_cov), xi, search)
+        """min_a' E[Q(s', a')] for s' ~ N(state_mean, state_cov): (value, a'); with
+        config.backup_pessimism k > 0, min_a' E[Q(s', a')] + k sigma(mean s', a')."""
+        f = self.mean_over_actions(state_mean, state_cov)
+        k = float(self.config.backup_pessimism)
+        if k > 0.0:
+            sl = ActionSlice(
+                self.model(),
+                np.asarray(state_mean) / self.input_scale[:STATE_DIM],
+                with_variance=True,
+                prune=self.config.prune,
+                max_variance_points=128,
+            )
+            sa = self.input_scale[STATE_DIM:]
+            mean_f = f
+
+            def f(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                m, g = mean_f(a)
+                _, sd, _, gs = sl.mean_std(np.atleast_2d(a) / sa)
+                return m + k * sd, g + k * gs / sa
+
+        a, v = minimise_over_actions(f, xi, search)
         return v * self.target_scale, a
 
     def backup(

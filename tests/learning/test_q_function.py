@@ -18,7 +18,8 @@ def _setup(with_pose: bool):
     pose = ((20.0, 30.0, 5.0), data.states[:, :3].mean(axis=0)) if with_pose else ()
     cost = QuadraticCost(FORCE_WEIGHTS, *pose)
     mu, cov = fm.predict_batch(data.states, data.actions)
-    q = GPQFunction(QConfig(budget=200, n_restarts=0), cost=cost)
+    # The paper's backup (min_a' E[Q]), which the Monte Carlo test below checks.
+    q = GPQFunction(QConfig(budget=200, n_restarts=0, backup_pessimism=0.0), cost=cost)
     q.initialise(data.inputs, cost.expected(mu, cov))
     return data, fm, cost, q
 
@@ -69,6 +70,32 @@ def test_update_target_matches_monte_carlo(which, request):
     assert v_min <= min(grid_vals) + 5 * se_star + 1e-9
     # And the full backup: E[c] + gamma min E[Q], both by Monte Carlo.
     assert abs(value - (c.mean() + gamma * m_star)) < 5 * (c.std() / np.sqrt(n) + gamma * se_star)
+
+
+def test_pessimistic_backup_adds_k_sigma_at_the_mean_next_state(setup):
+    """backup_pessimism k: min_a' E[Q(s', a')] + k sigma(mean s', a'), against the mean-only
+    objective (checked by Monte Carlo above) plus the GP's own latent std, on a grid."""
+    data, fm, cost, q0 = setup
+    config = QConfig(budget=200, n_restarts=0, backup_pessimism=1.0)
+    small = GPQFunction(config, cost=cost)  # 100 points: sigma is exact (< 128 nearest)
+    mu_all, cov_all = fm.predict_batch(data.states[:100], data.actions[:100])
+    small.initialise(data.inputs[:100], cost.expected(mu_all, cov_all))
+    mean_only = GPQFunction.from_arrays(
+        small.to_arrays(), QConfig(budget=200, n_restarts=0, backup_pessimism=0.0), 0
+    )
+    mu, cov = fm.predict(data.states[11], data.actions[11])
+    v, a_star = small.min_expected(mu, cov, XI)
+    f0 = mean_only.mean_over_actions(mu, cov)
+
+    def reference(actions):
+        eq = f0(actions)[0] * small.target_scale
+        _, sd = small.predict(np.hstack([np.tile(mu, (len(actions), 1)), actions]), True)
+        return eq + 1.0 * sd
+
+    assert v == pytest.approx(reference(a_star[None])[0], rel=1e-6)
+    grid = np.stack(np.meshgrid(*[np.linspace(-1, 1, 7)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    assert v <= reference(grid * XI * 0.999).min() + 1e-9
+    assert v > mean_only.min_expected(mu, cov, XI)[0]  # pessimism only raises the value
 
 
 def _fresh_gp_predictions(q, X):
