@@ -72,10 +72,11 @@ SCALES: dict[str, Scale] = {
     "smoke": Scale("smoke", iterations=2, samples_per_iteration=30, episodes=2, horizon=3,
                    step_trials=2, force_trials=2, trial_duration=6.0, step_time=1.0,
                    max_fit_points=100),
-    # Under 10 minutes on 2 cores (`make demo`; about 4 min measured on 2 shared cores).
-    "demo": Scale("demo", iterations=4, samples_per_iteration=100, episodes=12, horizon=6,
-                  step_trials=5, force_trials=10, trial_duration=15.0, step_time=2.0,
-                  max_fit_points=200),
+    # `make demo`, a few minutes on 2 cores: the paper's sizes per iteration and the
+    # acceptance test's 3 iterations (docs/learning.md: at 4 iterations of 100 samples, 12
+    # episodes of 6 steps the trained policy pinned the ball at the partner's end).
+    "demo": Scale("demo", iterations=3, samples_per_iteration=150, episodes=30, horizon=10,
+                  step_trials=5, force_trials=10, trial_duration=15.0, step_time=2.0),
     # The paper's T = 150 (about a minute of data per iteration), E = 30, H = 10 (the
     # LearningConfig defaults); the iteration count and trial lengths are ours.
     "paper": Scale("paper", iterations=6, samples_per_iteration=150, episodes=30, horizon=10,

@@ -215,9 +215,8 @@ def test_learning_works_with_the_equal_partner(tmp_path):
     trial.
 
     At training seed 0 (this test) it holds with a margin of about 0.14 (0.69 against
-    0.83); it does not hold at every seed (docs/learning.md: 2 of 4 seeds beat the
-    initialised-only Q), so a change that flips it needs that table remeasured, not a
-    new seed here."""
+    0.83); it does not hold at every seed (docs/learning.md: 4 of 6 seeds), so a change
+    that flips it needs that table remeasured, not a new seed here."""
     from drake_phri.experiments.evaluate import make_trials
     from drake_phri.learning.config import config_from_dict
     from drake_phri.systems.safety_filter import SafetyStatus
