@@ -8,9 +8,10 @@ One iteration:
      immediate expected cost E[c(s')]; later, pass each new data pair through the Q update
      (novelty rule); then refit Q's hyperparameters (once per iteration);
   4. E simulated episodes of H steps on the forward model from start states drawn from the
-     data: epsilon-greedy actions (greedy = argmin_a of the Q mean, random = uniform in the
-     bounds), s' ~ N(mu, Sigma) from the forward model, and after every step the update
-     Q(s, a) <- E[c(s')] + gamma min_a' E[Q(s', a')];
+     data: epsilon-greedy actions (greedy = argmin_a of the Q mean plus the action
+     penalty, random = uniform over the search coordinates' box), s' ~ N(mu, Sigma) from the forward model, and after every step the update
+     Q(s, a) <- E[c(s')] + gamma min_a' E[Q(s', a')] (ours by default: + sigma, a
+     pessimistic backup, q_function.py);
   5. the new policy is argmin_a Q_UCB(s, a) (UCBPolicy).
 
 Every random draw comes from a generator seeded by (config.seed, iteration, purpose), so a
@@ -183,7 +184,8 @@ class Learner:
     def backup_function(
         self, q: GPQFunction, fm: ForwardModel, data: Transitions, cost: QuadraticCost
     ):
-        """x = [s, a] -> E[c(s')] + gamma min_a' E[Q(s', a')], s' ~ fm(s, a), kept in
+        """x = [s, a] -> E[c(s')] + gamma min_a' E[Q(s', a')] (+ k sigma with
+        q.backup_pessimism k, GPQFunction.min_expected), s' ~ fm(s, a), kept in
         [0, cap]: costs are >= 0, and cap = 2 max c(s' in data) / (1 - gamma) bounds Q by
         twice the worst discounted cost seen, so a bad GP extrapolation cannot feed on
         itself."""
