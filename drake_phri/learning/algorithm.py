@@ -9,9 +9,9 @@ One iteration:
      (novelty rule); then refit Q's hyperparameters (once per iteration);
   4. E simulated episodes of H steps on the forward model from start states drawn from the
      data: epsilon-greedy actions (greedy = argmin_a of the Q mean plus the action
-     penalty, random = uniform over the search coordinates' box), s' ~ N(mu, Sigma) from the forward model, and after every step the update
-     Q(s, a) <- E[c(s')] + gamma min_a' E[Q(s', a')] (ours by default: + sigma, a
-     pessimistic backup, q_function.py);
+     penalty, random = uniform over the search coordinates' box), s' ~ N(mu, Sigma) from
+     the forward model, and after every step the update Q(s, a) <- E[c(s')] + gamma
+     min_a' E[Q(s', a')] (ours by default: + sigma, a pessimistic backup, q_function.py);
   5. the new policy is argmin_a Q_UCB(s, a) (UCBPolicy).
 
 Every random draw comes from a generator seeded by (config.seed, iteration, purpose), so a

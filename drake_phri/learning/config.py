@@ -34,7 +34,8 @@ class LearningConfig:
     cost_weights: tuple[float, float, float] = PAPER_WEIGHTS
     # Ours (zeros = the paper's cost): weights of the cost's pose term on [x, z, theta]
     # (1/m^2, 1/m^2, 1/rad^2; costs.py says why), about pose_reference [x, z, theta]
-    # (m, m, rad; None = the pose of the first collected state, the station's start pose).
+    # (m, m, rad; None = the station's start pose, Station.start_pose, else the pose of the
+    # first collected state).
     pose_weights: tuple[float, float, float] = (10.0, 10.0, 0.0)
     pose_reference: tuple[float, float, float] | None = None
     # Refit Q's hyperparameters after the simulated episodes (True: the new policy uses

@@ -70,13 +70,13 @@ class QConfig:
     prune: float = 1e-12  # ActionSlice pruning level (relative kernel value)
     prior: str = "state_cost"  # "state_cost": prior mean (q_prior.py); "zero": the paper's
     # s: the state_cost prior takes c at the pose the command reaches after this long (the
-    # control period; must equal the scenario's); 0 = c(s / (1 - gamma)) at s itself.
+    # control period; must equal the scenario's); 0 = c(s) / (1 - gamma) at s itself.
     prior_period: float = 0.25
     # Ours (0 = the paper's min_a' E[Q]): the backup takes min_a' E[Q(s', a')] + k sigma,
     # sigma = Q's latent std at the mean next state (on its 128 nearest points, an upper
     # bound beyond that), so thinly covered regions do not look good through a min over
-    # noisy estimates. With k = 1 the trained policy met the acceptance criterion at 3 of 4
-    # training seeds, with k = 0 at 1 of 4 (docs/learning.md).
+    # noisy estimates. With k = 1 the trained policy met the acceptance criterion at 4 of 6
+    # training seeds, with k = 0 at 2 of 6 (docs/learning.md).
     backup_pessimism: float = 1.0
 
 
