@@ -240,3 +240,24 @@ def test_learning_works_with_the_equal_partner(tmp_path):
     settled = [m.settled_within for m in results["trained"]]
     assert trained < init, (trained, init)
     assert np.all(np.isfinite(settled)), settled
+
+
+@pytest.mark.slow
+def test_seed_sweep_prints_the_criterion_table(tmp_path, small_config, capsys):
+    """The docs/learning.md table's command, on tiny sizes: one seed, one trial."""
+    from drake_phri.experiments import seed_sweep
+
+    rc = seed_sweep.main(
+        ["--seeds", "3", "--iterations", "1", "--trials", "1", "--config", str(small_config),
+         "--out", str(tmp_path / "sweep")]
+    )
+    out = capsys.readouterr().out
+    assert rc == 0
+    row = next(line for line in out.splitlines() if line.startswith("| 3 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    init, trained = float(cells[1]), float(cells[2])
+    assert np.isfinite(init) and np.isfinite(trained) and cells[5] in ("yes", "no")
+    assert cells[5] == ("yes" if trained < init and cells[3] == "1/1" and cells[4] == "0" else "no")
+    assert "criterion holds at" in out and "passive" in out and "pd" in out
+    meta = json.loads((tmp_path / "sweep" / "seed_3" / "metadata.json").read_text())
+    assert meta["data"]["seed"] == 3
