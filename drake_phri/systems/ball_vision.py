@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from drake_phri.station.scenario import VisionConfig
+from drake_phri.systems.configs import VisionConfig
 
 
 class BallVisionEstimator(LeafSystem):

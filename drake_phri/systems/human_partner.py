@@ -13,7 +13,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from drake_phri.station.scenario import HumanPartnerConfig
+from drake_phri.systems.configs import HumanPartnerConfig
 
 # Default ball-controller gains per role: tilt of the human's end (rad) per unit of
 # d - d* and per unit of d_dot (1/s). `leader` can do the task alone; `equal` shares
