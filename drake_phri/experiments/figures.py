@@ -37,6 +37,20 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     return path
 
 
+def _finish_grid(fig: Figure, axes, used: int, title: str, legend_loc: str, path) -> Path:
+    """Hides the grid's unused panels, labels the bottom row's time axes, puts the legend
+    in the first panel, titles and saves the figure."""
+    cols = len(axes[0])
+    for k in range(used, len(axes) * cols):
+        axes[k // cols][k % cols].set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    axes[0][0].legend(loc=legend_loc, fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 def _array(name: str, a, ndim: int) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.ndim != ndim:
@@ -77,14 +91,7 @@ def forward_model_prediction(
         ax.plot(t, truth[:, j], color="black", lw=0.9, ls="--", label="measured")
         ax.set_ylabel(f"change of {name}")
         ax.grid(alpha=0.3)
-    for j in range(len(names), rows * cols):
-        axes[j // cols][j % cols].set_visible(False)
-    for ax in axes[-1]:
-        ax.set_xlabel("t (s)")
-    axes[0][0].legend(loc="upper right", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    return save_figure(fig, path)
+    return _finish_grid(fig, axes, len(names), title, "upper right", path)
 
 
 def ard_heatmap(
@@ -204,14 +211,7 @@ def step_responses(
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
         ax.set_ylabel("d")
-    for k in range(n, rows * cols):
-        axes[k // cols][k % cols].set_visible(False)
-    for ax in axes[-1]:
-        ax.set_xlabel("t (s)")
-    axes[0][0].legend(loc="lower right", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    return save_figure(fig, path)
+    return _finish_grid(fig, axes, n, title, "lower right", path)
 
 
 def interaction_force(

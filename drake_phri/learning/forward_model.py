@@ -117,6 +117,7 @@ class ForwardModel:
         R = dY - self.commanded_change(data.actions)
         self.x_mean, self.x_std = X.mean(axis=0), _safe_std(X)
         self.y_mean, self.y_std = R.mean(axis=0), _safe_std(R)
+        Z = (X - self.x_mean) / self.x_std
         Yz = (R - self.y_mean) / self.y_std
         rng = np.random.default_rng(seed)
         n = len(data)
@@ -131,7 +132,7 @@ class ForwardModel:
             gp = self._new_gp(j, seed)
             if old is not None:
                 gp.set_hyperparameters(old[j].lengthscales_, old[j].signal_std_, old[j].noise_std_)
-            Zj = self._gp_inputs(j, X)
+            Zj = self._gp_inputs(j, X, Z)
             gp.fit(Zj[subset], Yz[subset, j])
             if m < n:
                 gp.set_data(Zj, Yz[:, j])
@@ -144,18 +145,18 @@ class ForwardModel:
     def is_fitted(self) -> bool:
         return len(self.gps) == len(MODELLED)
 
-    def _gp_inputs(self, j: int, X: np.ndarray) -> np.ndarray:
-        """The standardised inputs GP j sees for raw [s, a] X (M, 10): all of it, or, for
-        the d and d_dot GPs when config.ball_sees_mid_pose, the state with its pose at
-        mid-period and the action columns at 0."""
-        Z = (X - self.x_mean) / self.x_std
+    def _gp_inputs(self, j: int, X: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """The standardised inputs GP j sees, for raw [s, a] X (M, 10) standardised to Z:
+        Z itself, or, for the d and d_dot GPs when config.ball_sees_mid_pose, a copy with
+        the pose at mid-period and the action columns at 0."""
         if not self.config.ball_sees_mid_pose or MODELLED[j] not in (D, D_DOT):
             return Z
         pose = list(POSE_INDICES)
         mid = X[:, pose] + 0.5 * self.config.control_period * X[:, STATE_DIM:]
-        Z[:, pose] = (mid - self.x_mean[pose]) / self.x_std[pose]
-        Z[:, STATE_DIM:] = 0.0
-        return Z
+        Zj = Z.copy()
+        Zj[:, pose] = (mid - self.x_mean[pose]) / self.x_std[pose]
+        Zj[:, STATE_DIM:] = 0.0
+        return Zj
 
     def commanded_change(self, actions: np.ndarray) -> np.ndarray:
         """The known part of the change (M, 6): control_period * a on [x, z, theta] with
@@ -182,11 +183,12 @@ class ForwardModel:
                 f"got {S.shape} and {A.shape}"
             )
         X = np.hstack([S, A])
+        Z = (X - self.x_mean) / self.x_std
         mean = self.commanded_change(A)
         var = np.empty_like(mean)
         for j, gp in enumerate(self.gps):
             m, s = gp.predict(
-                self._gp_inputs(j, X), return_std=True, include_noise=self.config.include_noise
+                self._gp_inputs(j, X, Z), return_std=True, include_noise=self.config.include_noise
             )
             mean[:, j] += self.y_mean[j] + self.y_std[j] * m
             var[:, j] = (self.y_std[j] * s) ** 2
@@ -270,12 +272,13 @@ class ForwardModel:
         ls = arrays["lengthscales"]
         if ls.shape != (n_out, INPUT_DIM) or fm.x_mean.shape != (INPUT_DIM,):
             raise ValueError(f"array 'lengthscales' must be ({n_out}, {INPUT_DIM}), got {ls.shape}")
+        Z = (X - fm.x_mean) / fm.x_std
         Yz = (dY - fm.commanded_change(X[:, STATE_DIM:]) - fm.y_mean) / fm.y_std
         for j in range(n_out):
             gp = fm._new_gp(j, seed)
             gp.set_hyperparameters(
                 ls[j], float(arrays["signal_std"][j]), float(arrays["noise_std"][j])
             )
-            gp.set_data(fm._gp_inputs(j, X), Yz[:, j])
+            gp.set_data(fm._gp_inputs(j, X, Z), Yz[:, j])
             fm.gps.append(gp)
         return fm
