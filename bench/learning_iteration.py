@@ -1,15 +1,17 @@
 """One learning iteration's wall time (forward model fit + Q + simulated episodes) at 150
 and 600 samples, and the cost of one Q update versus the number of Q points.
 
-Part 1: Algorithm 1 (default LearningConfig: T = 150, E = 30, H = 10, Q budget 600) on a
+Part 1: Algorithm 1 (default LearningConfig: T = 160, E = 0, Q budget 1000, 2 x 60 sweeps) on a
 station that replays transitions collected beforehand by the exploratory policy on the
 simulated station (diagrams/sim_equal_partner.yaml, cached in out/bench_cache), so the
 collection time is not counted. Iteration 0 has 150 samples, iteration 3 has 600.
 Target: < 20 s per iteration.
 
-Part 2: one Q update (novelty rule -> "retargeted", and "joined") at N Q points, against
-the peer "full refit per update": set_data on the updated targets (Cholesky from scratch,
-O(N^3)). The slope of log(time) over log(N) shows the order (2 vs 3).
+Part 2: the Q operations at N Q points: "set targets" (one backup sweep's refit: the
+quadratic mean and the GP's weights for new targets, no refactorisation) and "join" (the
+novelty rule admits a point: Cholesky extension), against the peer "full refit per
+update": set_data on the updated targets (Cholesky from scratch, O(N^3)). The slope of
+log(time) over log(N) shows the order (2 vs 3).
 
 Usage: .venv/bin/python bench/learning_iteration.py [--sizes 250 500 1000 2000 4000]
 """
@@ -52,7 +54,7 @@ def part_iterations() -> None:
     runs = sim_transitions(4)
     learner = Learner(config_from_dict({}), ReplayStation(runs))
     state = LearnerState()
-    print("| iteration | samples | forward model s | Q fit s | episodes s | total s | target |")
+    print("| iteration | samples | forward model s | Q update s | episodes s | total s | target |")
     print("|---|---|---|---|---|---|---|")
     for k in range(4):
         t0 = time.perf_counter()
@@ -60,7 +62,7 @@ def part_iterations() -> None:
         total = time.perf_counter() - t0 - entry["timings"]["collect"]
         t = entry["timings"]
         print(
-            f"| {k} | {entry['total_data']} | {t['forward_model']:.2f} | {t['q_fit']:.2f} | "
+            f"| {k} | {entry['total_data']} | {t['forward_model']:.2f} | {t['q_update']:.2f} | "
             f"{t['episodes']:.2f} | {total:.2f} | {'ok' if total < 20 else 'MISSED'} (< 20) |",
             flush=True,
         )
@@ -72,35 +74,29 @@ def part_updates(sizes: list[int], repeats: int) -> None:
     cost = QuadraticCost()
     targets = cost(data.next_states)
     print(
-        "\n| Q points | update (retarget) ms | update (join) ms | full refit per update ms "
-        "| refit / update | local slope retarget / join / refit |"
+        "\n| Q points | set targets ms | join ms | full refit per update ms "
+        "| refit / set targets | local slope set targets / join / refit |"
     )
     print("|---|---|---|---|---|---|")
     rows = []
     for n in sizes:
-        q = GPQFunction(
-            QConfig(budget=n + repeats + 5, n_restarts=0, max_fit_points=300, novelty_threshold=0.0)
-        )
+        q = GPQFunction(QConfig(budget=n + repeats + 5, n_restarts=0, max_fit_points=300))
         q.initialise(data.inputs[:n], targets[:n])
         rng = np.random.default_rng(n)
-        # retarget: an existing point (variance ~ 0 < threshold 0 is impossible, so use a
-        # threshold of 1: nothing is novel)
-        q.config.novelty_threshold = 1.0
         t_re = []
         for _ in range(repeats):
-            x = q.inputs[rng.integers(n)]
+            y = q.targets * rng.uniform(0.9, 1.1, q.size)
             t0 = time.perf_counter()
-            q.update(x, 0.5)
+            q.set_targets(y)
             t_re.append(time.perf_counter() - t0)
-        q.config.novelty_threshold = 0.0  # everything is novel: joins while under budget
         t_join = []
         for k in range(repeats):
-            # a novel point (as the novelty rule would let join): a Q point moved 4 + 0.7 k
+            # a novel point (as the novelty rule lets join): a Q point moved 4 + 0.7 k
             # input scales along x, far from every other point
             x = q.inputs[rng.integers(n)].copy()
             x[0] += (4.0 + 0.7 * k) * q.input_scale[0]
             t0 = time.perf_counter()
-            q.update(x, 0.5)
+            assert q.propose(x) == "joined"
             t_join.append(time.perf_counter() - t0)
         g = q.gp
         peer = GaussianProcess(optimize=False)
@@ -122,7 +118,7 @@ def part_updates(sizes: list[int], repeats: int) -> None:
             local = "-"
         print(f"| {n} | {re:.2f} | {jo:.2f} | {fu:.2f} | {fu / re:.1f} | {local} |", flush=True)
     logn = np.log([r[0] for r in rows])
-    for name, col in (("retarget", 1), ("join", 2), ("full refit", 3)):
+    for name, col in (("set targets", 1), ("join", 2), ("full refit", 3)):
         slope = np.polyfit(logn, np.log([r[col] for r in rows]), 1)[0]
         print(f"log-log slope {name}: {slope:.2f}")
 

@@ -54,13 +54,12 @@ class FDPolicy(Policy):
 
     def objective(self, s: np.ndarray):
         u = self.ucb
-        lam, ixi2 = np.asarray(u.settings.action_penalty), 1.0 / u.xi**2
         delta = u.settings.delta
 
         def value(a: np.ndarray) -> np.ndarray:
-            Z = np.hstack([np.tile(s, (len(a), 1)), a]) / u.input_scale
-            m, sd = self.predict(Z)
-            return m - delta * sd + np.sum(lam * a * a * ixi2, axis=1)
+            X = np.hstack([np.tile(s, (len(a), 1)), a])
+            m, sd = self.predict(X / u.input_scale)
+            return m - delta * sd + u.mean(X) / u.target_scale
 
         def f(a: np.ndarray):
             a = np.atleast_2d(a)
@@ -85,10 +84,9 @@ class FDPolicy(Policy):
 
 
 def exact_objective(ucb: UCBPolicy, gp: GaussianProcess, s: np.ndarray, a: np.ndarray) -> float:
-    Z = np.hstack([s, a])[None] / ucb.input_scale
-    m, sd = gp.predict(Z, return_std=True)
-    pen = np.sum(np.asarray(ucb.settings.action_penalty) * (a / ucb.xi) ** 2)
-    return float(m[0] - ucb.settings.delta * sd[0] + pen)
+    X = np.hstack([s, a])[None]
+    m, sd = gp.predict(X / ucb.input_scale, return_std=True)
+    return float(m[0] - ucb.settings.delta * sd[0] + ucb.mean(X)[0] / ucb.target_scale)
 
 
 def time_system(policy: Policy, states: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:

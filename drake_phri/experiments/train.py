@@ -104,20 +104,12 @@ class TrainingRun:
         collection: CollectionSettings | None = None,
         progress=None,
     ) -> None:
-        for key, period, allowed in (
-            ("q.prior_period", config.q.prior_period, (0.0, scenario.control_period)),
-            (
-                "forward_model.control_period",
-                config.forward_model.control_period,
-                (scenario.control_period,),
-            ),
-        ):
-            if period not in allowed:
-                zero = "0 or " if 0.0 in allowed else ""
-                raise TrainingError(
-                    f"learning config: key '{key}' ({period} s) must be {zero}the scenario's "
-                    f"control_period ({scenario.control_period} s)"
-                )
+        if config.forward_model.control_period != scenario.control_period:
+            raise TrainingError(
+                f"learning config: key 'forward_model.control_period' "
+                f"({config.forward_model.control_period} s) must be the scenario's "
+                f"control_period ({scenario.control_period} s)"
+            )
         self.out = Path(out)
         self.scenario = scenario
         self.scenario_path = str(scenario_path)

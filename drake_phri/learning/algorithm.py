@@ -4,15 +4,18 @@ One iteration:
   1. collect: run the current policy on the station for T control periods (the first
      iteration runs the exploratory initial policy);
   2. retrain the forward model on all data collected so far;
-  3. Q: in the first iteration, initialise Q at the data's state-action pairs with the
-     immediate expected cost E[c(s')]; later, pass each new data pair through the Q update
-     (novelty rule); then refit Q's hyperparameters (once per iteration);
-  4. E simulated episodes of H steps on the forward model from start states drawn from the
-     data: epsilon-greedy actions (greedy = argmin_a of the Q mean plus the action
-     penalty, random = uniform over the search coordinates' box), s' ~ N(mu, Sigma) from
-     the forward model, and after every step the update Q(s, a) <- E[c(s')] + gamma
-     min_a' E[Q(s', a')] (ours by default: + sigma, a pessimistic backup, q_function.py);
-  5. the new policy is argmin_a Q_UCB(s, a) (UCBPolicy).
+  3. Q points: each new data pair [s, a], plus `q.actions_per_state` random actions of the
+     search box at the same state, goes through the novelty rule (q_function.py); in the
+     first iteration they initialise Q with the immediate expected cost E[c(s')] + the
+     action cost as targets (the initialised-only Q, whose policy is kept as the
+     reference);
+  4. the Q update: `q.sweeps` sweeps of E[c(s')] + a^T W_a a + gamma min_a' E[Q(s', a')]
+     over all Q points (backup.py); then E simulated episodes of H steps on the forward
+     model from start states drawn from the data: epsilon-greedy actions (greedy = argmin_a
+     of the Q mean, random = uniform over the search coordinates' box), s' sampled from
+     the forward model; every visited [s, a] goes through the novelty rule;
+  5. a refit of Q's mean and hyperparameters on all points, and the sweeps again;
+  6. the new policy is argmin_a Q_UCB(s, a) (UCBPolicy).
 
 Every random draw comes from a generator seeded by (config.seed, iteration, purpose), so a
 run resumed from the artifacts of its last finished iteration repeats the uninterrupted run
@@ -29,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drake_phri.learning.backup import sweep_targets
 from drake_phri.learning.config import LearningConfig
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.data import Transitions
@@ -88,10 +92,10 @@ class Learner:
         """The cost Q learns: the task cost plus the pose term (costs.py) about
         config.pose_reference, or, when that is None, about the station's start pose
         (Station.start_pose after the first collect, else the pose of the first collected
-        state). Once Q exists it is Q's own prior cost, which its artifact stores, so a
-        resumed run keeps the reference it started with."""
+        state). Once Q exists it is Q's own cost, which its artifact stores, so a resumed
+        run keeps the reference it started with."""
         if state.q is not None:
-            return state.q.prior_cost
+            return state.q.cost
         c = self.config
         if c.pose_reference is not None:
             reference = np.asarray(c.pose_reference, dtype=float)
@@ -138,33 +142,43 @@ class Learner:
         state.forward_model = fm
         timings["forward_model"] = time.perf_counter() - t0
 
-        # 3. Q: initialise or pass the new data through the update, then refit
+        # 3. Q points from the new data
         t0 = time.perf_counter()
+        rng = np.random.default_rng(iteration_seed(c.seed, it, "q"))
+        points = self.data_points(new, rng)
         q_seed = iteration_seed(c.seed, it, "q")
         if state.q is None:
-            q = GPQFunction(c.q, c.seed, cost, c.gamma)
-            mu, cov = fm.predict_batch(data.states, data.actions)
-            q.initialise(data.inputs, cost.expected(mu, cov), seed=q_seed)
+            q = GPQFunction(c.q, c.seed, cost, c.gamma, c.action_weights)
+            mu, cov = fm.predict_batch(
+                points[:, :7], points[:, 7:], residual_mean=not c.q.plan_on_physics_mean
+            )
+            immediate = cost.expected(mu, cov) + q.action_cost(points[:, 7:])
+            q.initialise(points, immediate, seed=q_seed)
             state.initial_policy = UCBPolicy.from_q(q, c.ucb)
         else:
             q = state.q
-            backup = self.backup_function(q, fm, data, cost)
-            for k in range(len(new)):
-                q.update(new.inputs[k], backup)
-            if not c.refit_after_episodes:
-                q.refit(seed=q_seed)
-        timings["q_fit"] = time.perf_counter() - t0
+            for x in points:
+                q.propose(x)
+        timings["q_points"] = time.perf_counter() - t0
 
-        # 4. simulated episodes
+        # 4. sweeps on the new points, then the simulated episodes with the swept Q's
+        # greedy policy (the initialised-only Q's is myopic and runs the episodes off to
+        # the plank's ends, where Q is far from quadratic)
         t0 = time.perf_counter()
-        stats = self.simulate_episodes(q, fm, data, it, cost)
+        cap = self.target_cap(q, data, cost)
+        self.sweep(q, fm, cap)
+        timings["q_update"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self.simulate_episodes(q, fm, data, it)
         timings["episodes"] = time.perf_counter() - t0
-        if c.refit_after_episodes and c.episodes > 0:
-            t0 = time.perf_counter()
-            q.refit(seed=q_seed)
-            timings["q_fit"] += time.perf_counter() - t0
 
-        # 5. the new policy; canonicalise Q (rebuild from its saved arrays)
+        # 5. refit Q's mean and hyperparameters on all points, sweep again
+        t0 = time.perf_counter()
+        q.refit(seed=q_seed)
+        targets = self.sweep(q, fm, cap)
+        timings["q_update"] += time.perf_counter() - t0
+
+        # 6. the new policy; canonicalise Q (rebuild from its saved arrays)
         state.q = GPQFunction.from_arrays(q.to_arrays(), q.config, q.seed, q.counts)
         state.policy = UCBPolicy.from_q(state.q, c.ucb)
         state.iteration = it + 1
@@ -175,30 +189,48 @@ class Learner:
             "collected_mean_cost": float(np.mean(self.task_cost(new.next_states))),
             "q_points": state.q.size,
             "q_counts": dict(q.counts),
-            "episode_mean_target": stats["mean_target"],
+            "mean_target": float(np.mean(targets)),
+            "roll_gain": fm.roll_gain if np.isfinite(fm.roll_gain) else None,  # JSON: no nan
             "timings": timings,
         }
         state.curve.append(entry)
         return entry
 
-    def backup_function(
-        self, q: GPQFunction, fm: ForwardModel, data: Transitions, cost: QuadraticCost
-    ):
-        """x = [s, a] -> E[c(s')] + gamma min_a' E[Q(s', a')] (+ k sigma with
-        q.backup_pessimism k, GPQFunction.min_expected), s' ~ fm(s, a), kept in
-        [0, cap]: costs are >= 0, and cap = 2 max c(s' in data) / (1 - gamma) bounds Q by
-        twice the worst discounted cost seen, so a bad GP extrapolation cannot feed on
+    def data_points(self, new: Transitions, rng: np.random.Generator) -> np.ndarray:
+        """Q points from collected pairs: each [s, a] with a projected onto the actions the
+        search can choose (search_projection), then config.q.actions_per_state random
+        actions (random_action) at the same state, (N (1 + k), 10)."""
+        k = self.config.q.actions_per_state
+        rows = [np.hstack([new.states, self.search_projection(new.actions)])]
+        for _ in range(k):
+            A = np.array([self.random_action(rng) for _ in range(len(new))])
+            rows.append(np.hstack([new.states, A]))
+        return np.vstack(rows)
+
+    def target_cap(self, q: GPQFunction, data: Transitions, cost: QuadraticCost) -> float:
+        """Q's targets are kept in [0, cap], cap = 2 max (c(s' in data) + the largest action
+        cost) / (1 - gamma): costs are >= 0, and a bad GP extrapolation cannot feed on
         itself."""
+        worst = float(np.max(cost(data.next_states))) + float(q.action_cost(self.xi[None])[0])
+        return max(2.0 * worst / (1.0 - self.config.gamma), 1e-12)
+
+    def sweep(self, q: GPQFunction, fm: ForwardModel, cap: float) -> np.ndarray:
+        """config.q.sweeps sweeps of the Q update over all of Q's points (backup.py)."""
         c = self.config
-        cap = 2.0 * float(np.max(cost(data.next_states))) / (1.0 - c.gamma)
-        cap = max(cap, 1e-12)
+        return sweep_targets(q, fm, self.xi, c.search, c.q.sweeps, c.q.backup_grid, cap)
 
-        def backup(x: np.ndarray) -> float:
-            mu, cov = fm.predict(x[:7], x[7:])
-            v = q.backup(mu, cov, cost, c.gamma, self.xi, c.search)
-            return float(min(max(v, 0.0), cap))
-
-        return backup
+    def search_projection(self, actions: np.ndarray) -> np.ndarray:
+        """Actions (N, 3) mapped onto the set the search chooses from (search.py): their
+        search coordinates, those the search holds at 0 set to 0, clipped to the box. Q is
+        a function of the actions the policy can take; collected commands also carry the
+        exploration's pull-back and the SafetyFilter's clamp, which with the pivot search
+        lie off that set, and Q's GP then spent its fit telling the two kinds of point apart
+        (its x_dot lengthscale at the lower bound)."""
+        s = self.config.search
+        B, xi_v = search_coordinates(self.xi, s.pivot_arm, s.deviation_fraction)
+        V = np.linalg.solve(B, np.atleast_2d(actions).T).T
+        V = np.clip(V, -xi_v, xi_v)
+        return V @ B.T
 
     def random_action(self, rng: np.random.Generator) -> np.ndarray:
         """The episodes' exploratory action: uniform over the search coordinates' box
@@ -208,15 +240,12 @@ class Learner:
         v = rng.uniform(-xi_v, xi_v)
         return v if s.pivot_arm == 0.0 else B @ v
 
-    def simulate_episodes(
-        self, q: GPQFunction, fm: ForwardModel, data: Transitions, it: int, cost: QuadraticCost
-    ):
-        """E epsilon-greedy episodes of H steps on the forward model, updating q."""
+    def simulate_episodes(self, q: GPQFunction, fm: ForwardModel, data: Transitions, it: int):
+        """E epsilon-greedy episodes of H steps on the forward model; every visited [s, a]
+        is proposed to q (novelty rule)."""
         c = self.config
         rng = np.random.default_rng(iteration_seed(c.seed, it, "episodes"))
-        greedy = GreedyQPolicy(q, self.xi, c.search, c.ucb.action_penalty)
-        backup = self.backup_function(q, fm, data, cost)
-        targets = []
+        greedy = GreedyQPolicy(q, self.xi, c.search)
         for _ in self.progress(range(c.episodes), desc=f"iteration {it}: episodes", leave=False):
             s = data.states[rng.integers(len(data))].copy()
             for _ in range(c.horizon):
@@ -224,8 +253,6 @@ class Learner:
                     a = self.random_action(rng)
                 else:
                     a = greedy.decide(s).action
-                _, _, s_next = fm.sample_next(s, a, rng)
-                q.update(np.concatenate([s, a]), backup)
-                targets.append(q.last_value)
+                _, _, s_next = fm.sample_next(s, a, rng, not c.q.plan_on_physics_mean)
+                q.propose(np.concatenate([s, a]))
                 s = s_next
-        return {"mean_target": float(np.mean(targets)) if targets else float("nan")}

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 FORMAT = "drake_phri-artifact"
-VERSION = 2  # 2: Q prior arrays (pose term, period), forward-model known part
+VERSION = 3  # 3: physics mean of the forward model, quadratic mean and cost of Q
 _HEADER = "__header__"
 _ALLOWED_KINDS = "biuf"  # bool, int, uint, float numpy dtype kinds
 

@@ -15,32 +15,40 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drake_phri.learning.costs import PAPER_WEIGHTS
-from drake_phri.learning.forward_model import ForwardModelConfig
+from drake_phri.learning.forward_model import MEANS, ForwardModelConfig
 from drake_phri.learning.policy import ExplorationSettings, UCBSettings
 from drake_phri.learning.q_function import QConfig
+from drake_phri.learning.q_mean import mean_columns
 from drake_phri.learning.search import SearchSettings, pivot_search
 
 
 @dataclass
 class LearningConfig:
-    """Algorithm 1 settings; defaults are the paper's where it gives them."""
+    """Algorithm 1 settings (docs/learning.md: where the defaults differ from the paper and
+    why; diagrams/learning_paper.yaml is the paper's method as written)."""
 
     seed: int = 0
-    samples_per_iteration: int = 150  # T control periods collected per iteration
-    episodes: int = 30  # E simulated episodes per iteration
+    samples_per_iteration: int = 160  # T control periods collected per iteration (40 s)
+    # E simulated episodes per iteration (the paper's 30 in its preset). 0 by default: the
+    # sweeps already back up every data state at several actions, and the episodes'
+    # points (model rollouts, far from the data) bent Q's quadratic fit (measured at 4
+    # training seeds: returns 0.72, 0.66, 0.62, 1.09 without, 0.95, 21, 1.04, 1.39 with).
+    episodes: int = 0
     horizon: int = 10  # H steps per simulated episode
     epsilon: float = 0.2  # epsilon-greedy exploration in the simulated episodes
-    gamma: float = 0.2
+    # The paper's 0.2 weighs the pitch an action leaves for two periods later by 0.04; the
+    # ball needs about 1 s (4 periods) to answer a pitch change and 2-4 s to settle.
+    gamma: float = 0.95
     cost_weights: tuple[float, float, float] = PAPER_WEIGHTS
     # Ours (zeros = the paper's cost): weights of the cost's pose term on [x, z, theta]
-    # (1/m^2, 1/m^2, 1/rad^2; costs.py says why), about pose_reference [x, z, theta]
-    # (m, m, rad; None = the station's start pose, Station.start_pose, else the pose of the
-    # first collected state).
-    pose_weights: tuple[float, float, float] = (10.0, 10.0, 0.0)
+    # (1/m^2, 1/m^2, 1/rad^2; costs.py), about pose_reference [x, z, theta] (m, m, rad;
+    # None = the station's start pose, Station.start_pose, else the pose of the first
+    # collected state). Only the pitch: a tilted plank is where the ball is about to go.
+    pose_weights: tuple[float, float, float] = (0.0, 0.0, 1.0)
     pose_reference: tuple[float, float, float] | None = None
-    # Refit Q's hyperparameters after the simulated episodes (True: the new policy uses
-    # hyperparameters that saw the episodes' targets) or before them (False).
-    refit_after_episodes: bool = True
+    # Ours (zeros = the paper's): the cost Q learns has a^T diag(action_weights) a per
+    # period (s^2/m^2, s^2/m^2, s^2/rad^2): a smooth optimum instead of a bang-bang one.
+    action_weights: tuple[float, float, float] = (0.0, 0.0, 3.0)
     ucb: UCBSettings = field(default_factory=UCBSettings)
     exploration: ExplorationSettings = field(default_factory=ExplorationSettings)
     forward_model: ForwardModelConfig = field(default_factory=ForwardModelConfig)
@@ -64,6 +72,8 @@ class LearningConfig:
             fail("cost_weights", "needs 3 values >= 0 for [delta_d, d_dot, tau]")
         if len(self.pose_weights) != 3 or any(not w >= 0 for w in self.pose_weights):
             fail("pose_weights", "needs 3 values >= 0 for [x, z, theta]")
+        if len(self.action_weights) != 3 or any(not w >= 0 for w in self.action_weights):
+            fail("action_weights", "needs 3 values >= 0 for [x_dot, z_dot, theta_dot]")
         if self.pose_reference is not None and (
             len(self.pose_reference) != 3 or not all(map(math.isfinite, self.pose_reference))
         ):
@@ -72,10 +82,25 @@ class LearningConfig:
             fail("ucb.xi", "needs 3 positive bounds")
         if self.q.budget < 2:
             fail("q.budget", "must be >= 2")
-        if not self.q.backup_pessimism >= 0.0:
-            fail("q.backup_pessimism", f"must be >= 0, got {self.q.backup_pessimism}")
-        if not self.q.prior_period >= 0.0:
-            fail("q.prior_period", f"must be >= 0 s, got {self.q.prior_period}")
+        if not self.q.novelty_radius >= 0.0:
+            fail("q.novelty_radius", f"must be >= 0, got {self.q.novelty_radius}")
+        for key in ("sweeps", "actions_per_state"):
+            if getattr(self.q, key) < 0:
+                fail(f"q.{key}", "must be >= 0")
+        if not self.q.backup_action_range > 0.0:
+            fail("q.backup_action_range", "must be > 0")
+        if self.q.backup_grid < 2:
+            fail("q.backup_grid", "must be >= 2")
+        if not self.q.mean_ridge >= 0.0:
+            fail("q.mean_ridge", f"must be >= 0, got {self.q.mean_ridge}")
+        try:
+            mean_columns(self.q.mean_inputs)
+        except ValueError as err:
+            fail("q.mean_inputs", str(err))
+        if self.forward_model.mean not in MEANS:
+            fail("forward_model.mean", f"must be one of {', '.join(MEANS)}")
+        if self.q.plan_on_physics_mean and self.forward_model.mean != "physics":
+            fail("q.plan_on_physics_mean", "needs forward_model.mean: physics")
         if not self.forward_model.control_period > 0.0:
             fail(
                 "forward_model.control_period",

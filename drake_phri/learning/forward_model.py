@@ -1,16 +1,37 @@
 """The GP forward model: 6 independent GPs predict the change of [x, z, theta, d, d_dot, tau]
-over one control period from the 10-vector [s, a].
+over one control period from the 10-vector [s, a], each on top of a physics mean.
 
-Known part (ours, off by default: `commanded_pose_change`): the action is the end-effector
-velocity, so the pose entries [x, z, theta] change by about control_period * a. The GPs of
-those three entries model the change minus that commanded motion (how the arm, loaded by
-the plank and the partner, deviates from it); the other three model the whole change.
+Physics mean (`mean: physics`, the default; `zero` is the paper's zero-mean GPs): a linear
+function m_j(s, a) = W_j [1, s, a] of the inputs the physics says each change depends on,
+its weights fitted by least squares on all data; the GPs model what it leaves (the
+residual). Measured (docs/learning.md): from 160 samples the GPs alone had the wrong sign
+of d theta / d a at 2 of 4 test states; the ball itself is simple and almost linear.
+  - d_dot: the ball rolls down the pitch, d_ddot = c (theta - theta_level), so with the
+    measured (finite-difference) d_dot its change over a period is c T theta + b: one
+    slope c (`roll_gain`) and an offset, fitted;
+  - d: fixed kinematics, change = T d_dot + T * (d_dot's mean change): the second
+    difference of the measured d is T times the change of the measured d_dot (a fitted
+    slope on d_dot would be biased low by the vision noise in it, errors in variables);
+  - x, z, theta: the commanded velocity times a fitted gain (the arm's response), plus a
+    linear response to the entry itself and to [delta_d, d_dot] (the partner moves the
+    plank in answer to the ball), on [1, a_j, p_j, delta_d, d_dot];
+  - tau: [1, tau, d_dot] (the ball's weight moves along the plank);
+  fitted on the transitions that stay clear of the plank's end stops (where the ball is
+  blocked, d_ddot = 0 whatever the pitch; the GPs see those).
+
+The Q update plans on the physics mean and the GPs' variance (predict(...,
+residual_mean=False); q.plan_on_physics_mean). The residual is mostly the partner's
+answer to the ball, which comes 0.2 s (vision) + 0.4 s (reaching) late, longer than a
+control period: in the 7-D state it looks immediate, and policies planned through the
+GPs' mean left the ball to the partner (fitted delta_d gains near 0; one iteration at
+training seeds 0-3, returns 0.71, 1.82, 7.06, 0.68 through the GPs' mean, 0.67, 0.72,
+4.47, 0.69 through the physics mean; PD 0.60; docs/learning.md). The GPs still predict
+the data (fig 1, the ForwardModelSystem) and give the next state's uncertainty.
 
 Conditioning: each GP works in standardised coordinates. Inputs are shifted and scaled by
-the per-column mean and std of the training inputs, targets (the changes less their known
-part) by their own mean and std; predictions are mapped back. The standardised targets
-have a zero prior mean, so far from the data a GP predicts the known part plus the
-average of the rest seen in the data.
+the per-column mean and std of the training inputs, targets (the residuals) by their own
+mean and std; predictions are mapped back. Far from the data a GP predicts the physics
+mean plus the data's average residual.
 
 Hyperparameters are learned by marginal likelihood, on a seeded random subset of at most
 `max_fit_points` transitions when there are more (the posterior always uses all data);
@@ -39,9 +60,13 @@ from drake_phri.learning.vectors import (
     DELTA_D,
     INPUT_DIM,
     MODELLED,
-    POSE_INDICES,
     STATE_DIM,
+    TAU,
+    THETA,
     D,
+    X,
+    Z,
+    rolling_freely,
 )
 
 KIND = "forward_model"
@@ -60,23 +85,22 @@ class ForwardModelConfig:
     noise_std_bounds: tuple[float, float] = (1e-3, 2.0)
     include_noise: bool = True  # the next-state covariance includes the GP noise variance
     control_period: float = 0.25  # s, of the data (must equal the scenario's)
-    # Ours, off by default (False = the GPs model the whole change): the GPs of x, z and
-    # theta model the change minus control_period * [x_dot, z_dot, theta_dot], the motion
-    # the velocity command asks for, so far from the data the pose still moves as
-    # commanded instead of by the data's average change. Measured with the equal partner
-    # at 4 seeds it did not make the trained policy more reliable, and where the known
-    # part explains the whole change the GPs fit white noise and their variance is
-    # overconfident (80 points, 10 inputs).
-    commanded_pose_change: bool = False
-    # Ours, off by default (every GP sees [s, a]): the GPs of d and d_dot see the state
-    # with the pose at mid-period, p + control_period / 2 * a, instead of the action. The
-    # ball rolls with the plank's mean pitch over the period, so this ties the action's
-    # effect inside its period to the well identified effect of the pitch; a separate
-    # action input is second order in the period and below the vision noise in 150
-    # samples (one fitted slope of d_dot on the command had the wrong sign). Measured with
-    # the equal partner at 4 seeds: the initialised-only policy got better, the trained one
-    # worse, so it stays off.
-    ball_sees_mid_pose: bool = False
+    mean: str = "physics"  # "physics": the GPs model the residual of the physics mean; "zero"
+
+
+MEANS = ("physics", "zero")
+
+# The physics mean's inputs per modelled entry (indices into [s, a]); the constant is
+# always there. d has none of its own: its change is fixed kinematics (module docstring).
+_A = STATE_DIM  # index of x_dot in [s, a]
+_MEAN_INPUTS: dict[int, tuple[int, ...]] = {
+    X: (_A + 0, X, DELTA_D, D_DOT),  # x: x_dot, x, delta_d, d_dot
+    Z: (_A + 1, Z, DELTA_D, D_DOT),  # z: z_dot, z, delta_d, d_dot
+    THETA: (_A + 2, THETA, DELTA_D, D_DOT),  # theta: theta_dot, theta, delta_d, d_dot
+    D_DOT: (THETA,),  # d_dot: c T theta
+    TAU: (TAU, D_DOT),  # tau
+}
+_ROW = {j: MODELLED.index(j) for j in MODELLED}
 
 
 def _safe_std(a: np.ndarray) -> np.ndarray:
@@ -84,13 +108,42 @@ def _safe_std(a: np.ndarray) -> np.ndarray:
     return np.where(s > 1e-9, s, 1.0)
 
 
+def fit_physics_mean(X: np.ndarray, dY: np.ndarray, period: float) -> np.ndarray:
+    """W (6, 11): the physics mean's weights over [1, s, a] (module docstring), by least
+    squares of the changes dY (N, 6) on the inputs X (N, 10), on the transitions whose
+    ball rolls freely at both ends of the period (vectors.rolling_freely; all of them if
+    fewer than 10 do)."""
+    free = rolling_freely(X[:, D]) & rolling_freely(X[:, D] + dY[:, _ROW[D]])
+    if free.sum() >= 10:
+        X, dY = X[free], dY[free]
+    n = X.shape[0]
+    F = np.hstack([np.ones((n, 1)), X])
+    W = np.zeros((len(MODELLED), 1 + INPUT_DIM))
+    for entry, inputs in _MEAN_INPUTS.items():
+        cols = [0] + [1 + i for i in inputs]
+        A = F[:, cols]
+        scale = _safe_std(A)
+        scale[0] = 1.0
+        w, *_ = np.linalg.lstsq(A / scale, dY[:, _ROW[entry]], rcond=None)
+        W[_ROW[entry], cols] = w / scale
+    # d: change = T d_dot + T * (d_dot's mean change)
+    W[_ROW[D]] = period * W[_ROW[D_DOT]]
+    W[_ROW[D], 1 + D_DOT] += period
+    return W
+
+
 class ForwardModel:
     """p(s' | s, a) from 6 GPs; fit(transitions), predict(s, a) -> (mean (7,), cov (7, 7))."""
 
     def __init__(self, config: ForwardModelConfig | None = None, seed: int = 0) -> None:
         self.config = config or ForwardModelConfig()
+        if self.config.mean not in MEANS:
+            raise ValueError(
+                f"forward_model.mean must be one of {', '.join(MEANS)}, got {self.config.mean!r}"
+            )
         self.seed = int(seed)
         self.gps: list[GaussianProcess] = []
+        self.mean_weights = np.zeros((len(MODELLED), 1 + INPUT_DIM))
 
     # ------------------------------------------------------------------ fitting
     def _new_gp(self, j: int, seed: int) -> GaussianProcess:
@@ -106,7 +159,8 @@ class ForwardModel:
         )
 
     def fit(self, data: Transitions, seed: int | None = None, progress=None) -> ForwardModel:
-        """Learns hyperparameters and conditions the 6 GPs on all of `data`.
+        """Fits the physics mean, then learns hyperparameters and conditions the 6 GPs on
+        the residuals of all of `data`.
 
         `progress`: an optional tqdm-like wrapper for the loop over the 6 GPs."""
         if len(data) < 2:
@@ -114,7 +168,9 @@ class ForwardModel:
         seed = self.seed if seed is None else int(seed)
         X = data.inputs
         dY = data.next_states[:, MODELLED] - data.states[:, MODELLED]
-        R = dY - self.commanded_change(data.actions)
+        if self.config.mean == "physics":
+            self.mean_weights = fit_physics_mean(X, dY, self.config.control_period)
+        R = dY - self.physics_mean(X)
         self.x_mean, self.x_std = X.mean(axis=0), _safe_std(X)
         self.y_mean, self.y_std = R.mean(axis=0), _safe_std(R)
         Z = (X - self.x_mean) / self.x_std
@@ -132,10 +188,9 @@ class ForwardModel:
             gp = self._new_gp(j, seed)
             if old is not None:
                 gp.set_hyperparameters(old[j].lengthscales_, old[j].signal_std_, old[j].noise_std_)
-            Zj = self._gp_inputs(j, X, Z)
-            gp.fit(Zj[subset], Yz[subset, j])
+            gp.fit(Z[subset], Yz[subset, j])
             if m < n:
-                gp.set_data(Zj, Yz[:, j])
+                gp.set_data(Z, Yz[:, j])
             gps.append(gp)
         self.gps = gps
         self.X_raw, self.dY_raw = X.copy(), dY.copy()
@@ -145,34 +200,26 @@ class ForwardModel:
     def is_fitted(self) -> bool:
         return len(self.gps) == len(MODELLED)
 
-    def _gp_inputs(self, j: int, X: np.ndarray, Z: np.ndarray) -> np.ndarray:
-        """The standardised inputs GP j sees, for raw [s, a] X (M, 10) standardised to Z:
-        Z itself, or, for the d and d_dot GPs when config.ball_sees_mid_pose, a copy with
-        the pose at mid-period and the action columns at 0."""
-        if not self.config.ball_sees_mid_pose or MODELLED[j] not in (D, D_DOT):
-            return Z
-        pose = list(POSE_INDICES)
-        mid = X[:, pose] + 0.5 * self.config.control_period * X[:, STATE_DIM:]
-        Zj = Z.copy()
-        Zj[:, pose] = (mid - self.x_mean[pose]) / self.x_std[pose]
-        Zj[:, STATE_DIM:] = 0.0
-        return Zj
+    def physics_mean(self, X: np.ndarray) -> np.ndarray:
+        """The physics mean of the change (M, 6) at raw [s, a] X (M, 10) (0 for mean: zero)."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        return self.mean_weights[:, 0] + X @ self.mean_weights[:, 1:].T
 
-    def commanded_change(self, actions: np.ndarray) -> np.ndarray:
-        """The known part of the change (M, 6): control_period * a on [x, z, theta] with
-        config.commanded_pose_change (else 0), 0 on [d, d_dot, tau]; the GPs model the
-        rest."""
-        A = np.atleast_2d(np.asarray(actions, dtype=float))
-        known = np.zeros((A.shape[0], len(MODELLED)))
-        if self.config.commanded_pose_change:
-            known[:, :ACTION_DIM] = self.config.control_period * A
-        return known
+    @property
+    def roll_gain(self) -> float:
+        """c in d_ddot = c (theta - theta_level) (1/s^2 per rad, d in plank units), from the
+        physics mean's d_dot slope (nan for mean: zero)."""
+        if self.config.mean != "physics":
+            return float("nan")
+        return float(self.mean_weights[_ROW[D_DOT], 1 + THETA] / self.config.control_period)
 
     # ------------------------------------------------------------------ prediction
     def predict_change(
-        self, states: np.ndarray, actions: np.ndarray
+        self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Mean (M, 6) and variance (M, 6) of the change of the modelled entries."""
+        """Mean (M, 6) and variance (M, 6) of the change of the modelled entries; without
+        residual_mean the mean is the physics mean plus the residuals' average only (the
+        GPs' variance is kept)."""
         if not self.is_fitted:
             raise RuntimeError("ForwardModel is not fitted: call fit(transitions) first")
         S = np.atleast_2d(np.asarray(states, dtype=float))
@@ -184,22 +231,20 @@ class ForwardModel:
             )
         X = np.hstack([S, A])
         Z = (X - self.x_mean) / self.x_std
-        mean = self.commanded_change(A)
+        mean = self.physics_mean(X)
         var = np.empty_like(mean)
         for j, gp in enumerate(self.gps):
-            m, s = gp.predict(
-                self._gp_inputs(j, X, Z), return_std=True, include_noise=self.config.include_noise
-            )
-            mean[:, j] += self.y_mean[j] + self.y_std[j] * m
+            m, s = gp.predict(Z, return_std=True, include_noise=self.config.include_noise)
+            mean[:, j] += self.y_mean[j] + (self.y_std[j] * m if residual_mean else 0.0)
             var[:, j] = (self.y_std[j] * s) ** 2
         return mean, var
 
     def predict_batch(
-        self, states: np.ndarray, actions: np.ndarray
+        self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Next-state mean (M, 7) and covariance (M, 7, 7)."""
+        """Next-state mean (M, 7) and covariance (M, 7, 7) (residual_mean: predict_change)."""
         S = np.atleast_2d(np.asarray(states, dtype=float))
-        dm, dv = self.predict_change(S, actions)
+        dm, dv = self.predict_change(S, actions, residual_mean)
         mean = S.copy()
         idx = np.array(MODELLED)
         mean[:, idx] += dm
@@ -212,15 +257,22 @@ class ForwardModel:
         cov[:, D, DELTA_D] = dvar
         return mean, cov
 
-    def predict(self, state: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def predict(
+        self, state: np.ndarray, action: np.ndarray, residual_mean: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Next-state mean (7,) and covariance (7, 7) for one state (7,) and action (3,)."""
-        mean, cov = self.predict_batch(np.reshape(state, (1, -1)), np.reshape(action, (1, -1)))
+        mean, cov = self.predict_batch(
+            np.reshape(state, (1, -1)), np.reshape(action, (1, -1)), residual_mean
+        )
         return mean[0], cov[0]
 
-    def sample_next(self, state: np.ndarray, action: np.ndarray, rng: np.random.Generator):
+    def sample_next(
+        self, state: np.ndarray, action: np.ndarray, rng: np.random.Generator,
+        residual_mean: bool = True,
+    ):
         """(mean (7,), cov (7, 7), a sample s' (7,)): the six modelled entries drawn
         independently, d clipped to [0, 1], delta_d following the sampled d."""
-        mean, cov = self.predict(state, action)
+        mean, cov = self.predict(state, action, residual_mean)
         idx = np.array(MODELLED)
         s1 = mean.copy()
         s1[idx] = mean[idx] + np.sqrt(np.diag(cov)[idx]) * rng.standard_normal(len(idx))
@@ -235,6 +287,7 @@ class ForwardModel:
         return {
             "X": self.X_raw,
             "dY": self.dY_raw,
+            "mean_weights": self.mean_weights,
             "x_mean": self.x_mean,
             "x_std": self.x_std,
             "y_mean": self.y_mean,
@@ -267,18 +320,22 @@ class ForwardModel:
         if X.ndim != 2 or X.shape[1] != INPUT_DIM or dY.shape != (X.shape[0], n_out):
             raise ValueError(f"arrays 'X' {X.shape} / 'dY' {dY.shape} do not fit (N, 10) / (N, 6)")
         fm.X_raw, fm.dY_raw = X, dY
+        W = np.asarray(arrays["mean_weights"], float)
+        if W.shape != (n_out, 1 + INPUT_DIM) or not np.all(np.isfinite(W)):
+            raise ValueError(f"array 'mean_weights' must be finite ({n_out}, {1 + INPUT_DIM})")
+        fm.mean_weights = W
         fm.x_mean, fm.x_std = arrays["x_mean"], arrays["x_std"]
         fm.y_mean, fm.y_std = arrays["y_mean"], arrays["y_std"]
         ls = arrays["lengthscales"]
         if ls.shape != (n_out, INPUT_DIM) or fm.x_mean.shape != (INPUT_DIM,):
             raise ValueError(f"array 'lengthscales' must be ({n_out}, {INPUT_DIM}), got {ls.shape}")
         Z = (X - fm.x_mean) / fm.x_std
-        Yz = (dY - fm.commanded_change(X[:, STATE_DIM:]) - fm.y_mean) / fm.y_std
+        Yz = (dY - fm.physics_mean(X) - fm.y_mean) / fm.y_std
         for j in range(n_out):
             gp = fm._new_gp(j, seed)
             gp.set_hyperparameters(
                 ls[j], float(arrays["signal_std"][j]), float(arrays["noise_std"][j])
             )
-            gp.set_data(fm._gp_inputs(j, X, Z), Yz[:, j])
+            gp.set_data(Z, Yz[:, j])
             fm.gps.append(gp)
         return fm

@@ -23,9 +23,8 @@ import numpy as np
 from drake_phri.gp import GaussianProcess
 from drake_phri.learning import artifacts
 from drake_phri.learning.action_slice import ActionSlice, SEARDModel
-from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.q_function import check_q_model_arrays, q_model_arrays
-from drake_phri.learning.q_prior import QPrior
+from drake_phri.learning.q_mean import QuadraticMean
 from drake_phri.learning.rprop import RpropSettings
 from drake_phri.learning.search import SearchSettings, minimise_over_actions, pivot_search
 from drake_phri.learning.station import Decision, Policy
@@ -42,12 +41,6 @@ class UCBSettings:
     xi: tuple[float, float, float] = DEFAULT_XI
     prune: float = 1e-12  # ActionSlice: mean pruning level (relative kernel value)
     max_variance_points: int = 128  # ActionSlice: points the variance conditions on
-    # Small-action regulariser (ours; zeros = the paper's plain argmin): the search minimises
-    # Q_UCB / target_scale + sum_j action_penalty_j (a_j / xi_j)^2. Where Q hardly depends
-    # on an axis the arm then does not drift. x_dot gets the largest weight: moving the plank
-    # along itself pushes the ball (inertia) but also pulls on the human's grip, which the
-    # task cost does not see, so a Q-greedy policy would keep pulling until the safety stop.
-    action_penalty: tuple[float, float, float] = (0.1, 0.01, 0.01)
     search: SearchSettings = field(default_factory=pivot_search)
 
 
@@ -64,7 +57,7 @@ class UCBPolicy(Policy):
         input_scale: np.ndarray,
         target_scale: float,
         settings: UCBSettings | None = None,
-        prior: QPrior | None = None,
+        mean: QuadraticMean | None = None,
     ) -> None:
         self.settings = settings or UCBSettings()
         self.xi = np.asarray(self.settings.xi, dtype=float)
@@ -76,17 +69,13 @@ class UCBPolicy(Policy):
         self.target_scale = float(target_scale)
         noise_var = gp.noise_std_**2 + gp.jitter_
         self.model = SEARDModel(gp.X_train_, gp.alpha_, gp.lengthscales_, gp.signal_std_, noise_var)
-        self.prior = prior if prior is not None else QPrior(QuadraticCost(), 0.0, 0.0)
+        self.mean = mean if mean is not None else QuadraticMean()
         self.previous: np.ndarray | None = None
         self.last_active = 0
 
-    @property
-    def prior_cost(self) -> QuadraticCost:
-        return self.prior.cost
-
-    def prior_mean(self, state: np.ndarray, action: np.ndarray) -> float:
-        """Q's prior mean m0(s, a) (q_prior.py; 0 for the paper's zero-mean Q)."""
-        return float(self.prior(np.concatenate([state, action])))
+    def mean_at(self, state: np.ndarray, action: np.ndarray) -> float:
+        """Q's quadratic mean m(s, a) (q_mean.py; 0 for the paper's zero-mean Q)."""
+        return float(self.mean(np.concatenate([state, action])))
 
     @staticmethod
     def from_q(q, settings: UCBSettings | None = None) -> UCBPolicy:
@@ -101,7 +90,7 @@ class UCBPolicy(Policy):
             q.input_scale,
             q.target_scale,
             settings,
-            q.prior,
+            q.mean,
         )
 
     @property
@@ -123,23 +112,19 @@ class UCBPolicy(Policy):
 
     def ucb_over_actions(self, state: np.ndarray):
         """f(a) -> (J (K,), dJ/da (K, 3)), J = Q_UCB / target_scale (the GP's residual and
-        sigma in its scaled units plus the prior mean m0(s, a) / target_scale) + the action
-        penalty, and the slice, for a fixed state (7,)."""
+        sigma in its scaled units plus the quadratic mean m(s, a) / target_scale), and the
+        slice, for a fixed state (7,)."""
         sl = self._action_slice(state)
         sa = self.input_scale[STATE_DIM:]
         delta = self.settings.delta
-        lam = np.asarray(self.settings.action_penalty, dtype=float)
-        ixi2 = 1.0 / self.xi**2
-        prior = self.prior.over_actions(state)
+        mean = self.mean.over_actions(state)
         ts = self.target_scale
 
         def f(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             a = np.atleast_2d(a)
             m, s, gm, gs = sl.mean_std(a / sa)
-            m0, g0 = prior(a)
-            pen = np.sum(lam * a * a * ixi2, axis=1)
-            value = m + m0 / ts - delta * s + pen
-            return value, (gm - delta * gs) / sa + g0 / ts + 2.0 * lam * a * ixi2
+            m0, g0 = mean(a)
+            return m + m0 / ts - delta * s, (gm - delta * gs) / sa + g0 / ts
 
         return f, sl
 
@@ -147,7 +132,7 @@ class UCBPolicy(Policy):
         """(m, sigma) of Q at one state-action pair, cost units."""
         sl = self._action_slice(state)
         m, s, _, _ = sl.mean_std(np.reshape(action, (1, ACTION_DIM)) / self.input_scale[STATE_DIM:])
-        m0 = self.prior_mean(state, np.reshape(action, ACTION_DIM))
+        m0 = self.mean_at(state, np.reshape(action, ACTION_DIM))
         return float(m[0] * self.target_scale + m0), float(s[0] * self.target_scale)
 
     def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
@@ -163,7 +148,7 @@ class UCBPolicy(Policy):
         m, s, _, _ = sl.mean_std(a[None] / self.input_scale[STATE_DIM:])
         self.previous = a
         ts = self.target_scale
-        return Decision(a, float(m[0] * ts + self.prior_mean(state, a)), float(s[0] * ts), True)
+        return Decision(a, float(m[0] * ts + self.mean_at(state, a)), float(s[0] * ts), True)
 
     # ------------------------------------------------------------------ artifacts
     def to_arrays(self) -> dict[str, np.ndarray]:
@@ -189,7 +174,7 @@ class UCBPolicy(Policy):
                 input_scale,
                 float(arrays["target_scale"]),
                 settings,
-                QPrior.from_arrays(arrays),
+                QuadraticMean.from_arrays(arrays),
             )
         except (KeyError, TypeError, ValueError) as err:
             if isinstance(err, artifacts.ArtifactError):
@@ -203,7 +188,6 @@ def _settings_from_dict(d: dict) -> UCBSettings:
     rprop = RpropSettings(**search.pop("rprop"))
     search["grid_levels"] = tuple(search["grid_levels"])
     s["xi"] = tuple(s["xi"])
-    s["action_penalty"] = tuple(np.broadcast_to(np.asarray(s["action_penalty"], float), (3,)))
     return UCBSettings(search=SearchSettings(rprop=rprop, **search), **s)
 
 
@@ -212,10 +196,15 @@ class ExplorationSettings:
     """The exploratory initial policy (see ExplorationPolicy)."""
 
     xi: tuple[float, float, float] = DEFAULT_XI
-    # Uniform noise amplitude per axis as a fraction of xi. Small pitch noise keeps the ball
-    # off the plank's ends most of the time (data at an end says little about control).
-    noise_fraction: tuple[float, float, float] = (0.3, 0.3, 0.3)
-    pose_gain: tuple[float, float, float] = (1.0, 1.0, 2.0)  # 1/s, pull back to the start pose
+    # Uniform noise amplitude per axis as a fraction of xi: the pitch rate is excited with
+    # the whole pivot-line range (0.1 rad/s, where z_dot = 1 m * theta_dot reaches its
+    # bound); x gets none (the pivot search never moves it, and x noise pulls on the
+    # partner's grip until the 60 N stop).
+    noise_fraction: tuple[float, float, float] = (0.0, 0.0, 0.5)
+    # 1/s, pull back to the start pose. Weak on theta, so the actions are mostly the
+    # excitation and not state feedback (identification: the forward model must see the
+    # command's effect apart from the state's); x and z only hold the pivot line.
+    pose_gain: tuple[float, float, float] = (1.0, 1.0, 0.5)
     hold_periods: int = 2  # a new random draw every this many decisions
     # m: the pitch noise also moves z by pivot_arm * theta_dot, i.e. the plank turns about a
     # point this far from the robot's grip (1 m = the partner's grip, whose hands hold their
@@ -224,7 +213,7 @@ class ExplorationSettings:
 
 
 class ExplorationPolicy(Policy):
-    """Random actions that keep the end effector near its starting pose.
+    """Open-loop excitation that keeps the end effector near its starting pose.
 
     a = clip(n - pose_gain * (p - p_ref), -xi, xi), with p = [x, z, theta], the noise
     n_j = noise_fraction_j xi_j u_j (u_j uniform in [-1, 1], redrawn every `hold_periods`
@@ -264,28 +253,18 @@ class ExplorationPolicy(Policy):
 
 
 class GreedyQPolicy(Policy):
-    """argmin_a m(s, a) of a GPQFunction's mean (the greedy part of the simulated episodes),
-    with the same small-action tie-break as UCBPolicy."""
+    """argmin_a m(s, a) of a GPQFunction's mean (the greedy part of the simulated
+    episodes)."""
 
-    def __init__(
-        self, q, xi=DEFAULT_XI, search: SearchSettings | None = None, action_penalty=0.0
-    ) -> None:
+    def __init__(self, q, xi=DEFAULT_XI, search: SearchSettings | None = None) -> None:
         self.q = q
         self.xi = np.asarray(xi, dtype=float)
         self.search = search
-        self.action_penalty = np.broadcast_to(np.asarray(action_penalty, float), (3,)).copy()
 
     def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
         state = np.asarray(state, dtype=float)
         if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
             return Decision.invalid()
         f = self.q.mean_over_actions(state)
-        lam = self.action_penalty / self.xi**2
-
-        def objective(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            m, g = f(a)
-            a = np.atleast_2d(a)
-            return m + np.sum(lam * a * a, axis=1), g + 2.0 * lam * a
-
-        a, _ = minimise_over_actions(objective, self.xi, self.search)
-        return Decision(a, float(f(a[None])[0][0] * self.q.target_scale), float("nan"))
+        a, v = minimise_over_actions(f, self.xi, self.search)
+        return Decision(a, float(v * self.q.target_scale), float("nan"))

@@ -8,6 +8,8 @@ a = [x_dot, z_dot, theta_dot] (3): end-effector velocity (m/s, m/s, rad/s).
 
 from __future__ import annotations
 
+import numpy as np
+
 STATE_NAMES: tuple[str, ...] = ("x", "z", "theta", "delta_d", "d", "d_dot", "tau")
 ACTION_NAMES: tuple[str, ...] = ("x_dot", "z_dot", "theta_dot")
 STATE_DIM = 7
@@ -24,3 +26,16 @@ POSE_INDICES: tuple[int, ...] = (X, Z, THETA)
 
 # Default bounds xi on the action (m/s, m/s, rad/s).
 DEFAULT_XI: tuple[float, float, float] = (0.1, 0.1, 0.2)
+
+# The ball rolls freely only between the plank's end stops: states with d within this
+# margin of 0 or 1 (scaled units) are left out of the fits that assume free rolling (the
+# forward model's physics mean, Q's quadratic mean); the GPs still see them.
+END_MARGIN = 0.05
+
+
+def rolling_freely(d) -> np.ndarray:  # noqa: F821 (numpy is the caller's)
+    """True where d (scaled) is at least END_MARGIN away from both ends."""
+    import numpy as np
+
+    d = np.asarray(d, dtype=float)
+    return (d > END_MARGIN) & (d < 1.0 - END_MARGIN)

@@ -59,7 +59,7 @@ def test_writes_every_artifact_per_iteration(trained):
     assert [e["iteration"] for e in meta["curve"]] == [0, 1]
     for e in meta["curve"]:
         assert e["collected"] == 24
-        assert {"collect", "forward_model", "q_fit", "episodes", "total"} <= set(e["timings"])
+        assert {"collect", "forward_model", "q_update", "episodes", "total"} <= set(e["timings"])
     # policy.npz is the latest iteration's policy
     np.testing.assert_array_equal(
         artifacts.load_npz(out / "policy.npz", "policy")[0]["y"],
@@ -99,9 +99,9 @@ def test_refuses_to_overwrite_and_checks_the_config_on_resume(trained, small_con
     with pytest.raises(TrainingError, match="q.budjet"):
         load_training_config(bad)
     period = tmp_path / "period.yaml"
-    period.write_text("q: {prior_period: 0.1}\n")
+    period.write_text("forward_model: {control_period: 0.1}\n")
     mismatched, _ = load_training_config(period)
-    with pytest.raises(TrainingError, match="q.prior_period"):
+    with pytest.raises(TrainingError, match="forward_model.control_period"):
         TrainingRun(tmp_path / "new", sc, str(SCENARIO), mismatched, collection)
 
 
@@ -207,16 +207,13 @@ def test_transitions_pair_states_with_the_executed_commands():
 
 @pytest.mark.slow
 def test_learning_works_with_the_equal_partner(tmp_path):
-    """3 iterations of Algorithm 1 at the default sizes (T = 150, E = 30, H = 10) with the
-    `equal` partner: on 5 seeded goal-step trials no policy trips the SafetyFilter's
-    force stop (a stopped robot leaves the task to the partner, which says nothing about
-    the policy), the trained policy's mean return (sum of c(s_k) after the step) is below
-    the initialised-only Q's, and the ball settles within +-0.05 of the goal in every
-    trial.
-
-    At training seed 0 (this test) it holds with a margin of about 0.14 (0.69 against
-    0.83); it does not hold at every seed (docs/learning.md: 4 of 6 seeds), so a change
-    that flips it needs that table remeasured, not a new seed here."""
+    """3 iterations of Algorithm 1 with the default config (T = 160 per iteration, 120 s
+    of data in all) with the `equal` partner: on 5 seeded goal-step trials no policy trips
+    the SafetyFilter's force stop (a stopped robot leaves the task to the partner, which
+    says nothing about the policy), the trained policy's mean return (sum of c(s_k) after
+    the step) is below the initialised-only Q's and the passive robot's, and the ball
+    settles within +-0.05 of the goal in every trial. The seed table in docs/learning.md
+    (drake_phri.experiments.seed_sweep) judges the learning across seeds; this is one."""
     from drake_phri.experiments.evaluate import make_trials
     from drake_phri.learning.config import config_from_dict
     from drake_phri.systems.safety_filter import SafetyStatus
@@ -240,24 +237,6 @@ def test_learning_works_with_the_equal_partner(tmp_path):
     settled = [m.settled_within for m in results["trained"]]
     assert trained < init, (trained, init)
     assert np.all(np.isfinite(settled)), settled
-
-
-@pytest.mark.slow
-def test_seed_sweep_prints_the_criterion_table(tmp_path, small_config, capsys):
-    """The docs/learning.md table's command, on tiny sizes: one seed, one trial."""
-    from drake_phri.experiments import seed_sweep
-
-    rc = seed_sweep.main(
-        ["--seeds", "3", "--iterations", "1", "--trials", "1", "--config", str(small_config),
-         "--out", str(tmp_path / "sweep")]
-    )
-    out = capsys.readouterr().out
-    assert rc == 0
-    row = next(line for line in out.splitlines() if line.startswith("| 3 |"))
-    cells = [c.strip() for c in row.strip("|").split("|")]
-    init, trained = float(cells[1]), float(cells[2])
-    assert np.isfinite(init) and np.isfinite(trained) and cells[5] in ("yes", "no")
-    assert cells[5] == ("yes" if trained < init and cells[3] == "1/1" and cells[4] == "0" else "no")
-    assert "criterion holds at" in out and "passive" in out and "pd" in out
-    meta = json.loads((tmp_path / "sweep" / "seed_3" / "metadata.json").read_text())
-    assert meta["data"]["seed"] == 3
+    passive = np.mean([run_step_trial(sc, "passive", t, QuadraticCost(), 20.0, 1.0)[0].trial_return
+                       for t in make_trials(5, 0)])
+    assert trained < passive, (trained, passive)

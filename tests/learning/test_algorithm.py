@@ -47,7 +47,7 @@ def test_iterations_use_exploration_then_the_ucb_policy():
     assert state.q.size <= 70
     assert sum(state.curve[-1]["q_counts"].values()) > 0
     for e in state.curve:
-        assert np.isfinite(e["collected_mean_cost"]) and np.isfinite(e["episode_mean_target"])
+        assert np.isfinite(e["collected_mean_cost"]) and np.isfinite(e["mean_target"])
 
 
 def test_the_same_seed_gives_the_same_run_and_another_seed_does_not():
@@ -62,7 +62,9 @@ def test_the_same_seed_gives_the_same_run_and_another_seed_does_not():
 def test_q_targets_stay_in_the_cap():
     state, _ = _run(2)
     data = state.all_data
-    cap = 2 * state.q.prior_cost(data.next_states).max() / 0.8  # the cost Q learns
+    q = state.q
+    worst = q.cost(data.next_states).max() + q.action_cost(np.array([[0.1, 0.1, 0.2]]))[0]
+    cap = 2 * worst / (1 - q.gamma)  # the cost Q learns, discounted
     assert np.all(state.q.targets >= -1e-6) and np.all(state.q.targets <= cap + 1e-6)
 
 
@@ -110,17 +112,19 @@ def test_pose_reference_is_the_start_pose_and_survives_a_rebuild():
     """The cost's pose term pulls toward config.pose_reference, else the station's start
     pose, else the first collected state's pose; Q and the policy carry it."""
     state, _ = _run(1)
-    np.testing.assert_array_equal(state.q.prior_cost.pose_reference, state.data[0].states[0, :3])
-    np.testing.assert_array_equal(state.policy.prior_cost.pose_weights, [10.0, 10.0, 0.0])
+    np.testing.assert_array_equal(state.q.cost.pose_reference, state.data[0].states[0, :3])
+    np.testing.assert_array_equal(state.q.cost.pose_weights, [0.0, 0.0, 1.0])
+    # Q's quadratic mean (and so the policy's) is centred at the reference pitch
+    assert state.policy.mean.mu[0] == state.data[0].states[0, 2]
     learner = Learner(config_from_dict(SMALL), StartPoseStation())
     s = LearnerState()
     learner.run_iteration(s)
-    np.testing.assert_array_equal(s.q.prior_cost.pose_reference, [0.61, 0.92, 0.01])
+    np.testing.assert_array_equal(s.q.cost.pose_reference, [0.61, 0.92, 0.01])
     # later iterations (and a resumed run, whose Q comes from its artifact) keep Q's cost
     learner.run_iteration(s)
     np.testing.assert_array_equal(learner.cost(s).pose_reference, [0.61, 0.92, 0.01])
     given, _ = _run(1, pose_reference=[0.5, 1.0, 0.0])
-    np.testing.assert_array_equal(given.q.prior_cost.pose_reference, [0.5, 1.0, 0.0])
+    np.testing.assert_array_equal(given.q.cost.pose_reference, [0.5, 1.0, 0.0])
     with pytest.raises(ValueError, match="pose_weights"):
         config_from_dict({"pose_weights": [1.0, -1.0, 0.0]})
     with pytest.raises(ValueError, match="pose_reference"):

@@ -6,6 +6,7 @@ from _learning_toys import toy_data
 
 from drake_phri.gp import GaussianProcess
 from drake_phri.learning.artifacts import ArtifactError
+from drake_phri.learning.data import Transitions
 from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
 from drake_phri.learning.vectors import DELTA_D, MODELLED, D
 
@@ -44,55 +45,56 @@ def test_delta_d_follows_d(fitted):
     assert np.all(np.linalg.eigvalsh(cov) > -1e-15)
 
 
-@pytest.mark.parametrize("mid_pose", [False, True])
-def test_matches_a_plain_gp_on_standardised_data(fitted, mid_pose):
-    """d_dot's GP is a plain GP on the standardised inputs; with ball_sees_mid_pose its
-    inputs are the state with the pose at mid-period and the action columns at 0."""
+def test_gps_are_plain_gps_on_the_physics_mean_residuals(fitted):
+    """d_dot's GP is a plain GP on the standardised inputs and the residuals of the physics
+    mean; without residual_mean the prediction is the physics mean + the residuals' mean."""
     fm, train = fitted
-    if mid_pose:
-        fm = ForwardModel(ForwardModelConfig(n_restarts=0, ball_sees_mid_pose=True)).fit(train)
-    X = train.inputs.copy()
+    X = train.inputs
     dY = train.next_states[:, MODELLED] - train.states[:, MODELLED]
-    mean_x, std_x = X.mean(0), X.std(0)
-    if mid_pose:
-        X[:, :3] += 0.5 * 0.25 * X[:, 7:]
-    Z = (X - mean_x) / std_x
-    if mid_pose:
-        Z[:, 7:] = 0.0
+    R = dY - fm.physics_mean(X)
+    Z = (X - X.mean(0)) / X.std(0)
     j = 4  # d_dot
-    yz = (dY[:, j] - dY[:, j].mean()) / dY[:, j].std()
+    yz = (R[:, j] - R[:, j].mean()) / R[:, j].std()
     gp = GaussianProcess(optimize=False)
     g = fm.gps[j]
     gp.set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
     gp.set_data(Z, yz)
     m, s = gp.predict(Z[:5], return_std=True, include_noise=True)
     mean, var = fm.predict_change(train.states[:5], train.actions[:5])
-    np.testing.assert_allclose(mean[:, j], dY[:, j].mean() + dY[:, j].std() * m, rtol=1e-9)
-    np.testing.assert_allclose(var[:, j], (dY[:, j].std() * s) ** 2, rtol=1e-9)
+    physics = fm.physics_mean(X[:5])[:, j] + R[:, j].mean()
+    np.testing.assert_allclose(mean[:, j], physics + R[:, j].std() * m, rtol=1e-9)
+    np.testing.assert_allclose(var[:, j], (R[:, j].std() * s) ** 2, rtol=1e-9)
+    mean0, var0 = fm.predict_change(train.states[:5], train.actions[:5], residual_mean=False)
+    np.testing.assert_allclose(mean0[:, j], physics, rtol=1e-12)
+    np.testing.assert_array_equal(var0, var)
 
 
-def test_pose_moves_as_commanded_far_from_the_data(fitted):
-    """With commanded_pose_change the pose GPs model the change less control_period * a:
-    where the GPs know nothing (a state far outside the data) x, z and theta still move
-    as commanded; without the known part (the default) the model predicts the data's
-    average change whatever the command."""
-    plain, train = fitted
-    fm = ForwardModel(ForwardModelConfig(n_restarts=1, commanded_pose_change=True)).fit(train)
-    far = train.states[0] + 1e3 * fm.x_std[:7]  # beyond every lengthscale (<= 100 std)
-    a = np.array([0.08, -0.06, 0.15])
-    change, _ = fm.predict_change(far, a)
-    residual_mean = fm.y_mean[:3]  # the GPs' prior: the data's average residual
-    np.testing.assert_allclose(change[0, :3], 0.25 * a + residual_mean, atol=1e-6)
-    assert not plain.config.commanded_pose_change  # the default: no known part
-    change0, _ = plain.predict_change(far, a)
-    dY = train.next_states[:, :3] - train.states[:, :3]
-    np.testing.assert_allclose(change0[0, :3], dY.mean(axis=0), atol=1e-6)
-    # Near the data both fit the toy's exact kinematics x' = x + 0.25 a
-    for model in (fm, plain):
-        near, _ = model.predict_change(train.states[:20], train.actions[:20])
-        np.testing.assert_allclose(near[:, :3], 0.25 * train.actions[:20], atol=2e-3)
-    back = ForwardModel.from_arrays(fm.to_arrays(), fm.config, fm.seed)
-    np.testing.assert_array_equal(back.predict_change(far, a)[0], change)
+def test_physics_mean_recovers_the_rolling_structure():
+    """On data from d_ddot = c theta (the measured-velocity kinematics the physics mean
+    assumes, forward_model.py), the fitted slope gives c within 3 %, the ball's position
+    change is T d_dot + T * its velocity change, and the pitch follows the command."""
+    rng = np.random.default_rng(0)
+    T, c = 0.25, 6.5
+    S = np.zeros((300, 7))
+    S[:, 2] = rng.uniform(-0.05, 0.05, 300)
+    S[:, 4] = rng.uniform(0.2, 0.8, 300)
+    S[:, 3] = S[:, 4] - 0.5
+    S[:, 5] = rng.uniform(-0.3, 0.3, 300)
+    A = np.c_[np.zeros(300), rng.uniform(-0.1, 0.1, (300, 2))]
+    S1 = S.copy()
+    S1[:, 5] = S[:, 5] + c * T * S[:, 2] + rng.normal(0, 0.01, 300)
+    S1[:, 4] = S[:, 4] + T * S1[:, 5]
+    S1[:, 3] = S1[:, 4] - 0.5
+    S1[:, 2] = S[:, 2] + 0.9 * T * A[:, 2]
+    S1[:, 1] = S[:, 1] + T * A[:, 1]
+    fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(Transitions(S, A, S1))
+    assert fm.roll_gain == pytest.approx(c, rel=0.03)
+    W = fm.mean_weights
+    np.testing.assert_allclose(W[MODELLED.index(D)], 0.25 * W[MODELLED.index(5)]
+                               + 0.25 * np.eye(11)[1 + 5], atol=1e-12)
+    assert W[2, 1 + 9] == pytest.approx(0.9 * T, rel=0.02)
+    zero = ForwardModel(ForwardModelConfig(n_restarts=0, mean="zero")).fit(Transitions(S, A, S1))
+    assert np.isnan(zero.roll_gain) and not np.any(zero.mean_weights)
 
 
 def test_save_load_gives_identical_predictions(fitted, tmp_path):

@@ -31,14 +31,14 @@ def policy():
 
 @pytest.fixture(scope="module")
 def pose_policy():
-    """The defaults: a cost with a pose term (Q's prior mean then depends on the action)
-    and the search on the pivot line about the partner's grip."""
+    """The defaults: a cost with a pitch term and an action cost (Q's quadratic mean then
+    depends on the action) and the search on the pivot line about the partner's grip."""
     data = toy_data(150, seed=4)
     fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
     mu, cov = fm.predict_batch(data.states, data.actions)
-    cost = QuadraticCost((1.0, 0.2, 0.0), (10.0, 10.0, 0.0), data.states[:, :3].mean(axis=0))
-    q = GPQFunction(QConfig(n_restarts=0), cost=cost, gamma=0.2)
-    q.initialise(data.inputs, cost.expected(mu, cov))
+    cost = QuadraticCost((1.0, 0.2, 0.0), (0.0, 0.0, 1.0), data.states[:, :3].mean(axis=0))
+    q = GPQFunction(QConfig(n_restarts=0), cost=cost, gamma=0.9, action_weights=(0, 0, 3.0))
+    q.initialise(data.inputs, cost.expected(mu, cov) + q.action_cost(data.actions))
     return UCBPolicy.from_q(q, UCBSettings(max_variance_points=1000)), data, cost
 
 
@@ -70,22 +70,19 @@ def test_non_finite_state_gives_zero_action_and_flag(policy, bad):
 
 def _reference_ucb(pol, s, actions):
     """(Q_UCB, search objective) by a plain GaussianProcess built from the policy's arrays:
-    Q_UCB = m0(s) + target_scale (m - delta sigma); objective adds the action penalty."""
+    Q_UCB = m(s, a) + target_scale (f - delta sigma), m the quadratic mean; the objective
+    is Q_UCB / target_scale."""
     gp = GaussianProcess(optimize=False)
     gp.set_hyperparameters(pol.gp.lengthscales_, pol.gp.signal_std_, pol.gp.noise_std_)
     gp.set_data(pol.gp.X_train_, pol.gp.y_train_)
-    Z = np.hstack([np.tile(s, (len(actions), 1)), actions]) / pol.input_scale
-    m, sd = gp.predict(Z, return_std=True)
-    ucb = m - pol.settings.delta * sd
-    penalty = np.sum(np.asarray(pol.settings.action_penalty) * (actions / XI) ** 2, axis=1)
-    m0 = QuadraticCost().__call__(s) / (1 - 0.2)
-    return m0 + pol.target_scale * ucb, ucb + penalty
+    X = np.hstack([np.tile(s, (len(actions), 1)), actions])
+    m, sd = gp.predict(X / pol.input_scale, return_std=True)
+    q_ucb = pol.mean(X) + pol.target_scale * (m - pol.settings.delta * sd)
+    return q_ucb, q_ucb / pol.target_scale
 
 
-@pytest.mark.parametrize("penalty", [(0.0, 0.0, 0.0), (0.1, 0.01, 0.01)])
-def test_decision_is_at_least_as_good_as_a_fine_grid(policy, penalty):
+def test_decision_is_at_least_as_good_as_a_fine_grid(policy):
     pol, data = policy
-    pol.settings.action_penalty = penalty
     g = np.linspace(-1, 1, 9)
     grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * XI
     for k in (0, 40, 80, 120):
@@ -95,29 +92,18 @@ def test_decision_is_at_least_as_good_as_a_fine_grid(policy, penalty):
         ucb, objective = _reference_ucb(pol, s, np.vstack([d.action, grid]))
         best = objective[1:].min()
         assert objective[0] <= best + 1e-3 * abs(best) + 1e-9
-        # The reported mean and sigma are those of the plain GP (+ prior mean) at the action.
+        # The reported mean and sigma are those of the plain GP (+ the mean) at the action.
         assert d.q_mean - pol.settings.delta * d.q_sigma == pytest.approx(ucb[0], rel=1e-6)
-    pol.settings.action_penalty = (0.1, 0.01, 0.01)
 
 
 def test_default_decision_turns_the_plank_about_the_partner_and_beats_the_line(pose_policy):
     """On the pivot line (x_dot = 0, z_dot = 1 m * theta_dot) the decision is at least as
-    good as a fine grid of the line, with Q's prior mean c(s + 0.25 [a, 0]) / (1 - gamma)
-    computed here from the cost."""
+    good as a fine grid of the line."""
     pol, data, cost = pose_policy
     line = np.linspace(-1, 1, 41)[:, None] * np.array([0.0, 0.1, 0.1])
 
     def objective(s, actions):
-        gp = GaussianProcess(optimize=False)
-        gp.set_hyperparameters(pol.gp.lengthscales_, pol.gp.signal_std_, pol.gp.noise_std_)
-        gp.set_data(pol.gp.X_train_, pol.gp.y_train_)
-        m, sd = gp.predict(np.hstack([np.tile(s, (len(actions), 1)), actions]) / pol.input_scale,
-                           return_std=True)
-        moved = np.tile(s, (len(actions), 1))
-        moved[:, :3] += 0.25 * actions
-        m0 = cost(moved) / 0.8
-        penalty = np.sum(np.asarray(pol.settings.action_penalty) * (actions / XI) ** 2, axis=1)
-        return m0 / pol.target_scale + m - pol.settings.delta * sd + penalty
+        return _reference_ucb(pol, s, actions)[1]
 
     for k in (0, 40, 80, 120):
         pol.reset()
@@ -174,3 +160,18 @@ def test_exploration_policy_is_seeded_bounded_and_pulls_back():
     far = s0.copy()
     far[2] += 1.0  # pitched far up: the pull-back saturates downwards
     assert p.decide(far).action[2] == pytest.approx(-0.2)
+
+
+def test_exploration_actions_are_excitation_not_state_feedback():
+    """On the station-like toy (tests/learning/_learning_toys.py) the pitch-rate command is
+    mostly the open-loop excitation: the state explains little of it (R^2 < 0.15), and it
+    spans most of the pivot-line range (std > 0.04 rad/s of +-0.1)."""
+    from _learning_toys import ToyStation
+
+    data = ToyStation().collect(ExplorationPolicy(seed=3), 400, seed=3)
+    S = np.hstack([data.states, np.ones((len(data), 1))])
+    a = data.actions[:, 2]
+    w, *_ = np.linalg.lstsq(S, a, rcond=None)
+    r2 = 1.0 - np.var(a - S @ w) / np.var(a)
+    assert r2 < 0.15, r2
+    assert np.std(a) > 0.04

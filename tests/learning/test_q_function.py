@@ -1,190 +1,180 @@
-"""GPQFunction: the update against Monte Carlo, the novelty rule, incremental == refit."""
+"""GPQFunction and its quadratic mean: the novelty rule, the mean against closed forms and
+Monte Carlo, the batch backup against a point-by-point one, round trips."""
 
 import numpy as np
 import pytest
 from _learning_toys import toy_data
 
-from drake_phri.gp import GaussianProcess
-from drake_phri.learning.costs import FORCE_WEIGHTS, QuadraticCost
+from drake_phri.learning.backup import action_grid, sweep_targets
+from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
 from drake_phri.learning.q_function import GPQFunction, QConfig
+from drake_phri.learning.q_mean import QuadraticMean, equilibrium, mean_columns
+from drake_phri.learning.search import pivot_search
 
 XI = np.array([0.1, 0.1, 0.2])
+COLS = mean_columns(("theta", "delta_d", "d_dot", "theta_dot"))
 
 
-def _setup(with_pose: bool):
-    data = toy_data(160, seed=3)
-    fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
-    pose = ((20.0, 30.0, 5.0), data.states[:, :3].mean(axis=0)) if with_pose else ()
-    cost = QuadraticCost(FORCE_WEIGHTS, *pose)
-    mu, cov = fm.predict_batch(data.states, data.actions)
-    # The paper's backup (min_a' E[Q]), which the Monte Carlo test below checks.
-    q = GPQFunction(QConfig(budget=200, n_restarts=0, backup_pessimism=0.0), cost=cost)
-    q.initialise(data.inputs, cost.expected(mu, cov))
-    return data, fm, cost, q
+def _quadratic_targets(X: np.ndarray) -> np.ndarray:
+    """A PSD quadratic form about the equilibrium x = 0 in [theta, delta_d, d_dot, theta_dot]."""
+    u = X[:, COLS]
+    A = np.array([[4.0, 1.0, 0.5, 2.0], [1.0, 3.0, 0.2, 0.5], [0.5, 0.2, 1.0, 0.3],
+                  [2.0, 0.5, 0.3, 5.0]])
+    return 1.5 + np.einsum("ni,ij,nj->n", u, A, u)
 
 
 @pytest.fixture(scope="module")
 def setup():
-    return _setup(with_pose=False)
-
-
-@pytest.fixture(scope="module")
-def pose_setup():
-    """A cost with a pose term: Q's prior mean then depends on the action (q_prior.py)."""
-    return _setup(with_pose=True)
-
-
-def test_initial_targets_are_the_immediate_expected_costs(setup):
-    data, fm, cost, q = setup
-    mu, cov = fm.predict(data.states[7], data.actions[7])
-    assert q.size == len(data)
-    assert q.targets[7] == pytest.approx(cost.expected(mu, cov), rel=1e-12)
-
-
-@pytest.mark.parametrize("which", ["setup", "pose_setup"])
-def test_update_target_matches_monte_carlo(which, request):
-    data, fm, cost, q = request.getfixturevalue(which)
-    rng = np.random.default_rng(0)
-    gamma = 0.5
-    s, a = data.states[11], data.actions[11]
-    mu, cov = fm.predict(s, a)
-    value = q.backup(mu, cov, cost, gamma, XI)
-    v_min, a_star = q.min_expected(mu, cov, XI)
-    # Monte Carlo over s' ~ N(mu, cov) (delta_d and d move together: cov is singular).
-    w, V = np.linalg.eigh(cov)
-    n = 20_000
-    sp = mu + rng.normal(size=(n, 7)) @ (V * np.sqrt(np.clip(w, 0, None))).T
-    c = cost(sp)
-    assert abs(c.mean() - cost.expected(mu, cov)) < 5 * c.std() / np.sqrt(n)
-
-    def mc_q(action):
-        vals = q.predict(np.hstack([sp, np.tile(action, (n, 1))]))
-        return vals.mean(), vals.std() / np.sqrt(n)
-
-    m_star, se_star = mc_q(a_star)
-    assert abs(m_star - v_min) < 5 * se_star + 1e-9
-    # The minimiser is at least as good as every action of a 5 x 5 x 5 grid.
-    grid = np.stack(np.meshgrid(*[np.linspace(-1, 1, 5)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    grid_vals = [mc_q(g * XI * 0.999)[0] for g in grid]
-    assert v_min <= min(grid_vals) + 5 * se_star + 1e-9
-    # And the full backup: E[c] + gamma min E[Q], both by Monte Carlo.
-    assert abs(value - (c.mean() + gamma * m_star)) < 5 * (c.std() / np.sqrt(n) + gamma * se_star)
-
-
-def test_pessimistic_backup_adds_k_sigma_at_the_mean_next_state(setup):
-    """backup_pessimism k: min_a' E[Q(s', a')] + k sigma(mean s', a'), against the mean-only
-    objective (checked by Monte Carlo above) plus the GP's own latent std, on a grid."""
-    data, fm, cost, q0 = setup
-    config = QConfig(budget=200, n_restarts=0, backup_pessimism=1.0)
-    small = GPQFunction(config, cost=cost)  # 100 points: sigma is exact (< 128 nearest)
-    mu_all, cov_all = fm.predict_batch(data.states[:100], data.actions[:100])
-    small.initialise(data.inputs[:100], cost.expected(mu_all, cov_all))
-    mean_only = GPQFunction.from_arrays(
-        small.to_arrays(), QConfig(budget=200, n_restarts=0, backup_pessimism=0.0), 0
-    )
-    mu, cov = fm.predict(data.states[11], data.actions[11])
-    v, a_star = small.min_expected(mu, cov, XI)
-    f0 = mean_only.mean_over_actions(mu, cov)
-
-    def reference(actions):
-        eq = f0(actions)[0] * small.target_scale
-        _, sd = small.predict(np.hstack([np.tile(mu, (len(actions), 1)), actions]), True)
-        return eq + 1.0 * sd
-
-    assert v == pytest.approx(reference(a_star[None])[0], rel=1e-6)
-    grid = np.stack(np.meshgrid(*[np.linspace(-1, 1, 7)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    assert v <= reference(grid * XI * 0.999).min() + 1e-9
-    assert v > mean_only.min_expected(mu, cov, XI)[0]  # pessimism only raises the value
-
-
-def _fresh_gp_predictions(q, X):
-    gp = GaussianProcess(optimize=False)
-    g = q.gp
-    gp.set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
-    gp.set_data(g.X_train_, g.y_train_)
-    return gp.predict(X / q.input_scale) * q.target_scale + q.prior_mean(X)
-
-
-def test_novelty_rule_and_incremental_updates_match_a_refactorised_gp(setup):
-    data, _, _, q0 = setup
-    q = GPQFunction.from_arrays(q0.to_arrays(), QConfig(budget=170, novelty_threshold=0.05), 0)
-    far = data.inputs[0] + np.array([5, 5, 5, 5, 5, 5, 5, 0, 0, 0]) * q.input_scale
-    assert q.update(far, 0.3) == "joined"
-    assert q.size == 161
-    idx = np.argmin(np.sum((q.gp.X_train_ - data.inputs[20] / q.input_scale) ** 2, axis=1))
-    assert q.update(data.inputs[20], 0.7) == "retargeted"  # an existing point: not novel
-    assert q.targets[idx] == pytest.approx(0.7)
-    for k in range(1, 10):
-        q.update(far + k * 3 * q.input_scale * np.r_[np.ones(7), 0, 0, 0], 0.1 * k)
-    assert q.size == 170
-    assert q.update(far - 40 * q.input_scale * np.r_[np.ones(7), 0, 0, 0], 0.2) == "replaced"
-    assert q.size == 170
-    X = data.inputs[:30] + 0.01
-    np.testing.assert_allclose(q.predict(X), _fresh_gp_predictions(q, X), rtol=1e-7, atol=1e-9)
-    assert q.counts == {"joined": 10, "replaced": 1, "retargeted": 1}
-
-
-def test_callable_backup_refreshes_the_nearest_point_at_its_own_input(setup):
-    data, _, _, q0 = setup
-    q = GPQFunction.from_arrays(q0.to_arrays(), QConfig(novelty_threshold=0.05), 0)
-    seen = []
-
-    def backup(x):
-        seen.append(x.copy())
-        return 0.123
-
-    x = data.inputs[20] + 1e-4 * q.input_scale  # next to point 20: not novel
-    assert q.update(x, backup) == "retargeted"
-    np.testing.assert_allclose(seen[0], data.inputs[20], rtol=1e-12)  # evaluated at the point
-    assert q.targets[20] == pytest.approx(0.123)
-    assert q.last_value == 0.123
-
-
-def test_zero_prior_is_the_papers_zero_mean_gp(setup):
-    data, fm, cost, _ = setup
+    data = toy_data(160, seed=3)
+    fm = ForwardModel(ForwardModelConfig(n_restarts=0)).fit(data)
+    cost = QuadraticCost((1.0, 0.2, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+    q = GPQFunction(QConfig(budget=300, n_restarts=0), cost=cost, gamma=0.9,
+                    action_weights=(0.0, 0.0, 3.0))
     mu, cov = fm.predict_batch(data.states, data.actions)
-    q = GPQFunction(QConfig(n_restarts=0, prior="zero"))
-    q.initialise(data.inputs, cost.expected(mu, cov))
-    assert q.prior.gain == 0.0
-    far = data.inputs[0] + 100 * q.input_scale * np.r_[np.ones(7), 0, 0, 0]
-    assert abs(q.predict(far[None])[0]) < 1e-9  # far from data: the prior mean 0
-    q2 = GPQFunction(QConfig(n_restarts=0), cost=cost, gamma=0.2)
-    q2.initialise(data.inputs, cost.expected(mu, cov))
-    assert q2.predict(far[None])[0] == pytest.approx(cost(far[:7]) / 0.8, rel=1e-9)
+    q.initialise(data.inputs, cost.expected(mu, cov) + q.action_cost(data.actions))
+    return data, fm, cost, q
 
 
-def test_prior_mean_is_the_cost_at_the_commanded_pose(pose_setup):
-    """Far from the data Q is m0(s, a) = c(s + T [a, 0]) / (1 - gamma): the pose term's pull
-    toward the reference acts through the action even where the GP knows nothing."""
-    data, _, cost, q = pose_setup
-    far = data.inputs[0] + 100 * q.input_scale * np.r_[0, 0, 0, 1, 1, 1, 1, 0, 0, 0]
-    T = q.config.prior_period
-    for a in (np.zeros(3), np.array([0.05, -0.08, 0.15])):
-        x = np.r_[far[:7], a]
-        moved = x[:7].copy()
-        moved[:3] += T * a
-        assert q.predict(x[None])[0] == pytest.approx(cost(moved) / 0.8, rel=1e-9)
+def test_quadratic_mean_recovers_a_quadratic_form_and_its_argmin():
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(400, 10)) * 0.3
+    m = QuadraticMean.fit(COLS, X, _quadratic_targets(X), 1e-9, np.zeros(10))
+    Xt = rng.normal(size=(50, 10)) * 0.3
+    np.testing.assert_allclose(m(Xt), _quadratic_targets(Xt), rtol=1e-6, atol=1e-8)
+    # Centred: at the equilibrium state the argmin over the action is 0.
+    f = m.over_actions(np.zeros(7))
+    value, grad = f(np.zeros((1, 3)))
+    assert value[0] == pytest.approx(1.5, abs=1e-6)
+    np.testing.assert_allclose(grad, 0.0, atol=1e-9)
 
 
-def test_refit_keeps_points_and_predicts_the_targets(setup):
+def test_quadratic_mean_is_projected_onto_psd_forms():
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(300, 10))
+    y = X[:, 2] ** 2 - 0.5 * X[:, 9] ** 2  # indefinite
+    m = QuadraticMean.fit(COLS, X, y, 1e-9, np.zeros(10))
+    assert np.all(np.linalg.eigvalsh(m.H) >= -1e-12)
+
+
+def test_quadratic_mean_expectation_and_gradient():
+    rng = np.random.default_rng(2)
+    X = rng.normal(size=(300, 10)) * 0.2
+    m = QuadraticMean.fit(COLS, X, _quadratic_targets(X), 1e-9, equilibrium((0.0, 0.0, 0.01)))
+    mean = rng.normal(size=7) * 0.1
+    cov = np.diag(rng.uniform(0.001, 0.01, 7))
+    cov[3, 4] = cov[4, 3] = cov[4, 4] = cov[3, 3]  # delta_d and d move together
+    actions = rng.uniform(-0.1, 0.1, (5, 3))
+    draws = rng.multivariate_normal(mean, cov, 200_000)
+    mc = [np.mean(m(np.hstack([draws, np.tile(a, (len(draws), 1))]))) for a in actions]
+    exact = m.expected_grid(mean[None], cov[None], actions)[0]
+    np.testing.assert_allclose(exact, mc, rtol=2e-3)
+    f = m.over_actions(mean, cov)
+    v, g = f(actions)
+    np.testing.assert_allclose(v, exact, rtol=1e-12)
+    eps = 1e-6
+    for j in range(3):
+        d = np.zeros(3)
+        d[j] = eps
+        fd = (f(actions + d)[0] - f(actions - d)[0]) / (2 * eps)
+        np.testing.assert_allclose(g[:, j], fd, rtol=1e-5, atol=1e-9)
+
+
+def test_novelty_rule_admits_new_actions(setup):
+    """A new action at a state Q already has joins. The rule it replaces (predictive
+    variance above 0.05 sf^2) keeps it out once the action lengthscales sit at their bound
+    (as they did: docs/learning.md), since the variance then hardly changes along the
+    action; the distance rule does not depend on the hyperparameters."""
     data, _, _, q0 = setup
-    q = GPQFunction.from_arrays(q0.to_arrays(), QConfig(n_restarts=0), 0)
-    X_before = q.inputs.copy()
-    q.refit()
-    np.testing.assert_allclose(q.inputs, X_before, rtol=1e-12)
-    resid = q.predict(q.inputs) - q.targets
-    assert np.sqrt(np.mean(resid**2)) < 0.3 * np.sqrt(np.mean(q.targets**2))
+    q = GPQFunction.from_arrays(q0.to_arrays(), q0.config, q0.seed)
+    ls = q.gp.lengthscales_.copy()
+    ls[7:] = 100.0
+    q.gp.set_hyperparameters(ls, 2.8, 0.3)
+    q.gp.set_data(q.gp.X_train_, q.gp.y_train_)
+    x = data.inputs[10].copy()
+    x[7:] = [0.0, 0.08, 0.08]
+    _, sd = q.gp.predict((x / q.input_scale)[None], return_std=True)
+    assert not sd[0] ** 2 > 0.05 * q.gp.signal_std_**2  # the old rule: covered
+    n = q.size
+    assert q.propose(x) == "joined"
+    assert q.size == n + 1
+    assert q.propose(x) == "skipped"  # now it is covered
+
+
+def test_budget_full_replaces_the_nearest_point():
+    data = toy_data(60, seed=5)
+    q = GPQFunction(QConfig(budget=60, n_restarts=0))
+    q.initialise(data.inputs, np.ones(60))
+    x = data.inputs[3] + 3.0 * q.input_scale  # far from everything
+    assert q.propose(x) == "replaced"
+    assert q.size == 60
+    assert np.min(np.sum((q.inputs - x) ** 2, axis=1)) < 1e-18
+    with pytest.raises(ValueError, match="non-finite"):
+        q.propose(np.full(10, np.nan))
+
+
+def test_sweep_matches_a_point_by_point_backup(setup):
+    data, fm, cost, q0 = setup
+    q = GPQFunction.from_arrays(q0.to_arrays(), q0.config, q0.seed)
+    search = pivot_search()
+    targets = sweep_targets(q, fm, XI, search, 1, 21, cap=1e9)
+    X = q0.inputs
+    grid = action_grid(XI, search, 21, q.config.backup_action_range)
+    for i in (0, 17, 99):
+        mu, cov = fm.predict(X[i, :7], X[i, 7:], residual_mean=False)
+        best = min(q0.mean.expected_grid(mu[None], cov[None], g[None])[0, 0] for g in grid)
+        want = cost.expected(mu, cov) + q0.action_cost(X[i, 7:])[0] + 0.9 * best
+        assert targets[i] == pytest.approx(want, rel=1e-9)
+    # the targets are Q's new targets (mean refitted, GP conditioned on the residuals)
+    np.testing.assert_allclose(q.targets, targets, rtol=1e-9, atol=1e-12)
+
+
+def test_bootstrap_through_the_gp_adds_the_expected_residual(setup):
+    """With bootstrap_through_gp the min also sees E[GP residual(s', a')], checked against
+    Monte Carlo over s' for one point and action."""
+    data, fm, cost, q0 = setup
+    from dataclasses import replace
+
+    cfg = replace(q0.config, bootstrap_through_gp=True)
+    q = GPQFunction.from_arrays(q0.to_arrays(), cfg, q0.seed)
+    X = q.inputs
+    grid = np.array([[0.0, 0.05, 0.05]])
+    search = pivot_search()
+    from drake_phri.learning import backup
+
+    mu, cov = fm.predict(X[5, :7], X[5, 7:], residual_mean=False)
+    sc = q.input_scale
+    U = backup.expected_state_weights(q.model(), (mu / sc[:7])[None],
+                                      (cov / np.outer(sc[:7], sc[:7]))[None])
+    E = backup.action_weights(q.model(), grid / sc[7:])
+    exact = q.target_scale * float((U @ (q.gp.alpha_ * E[0]))[0])
+    rng = np.random.default_rng(0)
+    draws = rng.multivariate_normal(mu, cov, 100_000)
+    Z = np.hstack([draws, np.tile(grid, (len(draws), 1))]) / sc
+    mc = q.target_scale * np.mean(q.gp.predict(Z))
+    assert exact == pytest.approx(mc, rel=0.02, abs=1e-4)
+    sweep_targets(q, fm, XI, search, 1, 21, cap=1e9)  # runs end to end
 
 
 def test_save_load_round_trip(setup, tmp_path):
-    data, _, _, q = setup
-    q.save(tmp_path / "q.npz")
-    back = GPQFunction.load(tmp_path / "q.npz")
-    np.testing.assert_array_equal(back.predict(data.inputs[:10]), q.predict(data.inputs[:10]))
-
-
-def test_update_rejects_non_finite(setup):
     _, _, _, q = setup
-    with pytest.raises(ValueError, match="non-finite"):
-        q.update(np.full(10, np.nan), 1.0)
+    q.save(tmp_path / "q.npz")
+    r = GPQFunction.load(tmp_path / "q.npz")
+    X = q.inputs[:20] * 1.01
+    np.testing.assert_allclose(r.predict(X), q.predict(X), rtol=1e-10)
+    assert r.gamma == q.gamma
+    np.testing.assert_array_equal(r.action_weights, q.action_weights)
+    np.testing.assert_array_equal(r.cost.pose_weights, q.cost.pose_weights)
+
+
+def test_zero_mean_is_the_papers_zero_mean_gp():
+    data = toy_data(80, seed=1)
+    q = GPQFunction(QConfig(n_restarts=0, mean_inputs=()))
+    q.initialise(data.inputs, np.linspace(0, 1, 80))
+    assert q.mean.is_zero
+    np.testing.assert_allclose(q.mean(data.inputs), 0.0)
+
+
+def test_mean_inputs_must_have_an_equilibrium():
+    with pytest.raises(ValueError, match="'d'"):
+        mean_columns(("theta", "d"))

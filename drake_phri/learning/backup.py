@@ -1,0 +1,116 @@
+"""The Q update over all of Q's points at once (fitted Q iteration on the forward model).
+
+One sweep sets every Q point's target to
+
+  y_i = E[c(s')] + a_i^T W_a a_i + gamma min_a' E[m(s', a')], s' ~ N(mu_i, Sigma_i) = fm(s_i, a_i),
+
+clipped to [0, cap], and refits Q's quadratic mean m (q_mean.py) and its GP residual's
+weights to the new targets: the paper's update with analytic expectations under the
+Gaussian next state (E[c] in closed form, QuadraticCost.expected; E[m] in closed form,
+QuadraticMean.expected_grid), applied to all points together instead of one visited point
+at a time. Repeating the sweep carries the cost of what an action leads to back one more
+control period each time; with gamma 0.95 the targets see the 1-3 s the ball needs
+(measured: one period after a pitch-rate change the measured d_dot has hardly moved,
+after four it has moved 10 times as much).
+
+The next state's value bootstraps through Q's mean, not through its GP residual
+(`q.bootstrap_through_gp`, on in the paper preset, whose zero-mean Q has only the GP): a min
+over actions of a flexible GP finds its errors (the maximisation bias of Q-learning) and
+the sweeps feed on them. Measured at one training seed, one iteration: with the residual
+in the min the trained policy returned 0.81, without it 0.69 (PD 0.60). The residual still
+fits what the mean leaves of the targets and gives the UCB policy its sigma.
+
+min_a' runs over a grid of the search coordinates (search.py: the pivot line by default,
+41 actions; the paper's box with at most 12 per axis), `q.backup_action_range` times the
+search box (q_function.py says why).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_phri.learning.action_slice import SEARDModel
+from drake_phri.learning.search import SearchSettings, search_coordinates
+from drake_phri.learning.vectors import ACTION_DIM, STATE_DIM
+
+MAX_GRID = 2000  # actions in the backup's grid at most
+
+
+def action_grid(xi, search: SearchSettings | None, points_per_axis: int,
+                range_factor: float = 1.0) -> np.ndarray:
+    """The backup's candidate actions (G, 3): a regular grid, endpoints included, of the
+    search coordinates' box times range_factor (coordinates with zero range held at 0)."""
+    s = search or SearchSettings()
+    B, xi_v = search_coordinates(np.asarray(xi, dtype=float), s.pivot_arm, s.deviation_fraction)
+    xi_v = xi_v * float(range_factor)
+    free = np.flatnonzero(xi_v > 0.0)
+    n = int(points_per_axis)
+    while free.size and n > 2 and n ** free.size > MAX_GRID:
+        n -= 1
+    axes = [np.linspace(-xi_v[j], xi_v[j], n) for j in free]
+    V = np.zeros((n ** free.size if free.size else 1, ACTION_DIM))
+    if free.size:
+        mesh = np.meshgrid(*axes, indexing="ij")
+        V[:, free] = np.stack([m.ravel() for m in mesh], axis=1)
+    return V @ B.T
+
+
+def expected_state_weights(
+    model: SEARDModel, means: np.ndarray, covs: np.ndarray, chunk: int = 256
+) -> np.ndarray:
+    """U (M, N): u_i(s) = sf^2 |Sigma L^-1 + I|^(-1/2) exp(-1/2 r_i^T (Sigma + L)^-1 r_i) of
+    every state distribution N(means[m], covs[m]) (scaled coordinates, (M, 7) and
+    (M, 7, 7)) against every point's state part (action_slice.py)."""
+    Xs = model.X[:, :STATE_DIM]
+    l2 = np.asarray(model.lengthscales, dtype=float)[:STATE_DIM] ** 2
+    sf2 = float(model.signal_std) ** 2
+    out = np.empty((means.shape[0], Xs.shape[0]))
+    for k in range(0, means.shape[0], chunk):
+        mu, S = means[k : k + chunk], covs[k : k + chunk]
+        A = S + np.diag(l2)
+        Lc = np.linalg.cholesky(A)
+        logdet = 2.0 * np.sum(np.log(np.diagonal(Lc, axis1=1, axis2=2)), axis=1)
+        logc = -0.5 * (logdet - np.sum(np.log(l2)))
+        R = mu[:, None, :] - Xs[None, :, :]  # (m, N, 7)
+        quad = np.einsum("mni,mij,mnj->mn", R, np.linalg.inv(A), R, optimize=True)
+        out[k : k + chunk] = sf2 * np.exp(logc[:, None] - 0.5 * quad)
+    return out
+
+
+def action_weights(model: SEARDModel, actions: np.ndarray) -> np.ndarray:
+    """E (G, N): exp(-1/2 sum_j (a_j - A_ij)^2 / l_j^2) for actions (G, 3), scaled units."""
+    A = model.X[:, STATE_DIM:]
+    inv_l2 = 1.0 / np.asarray(model.lengthscales, dtype=float)[STATE_DIM:] ** 2
+    d2 = np.sum((actions[:, None, :] - A[None, :, :]) ** 2 * inv_l2, axis=2)
+    return np.exp(-0.5 * d2)
+
+
+def sweep_targets(q, fm, xi, search: SearchSettings | None, sweeps: int,
+                  grid_points: int, cap: float) -> np.ndarray:
+    """Runs `sweeps` sweeps on GPQFunction q (its targets set in place after each) with the
+    forward model fm; returns the last targets (N,). With q.config.bootstrap_through_gp
+    the min is over E[m + GP residual] (the paper's zero-mean Q has nothing else)."""
+    X = q.inputs
+    mu, cov = fm.predict_batch(
+        X[:, :STATE_DIM], X[:, STATE_DIM:], residual_mean=not q.config.plan_on_physics_mean
+    )
+    immediate = q.cost.expected(mu, cov) + q.action_cost(X[:, STATE_DIM:])
+    targets = np.clip(immediate, 0.0, cap)
+    if q.gamma == 0.0:
+        q.set_targets(targets)
+        return targets
+    grid = action_grid(xi, search, grid_points, q.config.backup_action_range)
+    U = E = None
+    if q.config.bootstrap_through_gp:
+        sc = q.input_scale
+        model = q.model()  # points and hyperparameters stay fixed during the sweeps
+        U = expected_state_weights(model, mu / sc[:STATE_DIM],
+                                   cov / np.outer(sc[:STATE_DIM], sc[:STATE_DIM]))
+        E = action_weights(model, grid / sc[STATE_DIM:])
+    for _ in range(int(sweeps)):
+        values = q.mean.expected_grid(mu, cov, grid)  # (M, G)
+        if U is not None:  # set_targets changes the GP's alpha: recomputed per sweep
+            values = values + q.target_scale * (U @ (q.gp.alpha_[:, None] * E.T))
+        targets = np.clip(immediate + q.gamma * values.min(axis=1), 0.0, cap)
+        q.set_targets(targets)
+    return targets
