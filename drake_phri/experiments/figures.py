@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 
 DPI = 110
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+POINT_MARKERS = ("*", "P", "X", "D")
 
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
@@ -257,7 +258,7 @@ def learning_curve(
 ) -> Path:
     """Task cost against robot data used: one solid line (markers numbered by iteration)
     per entry of `curves`, one dashed line per entry of `dashed` (same colours in order),
-    and single labelled markers `points` {label: (x, y)}.
+    and single labelled black markers `points` {label: (x, y)} (one marker shape each).
 
     curves, dashed: {run: (data_seconds (K,), cost (K,))}.
     """
@@ -280,9 +281,10 @@ def learning_curve(
 
     draw(curves, "-", "o")
     draw(dashed or {}, "--", ".")
-    for name, (x, y) in (points or {}).items():
+    for k, (name, (x, y)) in enumerate((points or {}).items()):
         if y is not None and np.isfinite(y):
-            ax.plot([x], [y], marker="*", ms=12, ls="none", color="black", label=name)
+            ax.plot([x], [y], marker=POINT_MARKERS[k % len(POINT_MARKERS)], ms=11, ls="none",
+                    color="black", label=name)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)

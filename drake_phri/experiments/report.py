@@ -11,7 +11,8 @@ Verdict rules (documented in the report too):
   standard error of the difference (SE = sqrt(s1^2/n1 + s2^2/n2) over trials); "not
   reproduced" otherwise (worse, or a difference within the noise); "not measurable" when
   either policy has fewer than 2 trials with an overshoot (a ball that never reached the
-  goal's 5 % band has none).
+  goal's 5 % band has none). Judged for the default learning config (trained_q vs
+  initial_q) and for the paper preset (preset_trained_q vs preset_initial_q).
 - "force compensation lowers the interaction force and its variance": the variant with
   the force term in W_c against the one without: the mean interaction force (over time
   and trials) must be lower by more than one SE of the difference of the per-trial means,
@@ -19,6 +20,10 @@ Verdict rules (documented in the report too):
   difference (SE of a std ~ std / sqrt(2 (n - 1))). Both: reproduced; one: partly
   reproduced; neither: not reproduced. A difference within 1e-9 (relative) of zero, as
   between identical deterministic runs, is no difference.
+- default learning config vs the paper preset (config_comparison, not a claim of the
+  paper): "yes" when the default's trained return is below the preset's trained return by
+  more than one SE of the paired difference over the same step trials (SE = std(ddof=1)
+  / sqrt(n) of the per-trial differences), else "no"; the numbers say which is lower.
 """
 
 from __future__ import annotations
@@ -40,7 +45,9 @@ METRIC_KEYS: dict[str, tuple[str, ...]] = {
     "step_response": ("goal_from", "goal_to", "step_time", "trials", "seeds", "policies"),
     "interaction_force": ("trials", "seeds", "signal", "variants"),
     "learning_curve": ("runs",),
-    "claims": ("overshoot_improves_with_training", "force_compensation_lowers_force"),
+    "claims": ("overshoot_improves_with_training", "force_compensation_lowers_force",
+               "overshoot_improves_with_training_paper_preset"),
+    "config_comparison": ("default_vs_preset",),
 }
 """Top-level sections of metrics.json and the keys each must hold."""
 
@@ -176,22 +183,24 @@ def std_lower(candidate_std: float, candidate_n: int, reference_std: float,
 
 # ---------------------------------------------------------------------- claims
 def overshoot_claim(step_policies: Mapping, trained: str = "trained_q",
-                    initial: str = "initial_q") -> dict[str, Any]:
-    """Verdict on "overshoot improves with iterative Q training" (see module doc)."""
-    claim = "overshoot improves with iterative Q training (Algorithm 1 vs initialised-only Q)"
+                    initial: str = "initial_q", label: str = "") -> dict[str, Any]:
+    """Verdict on "overshoot improves with iterative Q training" (see module doc); `label`
+    is appended to the claim's text (e.g. which learning config)."""
+    claim = ("overshoot improves with iterative Q training (Algorithm 1 vs initialised-only Q)"
+             + label)
     if trained not in step_policies or initial not in step_policies:
         return {"claim": claim, "verdict": NOT_MEASURABLE,
                 "why": f"needs step-response metrics of '{trained}' and '{initial}'"}
     t = step_policies[trained]["overshoot"]
     i = step_policies[initial]["overshoot"]
+    stops = _stop_note((trained, step_policies[trained].get("safety_stops")),
+                       (initial, step_policies[initial].get("safety_stops")))
     few = [f"{name} in {s['n']} of {s['n'] + s['n_missing']}" for name, s in
            ((trained, t), (initial, i)) if s["n"] < 2]
     if few:
         return {"claim": claim, "verdict": NOT_MEASURABLE, "trained": t.get("mean"),
                 "initial": i.get("mean"), "why": "overshoot needs >= 2 trials in which the "
-                "ball reached the goal's 5 % band; it did for " + ", ".join(few)
-                + _stop_note((trained, step_policies[trained].get("safety_stops")),
-                             (initial, step_policies[initial].get("safety_stops")))}
+                "ball reached the goal's 5 % band; it did for " + ", ".join(few) + stops}
     cmp = compare_lower(t, i)
     if cmp["lower"]:
         verdict, why = REPRODUCED, "the trained Q overshoots less, by more than one SE"
@@ -200,9 +209,7 @@ def overshoot_claim(step_policies: Mapping, trained: str = "trained_q",
     else:
         verdict, why = NOT_REPRODUCED, "the difference is within one SE (no clear change)"
     why += (f" ({t['mean']:.3g} % vs {i['mean']:.3g} %, over the trials that reached the "
-            f"goal: {t['n']} and {i['n']})"
-            + _stop_note((trained, step_policies[trained].get("safety_stops")),
-                         (initial, step_policies[initial].get("safety_stops"))))
+            f"goal: {t['n']} and {i['n']})" + stops)
     return {"claim": claim, "verdict": verdict, "why": why, "trained": t["mean"],
             "initial": i["mean"], "difference": cmp["difference"], "se": cmp["se"]}
 
@@ -243,16 +250,81 @@ def force_claim(variants: Mapping, with_force: str = "with_force_term",
             "difference": cmp["difference"], "se": cmp["se"]}
 
 
+PRESET_LABEL = ", paper preset config"
+
+
 def evaluate_claims(metrics: Mapping) -> dict[str, Any]:
-    """Both claims' verdicts from the step-response and interaction-force metrics."""
+    """The claims' verdicts from the step-response and interaction-force metrics: the
+    overshoot claim for the default learning config and for the paper preset, the force
+    claim (default config)."""
+    step = metrics.get("step_response", {}).get("policies", {})
     return {
-        "overshoot_improves_with_training": overshoot_claim(
-            metrics.get("step_response", {}).get("policies", {})
-        ),
+        "overshoot_improves_with_training": overshoot_claim(step),
         "force_compensation_lowers_force": force_claim(
             metrics.get("interaction_force", {}).get("variants", {})
         ),
+        "overshoot_improves_with_training_paper_preset": overshoot_claim(
+            step, "preset_trained_q", "preset_initial_q", PRESET_LABEL
+        ),
     }
+
+
+def paired_lower(candidate, reference) -> dict[str, Any]:
+    """Is candidate below reference by more than one SE of the paired difference?
+
+    candidate, reference: per-trial values over the same trials (None/nan entries drop
+    the trial from both). d = reference - candidate per trial; SE = std(d, ddof=1) /
+    sqrt(n) (0 for one trial). Returns {lower: bool | None, difference: mean d, se, n}."""
+    c = np.array([np.nan if x is None else x for x in candidate], dtype=float)
+    r = np.array([np.nan if x is None else x for x in reference], dtype=float)
+    if c.shape != r.shape:
+        raise ValueError(f"paired_lower: {c.size} and {r.size} values are not the same trials")
+    ok = np.isfinite(c) & np.isfinite(r)
+    d = r[ok] - c[ok]
+    if d.size == 0:
+        return {"lower": None, "difference": None, "se": None, "n": 0}
+    se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
+    diff = float(d.mean())
+    return {"lower": _clearly_positive(diff, se, float(np.mean(r[ok]))), "difference": diff,
+            "se": se, "n": int(d.size)}
+
+
+def config_comparison(step_policies: Mapping, default: str = "trained_q",
+                      preset: str = "preset_trained_q") -> dict[str, Any]:
+    """"Is the default config's trained return below the paper preset's by more than one
+    SE (paired over the same trials)?": answer yes / no (or not measurable), with the
+    numbers; `preset_lower` says whether the preset's is the lower one by more than 1 SE."""
+    question = ("the default config's trained Q has a lower return than the paper preset's "
+                "trained Q, by more than one SE of the paired difference over the same trials")
+    if default not in step_policies or preset not in step_policies:
+        return {"question": question, "answer": NOT_MEASURABLE,
+                "why": f"needs step-response returns of '{default}' and '{preset}'"}
+    d = step_policies[default]["return"]["values"]
+    p = step_policies[preset]["return"]["values"]
+    if len(d) != len(p):
+        return {"question": question, "answer": NOT_MEASURABLE,
+                "why": f"'{default}' and '{preset}' did not run the same trials"}
+    cmp, rev = paired_lower(d, p), paired_lower(p, d)
+    if cmp["lower"] is None:
+        return {"question": question, "answer": NOT_MEASURABLE, "why": "no finite returns"}
+    dm = step_policies[default]["return"]["mean"]
+    pm = step_policies[preset]["return"]["mean"]
+    why = (f"mean return {dm:.4g} (default) vs {pm:.4g} (paper preset) over {cmp['n']} "
+           f"trials; paired difference preset - default {cmp['difference']:.3g}, SE "
+           f"{cmp['se']:.3g}")
+    if rev["lower"]:
+        why += "; the paper preset's return is the lower one, by more than one SE"
+    elif not cmp["lower"]:
+        why += "; the difference is within one SE"
+    return {"question": question, "answer": "yes" if cmp["lower"] else "no", "why": why,
+            "default": dm, "preset": pm, "difference": cmp["difference"], "se": cmp["se"],
+            "n": cmp["n"], "preset_lower": bool(rev["lower"])}
+
+
+def compare_configs(metrics: Mapping) -> dict[str, Any]:
+    """metrics["config_comparison"]: the default learning config against the paper preset."""
+    return {"default_vs_preset": config_comparison(
+        metrics.get("step_response", {}).get("policies", {}))}
 
 
 # ---------------------------------------------------------------------- markdown
@@ -313,23 +385,31 @@ def render_report(metrics: Mapping) -> str:
     missing = missing_keys(metrics)
     if missing:
         raise ValueError(f"report: metrics lack {', '.join(missing)}")
-    run = metrics["run"]
-    claims = metrics["claims"]
-    L: list[str] = []
-    add = L.append
-    add("# Reproduction of Ghadirzadeh et al., IROS 2016, in simulation\n")
-    add("\"A Sensorimotor Reinforcement Learning Framework for Physical Human-Robot "
+    L: list[str] = [
+        "# Reproduction of Ghadirzadeh et al., IROS 2016, in simulation\n",
+        "\"A Sensorimotor Reinforcement Learning Framework for Physical Human-Robot "
         "Interaction\": GP forward model + GP Q-learning (Algorithm 1) + UCB action choice, "
         "on drake_phri's simulated PR2-like arm carrying a plank with a rolling ball "
-        "together with a simulated human partner.\n")
-    add("## What was run\n")
-    sizes = run["sizes"]
-    seeds = run["seeds"]
+        "together with a simulated human partner.\n",
+    ]
+    for section in (_what_was_run, _claims_section, _forward_model_section, _ard_section,
+                    _human_behaviour_section, _step_section, _force_section, _curve_section,
+                    _replay_section):
+        L += section(metrics)
+    return "\n".join(L) + "\n"
+
+
+def _what_was_run(metrics: Mapping) -> list[str]:
+    run = metrics["run"]
+    L = ["## What was run\n"]
+    add = L.append
     add(f"- scale `{run['scale']}`, scenario `{run['scenario']}`, wall time "
         f"{_f(run['wall_time_s'], '.0f')} s" + (f", {run['n_jobs']} joblib workers"
                                                if "n_jobs" in run else ""))
-    add("- sizes: " + ", ".join(f"{k} = {v}" for k, v in sizes.items()))
-    add("- seeds: " + ", ".join(f"{k} = {v}" for k, v in seeds.items()))
+    add("- sizes: " + ", ".join(f"{k} = {v}" for k, v in run["sizes"].items()))
+    add("- seeds: " + ", ".join(f"{k} = {v}" for k, v in run["seeds"].items()))
+    if run.get("preset"):
+        add(_preset_line(run["preset"]))
     if run.get("resumed"):
         add(f"- training resumed from existing artifacts (iterations found): {run['resumed']}")
     if run.get("cached_trials"):
@@ -338,35 +418,64 @@ def render_report(metrics: Mapping) -> str:
     if run.get("artifacts"):
         add("- artifacts: " + ", ".join(f"{k} in `{v}`" for k, v in run["artifacts"].items()))
     if run.get("setup"):
-        st = run["setup"]
-        hu, vi = st["human"], st["vision"]
-        add(f"- setup: simulated human role `{hu['role']}` (grip K = {hu['stiffness_N_per_m']} "
+        add(_setup_line(run["setup"]))
+    for name, text in run.get("policies", {}).items():
+        add(f"- `{name}`: {text}")
+    add("- everything is simulated (Drake MultibodyPlant, SAP); the numbers below are this "
+        "run's, not the paper's.\n")
+    return L
+
+
+def _preset_line(preset: Mapping) -> str:
+    diff = preset.get("differs_from_default") or {}
+    keys = ", ".join(f"{k} = {_value(v[1])} (default {_value(v[0])})" for k, v in diff.items())
+    return (f"- learning configs: the defaults (LearningConfig(); runs without_force_term and "
+            f"with_force_term) and the paper preset `{preset.get('path')}` (run paper_preset, "
+            f"W_c = diag(1, 0.2, 0)), both with this scale's sizes on top; the preset differs "
+            f"from the defaults in: {keys or 'nothing'}")
+
+
+def _value(v: Any) -> str:
+    return json.dumps(v) if isinstance(v, (list, dict, bool)) or v is None else str(v)
+
+
+def _setup_line(st: Mapping) -> str:
+    hu, vi = st["human"], st["vision"]
+    return (f"- setup: simulated human role `{hu['role']}` (grip K = {hu['stiffness_N_per_m']} "
             f"N/m, B = {hu['damping_Ns_per_m']} N s/m, ball-vision delay {hu['delay_s']} s, "
             f"noise {hu['noise_std']}); robot vision every {vi['period_s']} s, noise "
             f"{vi['noise_std']}, dropout {vi['dropout_probability']}; control period "
             f"{st['control_period_s']} s, |a| <= {st['max_velocity']}; the SafetyFilter stops "
             f"the robot above {st['max_wrist_force_N']} N at the wrist")
-    for name, text in run.get("policies", {}).items():
-        add(f"- `{name}`: {text}")
-    add("- everything is simulated (Drake MultibodyPlant, SAP); the numbers below are this "
-        "run's, not the paper's.\n")
 
-    add("## The paper's claims against this run\n")
-    add("| claim | verdict | why |")
-    add("|---|---|---|")
-    for c in claims.values():
-        add(f"| {c['claim']} | **{c['verdict']}** | {c.get('why', '')} |")
-    add("")
-    add("Rules: a claim counts as reproduced only when the difference exceeds one standard "
-        "error over trials (overshoot: trained vs initialised-only Q; force: mean over time and "
-        "trials with vs without the tau term in W_c, and the across-trial std, whose SE is "
-        "taken as std / sqrt(2 (n - 1))). The verdicts are computed from the numbers in "
-        "metrics.json by drake_phri/experiments/report.py; with few trials (small scales) "
-        "they say little either way.\n")
 
+def _comparison_line(metrics: Mapping) -> str:
+    c = metrics["config_comparison"]["default_vs_preset"]
+    return (f"Default learning config vs the paper preset: {c['question']}: "
+            f"**{c['answer']}** ({c.get('why', '').rstrip('.')}).\n")
+
+
+def _claims_section(metrics: Mapping) -> list[str]:
+    L = ["## The paper's claims against this run\n", "| claim | verdict | why |", "|---|---|---|"]
+    for c in metrics["claims"].values():
+        L.append(f"| {c['claim']} | **{c['verdict']}** | {c.get('why', '')} |")
+    L.append("")
+    L.append(
+        "Rules: a claim counts as reproduced only when the difference exceeds one standard "
+        "error over trials (overshoot: trained vs initialised-only Q, for each learning "
+        "config; force: mean over time and trials with vs without the tau term in W_c, and the "
+        "across-trial std, whose SE is taken as std / sqrt(2 (n - 1))). The verdicts are "
+        "computed from the numbers in metrics.json by drake_phri/experiments/report.py; with "
+        "few trials (small scales) they say little either way.\n")
+    L.append(_comparison_line(metrics))
+    return L
+
+
+def _forward_model_section(metrics: Mapping) -> list[str]:
     fm = metrics["forward_model"]
-    add("## 1. Forward-model prediction on a held-out trajectory\n")
-    add(f"The final forward model (trained on {fm.get('training_points', 'n/a')} transitions) "
+    L = ["## 1. Forward-model prediction on a held-out trajectory\n"]
+    L.append(
+        f"The final forward model (trained on {fm.get('training_points', 'n/a')} transitions) "
         f"predicts the change of each modelled state entry one control period ahead from "
         f"the measured (s, a) of a run it was not trained on: {fm.get('held_out', 'n/a')} "
         f"(collection seed {fm['held_out_seed']}, {fm['n_points']} transitions, policy: "
@@ -374,43 +483,52 @@ def render_report(metrics: Mapping) -> str:
         "var(truth) (1 = no better than the mean), NLPD in nats per point (lower is better), "
         "calibration = fraction of errors within 1 and 2 predicted sigma (a calibrated "
         "Gaussian: 0.683 and 0.954).\n")
-    add(_figure("forward_model", "forward-model prediction"))
-    add("| predicted change | SMSE | NLPD | within 1 sigma | within 2 sigma |")
-    add("|---|---|---|---|---|")
+    L.append(_figure("forward_model", "forward-model prediction"))
+    L += ["| predicted change | SMSE | NLPD | within 1 sigma | within 2 sigma |",
+          "|---|---|---|---|---|"]
     for name, m in list(fm["dims"].items()) + [("mean over dims", fm["mean"])]:
-        add(f"| {name} | {_f(m['smse'])} | {_f(m['nlpd'])} | {_f(m['within_1_sigma'], '.2f')} "
-            f"| {_f(m['within_2_sigma'], '.2f')} |")
-    add("")
+        L.append(f"| {name} | {_f(m['smse'])} | {_f(m['nlpd'])} | "
+                 f"{_f(m['within_1_sigma'], '.2f')} | {_f(m['within_2_sigma'], '.2f')} |")
+    L.append("")
+    return L
 
-    ard = metrics["ard"]
-    add("## 2. ARD relevance\n")
-    add("Inverse lengthscales of each output GP of the forward model (inputs standardised by "
-        "the data's std, so the values are comparable across inputs): a large value means the "
-        "prediction changes quickly with that input.\n")
-    add(_figure("ard", "ARD relevance heatmap"))
-    add("| output | most relevant input |")
-    add("|---|---|")
-    for out, inp in ard["most_relevant"].items():
-        add(f"| d {out} | {inp} |")
-    add("")
 
+def _ard_section(metrics: Mapping) -> list[str]:
+    L = ["## 2. ARD relevance\n",
+         "Inverse lengthscales of each output GP of the forward model (inputs standardised by "
+         "the data's std, so the values are comparable across inputs): a large value means the "
+         "prediction changes quickly with that input.\n",
+         _figure("ard", "ARD relevance heatmap"),
+         "| output | most relevant input |", "|---|---|"]
+    for out, inp in metrics["ard"]["most_relevant"].items():
+        L.append(f"| d {out} | {inp} |")
+    L.append("")
+    return L
+
+
+def _human_behaviour_section(metrics: Mapping) -> list[str]:
     hb = metrics["human_behaviour"]
-    add("## 3. Human behaviour through the robot's model\n")
-    add("The forward model's predicted interaction force tau one period ahead over a grid of "
-        "actions (push/pull x_dot, lift/lower z_dot, theta_dot = 0) at a typical state (the "
-        "median of the training data). The paper reports that the human resists horizontal "
-        "pushing/pulling, which shows as a force that grows with |x_dot|.\n")
-    add(_figure("human_behaviour", "predicted interaction force over actions"))
-    add(f"- range of predicted tau along push/pull (z_dot = 0): {_f(hb['push_pull_range'])} N m")
-    add(f"- range of predicted tau along lift/lower (x_dot = 0): "
-        f"{_f(hb['lift_lower_range'])} N m")
+    L = ["## 3. Human behaviour through the robot's model\n",
+         "The forward model's predicted interaction force tau one period ahead over a grid of "
+         "actions (push/pull x_dot, lift/lower z_dot, theta_dot = 0) at a typical state (the "
+         "median of the training data). The paper reports that the human resists horizontal "
+         "pushing/pulling, which shows as a force that grows with |x_dot|.\n",
+         _figure("human_behaviour", "predicted interaction force over actions"),
+         f"- range of predicted tau along push/pull (z_dot = 0): "
+         f"{_f(hb['push_pull_range'])} N m",
+         f"- range of predicted tau along lift/lower (x_dot = 0): "
+         f"{_f(hb['lift_lower_range'])} N m"]
     if "horizontal_dominates" in hb:
         verdict = "larger" if hb["horizontal_dominates"] else "NOT larger"
-        add(f"- the push/pull range is {verdict} than the lift/lower range in this run")
-    add("")
+        L.append(f"- the push/pull range is {verdict} than the lift/lower range in this run")
+    L.append("")
+    return L
 
-    sr = metrics["step_response"]
-    add("## 4. Step responses of the ball position\n")
+
+def _step_section(metrics: Mapping) -> list[str]:
+    sr, claims = metrics["step_response"], metrics["claims"]
+    L = ["## 4. Step responses of the ball position\n"]
+    add = L.append
     add(f"Goal step d* {sr['goal_from']} -> {sr['goal_to']} at t = {sr['step_time']} s, "
         f"{sr['trials']} trials per policy on the same trials (seeds of the human's and the "
         f"vision's noise): {_seeds(sr['seeds'])}. Overshoot in % of the nominal step "
@@ -419,7 +537,9 @@ def render_report(metrics: Mapping) -> str:
         "the band at the end), "
         "steady-state error = mean |d - d*| over the last 3 s, return = sum of the task cost "
         "c(s) with W_c = diag(1, 0.2, 0) over the control periods after the step (lower is "
-        "better). Mean +- std over trials; d is the true ball position.\n")
+        "better). Mean +- std over trials; d is the true ball position. initial_q / "
+        "trained_q: the default learning config; preset_initial_q / preset_trained_q: the "
+        "paper preset's.\n")
     add(_figure("step_response", "step responses"))
     add("| policy | overshoot (%) | settling time (s) | steady-state error | return | "
         "safety stops |")
@@ -435,16 +555,23 @@ def render_report(metrics: Mapping) -> str:
     add("Safety stops: trials in which the SafetyFilter latched a stop (wrist force above "
         "safety.max_wrist_force, or a non-finite value) and held the command at zero from then "
         "on; the rest of such a trial shows the human alone.\n")
-    c = claims["overshoot_improves_with_training"]
-    add(f"Claim (overshoot improves with training): **{c['verdict']}**: "
-        f"{c.get('why', '').rstrip('.')}.\n")
+    for key, which in (("overshoot_improves_with_training", ""),
+                       ("overshoot_improves_with_training_paper_preset", ", paper preset")):
+        c = claims[key]
+        add(f"Claim (overshoot improves with training{which}): **{c['verdict']}**: "
+            f"{c.get('why', '').rstrip('.')}.\n")
+    add(_comparison_line(metrics))
+    return L
 
+
+def _force_section(metrics: Mapping) -> list[str]:
     fo = metrics["interaction_force"]
-    add("## 5. Interaction force with and without the force term in W_c\n")
+    L = ["## 5. Interaction force with and without the force term in W_c\n"]
+    add = L.append
     add(f"Signal: {fo['signal']}. {fo['trials']} trials per variant, {_seeds(fo['seeds'])}; "
-        "each variant's policy was trained by Algorithm 1 with its own W_c. Mean over time "
-        "and trials, the across-trial std (averaged over time), and the means over the "
-        "first, middle and last third of the trial.\n")
+        "each variant's policy was trained by Algorithm 1 with its own W_c (default learning "
+        "config). Mean over time and trials, the across-trial std (averaged over time), and "
+        "the means over the first, middle and last third of the trial.\n")
     add(_figure("interaction_force", "interaction force mean +- std"))
     add("| variant | W_c | mean | across-trial std | start | middle | end | human's force (N) | "
         "safety stops |")
@@ -454,19 +581,25 @@ def render_report(metrics: Mapping) -> str:
             + " | ".join(_f(v[p]) for p in FORCE_PERIODS)
             + f" | {_pm(v.get('human_force', {}))} | {_stops(v.get('safety_stops'))} |")
     add("")
-    c = claims["force_compensation_lowers_force"]
+    c = metrics["claims"]["force_compensation_lowers_force"]
     add(f"Claim (force compensation lowers the force and its variance): **{c['verdict']}**: "
         f"{c.get('why', '').rstrip('.')}.\n")
+    return L
 
+
+def _curve_section(metrics: Mapping) -> list[str]:
     lc = metrics["learning_curve"]
-    add("## 6. Learning curve\n")
-    add("Task cost per control period (W_c = diag(1, 0.2, 0) for both runs, so they compare) "
+    L = ["## 6. Learning curve\n"]
+    add = L.append
+    add("Task cost per control period (W_c = diag(1, 0.2, 0) for every run, so they compare) "
         "against the seconds of robot data each policy was trained on. Solid: the policy of "
         "each iteration on the goal-step trials of experiment 4 (same seeds for every "
         "iteration; mean over trials of the mean cost after the step). Dashed: the "
         "collection runs of Algorithm 1 itself (iteration k runs the policy of iteration "
         "k - 1 in a newly drawn situation; the first runs the exploratory policy, the last is "
-        "one extra run of the final policy), which mixes policy and situation.\n")
+        "one extra run of the final policy), which mixes policy and situation. The "
+        "paper_preset run uses the paper preset's learning config, the others the "
+        "defaults.\n")
     add(_figure("learning_curve", "learning curve"))
     add("| run | series | data (s) | task cost |")
     add("|---|---|---|---|")
@@ -478,9 +611,10 @@ def render_report(metrics: Mapping) -> str:
         xs = ", ".join(_f(x, ".0f") for x in r["data_seconds"])
         ys = ", ".join(_f(y) for y in r["task_cost"])
         add(f"| {name} | collection runs | {xs} | {ys} |")
-    if lc.get("initial_q_trial_cost"):
-        add(f"| initialised-only Q | goal-step trials | | "
-            f"{_pm(lc['initial_q_trial_cost'])} |")
+    for key, label in (("initial_q_trial_cost", "initialised-only Q"),
+                       ("preset_initial_q_trial_cost", "initialised-only Q (paper preset)")):
+        if lc.get(key):
+            add(f"| {label} | goal-step trials | | {_pm(lc[key])} |")
     for name, r in lc["runs"].items():
         y = [v for v in r.get("trial_task_cost", []) if v is not None]
         if len(y) >= 2:
@@ -488,11 +622,15 @@ def render_report(metrics: Mapping) -> str:
             add(f"\n{name}: the last iteration's trial cost is {trend} than the first "
                 f"iteration's ({_f(y[-1])} vs {_f(y[0])}).")
     add("")
-    if metrics.get("replay"):
-        add("## Replay\n")
-        add(f"[{metrics['replay']}]({metrics['replay']}): a Meshcat recording of one trial of "
-            "the trained policy (open it in a browser).\n")
-    return "\n".join(L) + "\n"
+    return L
+
+
+def _replay_section(metrics: Mapping) -> list[str]:
+    if not metrics.get("replay"):
+        return []
+    return ["## Replay\n",
+            f"[{metrics['replay']}]({metrics['replay']}): a Meshcat recording of one trial of "
+            "the trained policy (open it in a browser).\n"]
 
 
 def write_report(out_dir: str | Path, metrics: Mapping) -> Path:

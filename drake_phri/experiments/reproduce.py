@@ -4,19 +4,28 @@
   drake-phri reproduce --out out/report --scale smoke     # a minute or two
   drake-phri reproduce --out out/report --scale paper     # the paper's T, E, H
   drake-phri reproduce ... --n-jobs 2 --backend loky      # joblib workers / backend
+  drake-phri reproduce ... --preset my_learning.yaml      # another paper preset config
 
 Steps:
-  A. Algorithm 1 twice (joblib, one job each), with W_c = diag(1, 0.2, 0) (the task cost,
-     "without_force_term") and diag(1, 0.2, 0.01) ("with_force_term"); artifacts in
-     OUT/train/<scale>/<variant> (drake-phri train's layout, so a rerun resumes them),
-     then one more collection run with each final policy for the learning curve.
-  B. Goal-step trials (joblib, one job per trial): the initialised-only Q, the trained
-     Q, the PD and the passive baselines on the same seeds, the force-term variant's
-     policy, and one Meshcat recording of a trained trial (OUT/replay.html).
+  A. Algorithm 1 three times (joblib, one job each): with the default learning config and
+     W_c = diag(1, 0.2, 0) (the task cost, "without_force_term") and diag(1, 0.2, 0.01)
+     ("with_force_term"), and with the paper preset's learning config (`--preset`, default
+     diagrams/learning_paper.yaml at the repository root) and the task cost
+     ("paper_preset"); every run gets the scale's sizes (T, E, H, the forward model's fit
+     subset) on top of its config. Artifacts in OUT/train/<scale>/<run> (drake-phri
+     train's layout, so a rerun resumes them), then one more collection run with each final
+     policy for the learning curve.
+  B. Goal-step trials (joblib, one job per trial): the initialised-only and the trained Q
+     of the default config and of the paper preset, the PD and the passive baselines on
+     the same seeds, the force-term variant's policy, every run's earlier iterations, and
+     one Meshcat recording of a trained trial (OUT/replay.html).
   C. The experiments, each a PNG + numbers in OUT/metrics.json, all in OUT/report.md:
      1 forward-model prediction on a held-out trajectory (SMSE, NLPD, calibration),
-     2 ARD relevance, 3 predicted interaction force over actions, 4 step responses,
-     5 interaction force with / without the force term, 6 learning curve.
+     2 ARD relevance, 3 predicted interaction force over actions (1-3: the default
+     config's task run), 4 step responses (both configs side by side), 5 interaction force
+     with / without the force term (default config), 6 learning curve (every run). The
+     verdicts (report.py) judge the overshoot claim for both configs, the force claim for
+     the default one, and compare the two configs' trained returns.
 
 Trials run through joblib.Parallel without a fixed backend: by default joblib's
 process-based `loky`; `--backend` (or an enclosing `joblib.parallel_config(backend=...)`,
@@ -55,8 +64,8 @@ class Scale:
     name: str
     iterations: int  # Algorithm 1 iterations per W_c variant
     samples_per_iteration: int  # T control periods collected per iteration
-    episodes: int  # E simulated episodes per iteration
-    horizon: int  # H steps per simulated episode
+    episodes: int | None  # E simulated episodes per iteration (None: the config's own)
+    horizon: int | None  # H steps per simulated episode (None: the config's own)
     step_trials: int  # goal-step trials per policy (experiment 4)
     force_trials: int  # trials per W_c variant (experiment 5)
     trial_duration: float  # s per trial
@@ -72,14 +81,13 @@ SCALES: dict[str, Scale] = {
     "smoke": Scale("smoke", iterations=2, samples_per_iteration=30, episodes=2, horizon=3,
                    step_trials=2, force_trials=2, trial_duration=6.0, step_time=1.0,
                    max_fit_points=100),
-    # `make demo`, a few minutes on 2 cores: the paper's sizes per iteration and the
-    # acceptance test's 3 iterations (docs/learning.md: at 4 iterations of 100 samples, 12
-    # episodes of 6 steps the trained policy pinned the ball at the partner's end).
-    "demo": Scale("demo", iterations=3, samples_per_iteration=150, episodes=30, horizon=10,
+    # `make demo`, a few minutes on 2 cores: issue 11's data budget (3 x 40 s) and each
+    # config's own simulated episodes (none by default, the paper preset's E = 30, H = 10).
+    "demo": Scale("demo", iterations=3, samples_per_iteration=160, episodes=None, horizon=None,
                   step_trials=5, force_trials=10, trial_duration=15.0, step_time=2.0),
-    # The paper's T = 150 (about a minute of data per iteration), E = 30, H = 10 (the
-    # LearningConfig defaults); the iteration count and trial lengths are ours.
-    "paper": Scale("paper", iterations=6, samples_per_iteration=150, episodes=30, horizon=10,
+    # The paper's T = 150 (about a minute of data per iteration); E and H each config's
+    # own; the iteration count and trial lengths are ours.
+    "paper": Scale("paper", iterations=6, samples_per_iteration=150, episodes=None, horizon=None,
                    step_trials=10, force_trials=10, trial_duration=20.0, step_time=2.0),
 }
 
@@ -90,11 +98,22 @@ VARIANTS: dict[str, tuple[float, float, float]] = {
 """The two W_c settings of the paper (experiment 5); the first is the task cost."""
 
 TASK_VARIANT = "without_force_term"
-POLICIES = ("initial_q", "trained_q", "pd", "passive")
-"""Experiment 4's policies: argmin Q_UCB of the initialised-only Q and of the trained Q
-(both of the task-cost run), and the two baselines."""
+PRESET_VARIANT = "paper_preset"
+RUNS: dict[str, tuple[float, float, float]] = {**VARIANTS, PRESET_VARIANT: PAPER_WEIGHTS}
+"""Every Algorithm 1 run of step A and its W_c: the VARIANTS with the default learning
+config, PRESET_VARIANT (the task cost) with the paper preset's learning config."""
+FINAL_POLICY = {TASK_VARIANT: "trained_q", "with_force_term": "with_force_term",
+                PRESET_VARIANT: "preset_trained_q"}
+"""The trial name of each run's final policy."""
+POLICIES = ("initial_q", "trained_q", "preset_initial_q", "preset_trained_q", "pd", "passive")
+"""Experiment 4's policies: argmin Q_UCB of the initialised-only Q and of the trained Q of
+the task-cost runs with the default learning config and with the paper preset, and the two
+baselines."""
 
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENARIO = "diagrams/sim_equal_partner.yaml"
+DEFAULT_PRESET = ROOT / "diagrams" / "learning_paper.yaml"
+"""The paper preset learning config (LearningConfig keys), trained beside the defaults."""
 
 
 @dataclass
@@ -109,36 +128,69 @@ class Options:
     backend: str | None = None
     replay: bool = True
     progress: bool = True
+    preset_path: str = str(DEFAULT_PRESET)
 
 
 # ---------------------------------------------------------------------- jobs (picklable)
-def _learning_config(scale: Scale, weights, seed: int):
-    from drake_phri.learning.config import config_from_dict
+def _learning_config(scale: Scale, weights, seed: int, preset: str | None = None):
+    """(LearningConfig, CollectionSettings or None) of one run: the defaults (None) or the
+    preset file's config and collection settings, with the scale's sizes, W_c and the seed
+    on top."""
+    from drake_phri.learning.config import config_from_dict, config_to_dict
 
-    return config_from_dict(
-        {
-            "seed": int(seed),
-            "samples_per_iteration": scale.samples_per_iteration,
-            "episodes": scale.episodes,
-            "horizon": scale.horizon,
-            "cost_weights": list(weights),
-            "forward_model": {"max_fit_points": scale.max_fit_points},
-        }
-    )
+    top = {
+        "seed": int(seed),
+        "samples_per_iteration": scale.samples_per_iteration,
+        "cost_weights": list(weights),
+        "forward_model": {"max_fit_points": scale.max_fit_points},
+    }
+    if scale.episodes is not None:  # None: the config's own E and H
+        top.update(episodes=scale.episodes, horizon=scale.horizon)
+    if preset is None:
+        return config_from_dict(top), None
+    from drake_phri.experiments.train import load_training_config
+
+    config, collection = load_training_config(preset)
+    base = config_to_dict(config)
+    fm = {**base.get("forward_model", {}), **top.pop("forward_model")}
+    return config_from_dict({**base, **top, "forward_model": fm}), collection
+
+
+def preset_differences(scale: Scale, seed: int, preset: str) -> dict[str, list]:
+    """{dotted key: [default, preset]} for every LearningConfig entry in which the paper
+    preset's run config differs from the default run's (both with the scale's sizes on
+    top); raises TrainingError for a missing or invalid preset file."""
+    from drake_phri.learning.config import config_to_dict
+
+    a = _flat(config_to_dict(_learning_config(scale, PAPER_WEIGHTS, seed)[0]))
+    b = _flat(config_to_dict(_learning_config(scale, PAPER_WEIGHTS, seed, preset)[0]))
+    return {k: [a.get(k), b.get(k)] for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def _flat(d: dict, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def train_variant(
-    out_dir: str, scenario: Scenario, scenario_path: str, scale: Scale, weights, seed: int
+    out_dir: str, scenario: Scenario, scenario_path: str, scale: Scale, weights, seed: int,
+    preset: str | None = None,
 ) -> dict:
-    """Algorithm 1 for one W_c in out_dir (resumed if it holds this run), then one more
-    collection run with the final policy; returns {out, resumed_from, curve}."""
+    """Algorithm 1 for one W_c (and learning config: the defaults, or the `preset` file's)
+    in out_dir (resumed if it holds this run), then one more collection run with the final
+    policy; returns {out, resumed_from, curve}."""
     from drake_phri.experiments.train import TrainingRun
     from drake_phri.learning.algorithm import iteration_seed
     from drake_phri.learning.policy import UCBPolicy
 
-    config = _learning_config(scale, weights, seed)
+    config, collection = _learning_config(scale, weights, seed, preset)
     out = Path(out_dir)
-    run = TrainingRun(out, scenario, scenario_path, config)
+    run = TrainingRun(out, scenario, scenario_path, config, collection)
     resume = (out / "metadata.json").exists()
     state = run.start_or_resume(resume)
     resumed_from = state.iteration
@@ -497,15 +549,20 @@ def _parallel(jobs: list, n_jobs: int, progress: bool, desc: str) -> list:
     return list(gen)
 
 
+def _display_path(path: str | Path) -> str:
+    """path relative to the working directory when it lies below it."""
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
+
+
 def reproduce(options: Options) -> dict:
     """Runs steps A-C into options.out; returns the metrics (also in metrics.json)."""
-    from joblib import delayed, effective_n_jobs, parallel_config
+    from joblib import effective_n_jobs, parallel_config
 
-    from drake_phri.experiments import figures
     from drake_phri.experiments import report as rep
-    from drake_phri.learning.algorithm import iteration_seed
-    from drake_phri.learning.data import Transitions
-    from drake_phri.learning.forward_model import ForwardModel
     from drake_phri.station.scenario import load_scenario
 
     t_start = time.perf_counter()
@@ -513,73 +570,126 @@ def reproduce(options: Options) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     scale = options.scale
     scenario = load_scenario(options.scenario_path)
-    goal_from, goal_to = goal_step_of(scenario)
-    xi = list(scenario.command_limits.max_velocity)
+    goal = goal_step_of(scenario)
+    preset = {"path": _display_path(options.preset_path),
+              "differs_from_default": preset_differences(scale, options.seed,
+                                                         options.preset_path)}
     train_root = out / "train" / scale.name
-
     backend = {"backend": options.backend} if options.backend else {}
     with parallel_config(**backend):
         n_workers = effective_n_jobs(options.n_jobs)
-        # A. training
-        _say(options.progress, f"A: Algorithm 1 x {len(VARIANTS)} (scale {scale.name}: "
-             f"{scale.iterations} iterations, T = {scale.samples_per_iteration}, "
-             f"E = {scale.episodes}, H = {scale.horizon}) in {train_root}")
-        jobs = [
-            delayed(train_variant)(str(train_root / name), scenario, options.scenario_path,
-                                   scale, weights, options.seed)
-            for name, weights in VARIANTS.items()
-        ]
-        trained = dict(zip(VARIANTS, _parallel(jobs, options.n_jobs, options.progress,
-                                               "training"), strict=True))
+        trained = _train_all(options, scenario, train_root)
         t_train = time.perf_counter() - t_start
-
-        # B. trials
-        n = max(scale.step_trials, scale.force_trials)
-        trials = make_step_trials(n, goal_from, goal_to, options.seed)
-        task_dir = train_root / TASK_VARIANT
-        controllers = {
-            "initial_q": str(task_dir / "policy_init.npz"),
-            "trained_q": str(task_dir / "policy.npz"),
-            "pd": "pd",
-            "passive": "passive",
-            "with_force_term": str(train_root / "with_force_term" / "policy.npz"),
-        }
-        counts = {"initial_q": scale.step_trials, "trained_q": n, "pd": scale.step_trials,
-                  "passive": scale.step_trials, "with_force_term": n}
-        # the earlier iterations' policies too, for the learning curve on fixed trials
-        for variant in VARIANTS:
-            for k in range(scale.iterations - 1):
-                name = f"{variant}_iter_{k}"
-                controllers[name] = str(train_root / variant / f"iter_{k:03d}" / "policy.npz")
-                counts[name] = scale.step_trials
-        keys = [(name, i) for name, c in counts.items() for i in range(c)]
-        trial_dir = out / "trials" / scale.name
-        jobs = [delayed(run_trial)(scenario, controllers[name], trials[i], scale,
-                                   str(trial_dir / f"{name}_{i:02d}.npz"))
-                for name, i in keys]
-        if options.replay:
-            jobs.append(delayed(record_replay)(scenario, controllers["trained_q"], trials[0],
-                                               scale))
-        _say(options.progress, f"B: {len(keys)} goal-step trials ({goal_from} -> {goal_to} at "
-             f"{scale.step_time} s, {scale.trial_duration} s each)"
-             + (" + 1 Meshcat replay" if options.replay else ""))
-        results = _parallel(jobs, options.n_jobs, options.progress, "trials")
+        b = _run_trials(options, scenario, goal, train_root, out)
     t_trials = time.perf_counter() - t_start - t_train
+    if b["replay"] is not None:
+        rep._atomic_write_text(out / rep.REPLAY, b["replay"])
+
+    _say(options.progress, "C: experiments, figures, report")
+    m: dict[str, Any] = {}
+    _model_experiments(m, out, train_root / TASK_VARIANT, options, scenario)
+    _step_experiment(m, out, b, scale, goal)
+    _force_experiment(m, out, b, scale)
+    _learning_curves(m, out, b["by_policy"], train_root, scale, scenario.control_period)
+    m["claims"] = rep.evaluate_claims(m)
+    m["config_comparison"] = rep.compare_configs(m)
+    m["replay"] = rep.REPLAY if options.replay else None
+    wall = time.perf_counter() - t_start
+    m["run"] = {
+        **_run_summary(options, scenario, trained, b, train_root),
+        "preset": preset, "wall_time_s": wall, "n_jobs": n_workers,
+        "timings_s": {"training": t_train, "trials": t_trials},
+    }
+    rep.write_metrics(out / "metrics.json", m)
+    rep.write_report(out, m)
+    _say(options.progress, f"done in {wall:.0f} s: {out / 'report.md'}")
+    return m
+
+
+def _train_all(options: Options, scenario: Scenario, train_root: Path) -> dict[str, dict]:
+    """Step A: every run of RUNS (joblib, one job each); {run: train_variant's result}."""
+    from joblib import delayed
+
+    scale = options.scale
+    _say(options.progress, f"A: Algorithm 1 x {len(RUNS)} (scale {scale.name}: "
+         f"{scale.iterations} iterations, T = {scale.samples_per_iteration}, "
+         f"E = {scale.episodes}, H = {scale.horizon}) in {train_root}")
+    jobs = [
+        delayed(train_variant)(str(train_root / name), scenario, options.scenario_path, scale,
+                               weights, options.seed,
+                               options.preset_path if name == PRESET_VARIANT else None)
+        for name, weights in RUNS.items()
+    ]
+    return dict(zip(RUNS, _parallel(jobs, options.n_jobs, options.progress, "training"),
+                    strict=True))
+
+
+def trial_plan(train_root: Path, scale: Scale) -> tuple[dict[str, str], dict[str, int]]:
+    """Step B's controllers ({name: 'pd' | 'passive' | policy .npz path}) and how many of
+    the trials each runs: the POLICIES and the force variant's policy, and every run's
+    earlier iterations (<run>_iter_<k>) for the learning curve on fixed trials."""
+    task, preset = train_root / TASK_VARIANT, train_root / PRESET_VARIANT
+    controllers = {
+        "initial_q": str(task / "policy_init.npz"),
+        "trained_q": str(task / "policy.npz"),
+        "preset_initial_q": str(preset / "policy_init.npz"),
+        "preset_trained_q": str(preset / "policy.npz"),
+        "pd": "pd",
+        "passive": "passive",
+        "with_force_term": str(train_root / "with_force_term" / "policy.npz"),
+    }
+    counts = {name: scale.step_trials for name in controllers}
+    counts["trained_q"] = counts["with_force_term"] = max(scale.step_trials, scale.force_trials)
+    for run in RUNS:
+        for k in range(scale.iterations - 1):
+            name = f"{run}_iter_{k}"
+            controllers[name] = str(train_root / run / f"iter_{k:03d}" / "policy.npz")
+            counts[name] = scale.step_trials
+    return controllers, counts
+
+
+def _run_trials(options: Options, scenario: Scenario, goal: tuple[float, float],
+                train_root: Path, out: Path) -> dict[str, Any]:
+    """Step B: {trials, by_policy: {name: [run_trial result + metrics]}, run, cached,
+    replay (the HTML or None), dir}."""
+    from joblib import delayed
+
+    scale = options.scale
+    controllers, counts = trial_plan(train_root, scale)
+    trials = make_step_trials(max(counts.values()), goal[0], goal[1], options.seed)
+    keys = [(name, i) for name, c in counts.items() for i in range(c)]
+    trial_dir = out / "trials" / scale.name
+    jobs = [delayed(run_trial)(scenario, controllers[name], trials[i], scale,
+                               str(trial_dir / f"{name}_{i:02d}.npz"))
+            for name, i in keys]
+    if options.replay:
+        jobs.append(delayed(record_replay)(scenario, controllers["trained_q"], trials[0],
+                                           scale))
+    _say(options.progress, f"B: {len(keys)} goal-step trials ({goal[0]} -> {goal[1]} at "
+         f"{scale.step_time} s, {scale.trial_duration} s each)"
+         + (" + 1 Meshcat replay" if options.replay else ""))
+    results = _parallel(jobs, options.n_jobs, options.progress, "trials")
     by_policy: dict[str, list[dict]] = {name: [] for name in counts}
     for (name, i), r in zip(keys, results[: len(keys)], strict=True):
         r["metrics"] = trial_metrics(r["log"], trials[i], scale)
         by_policy[name].append(r)
-    cached = sum(bool(r["cached"]) for r in results[: len(keys)])
-    replay_name = None
-    if options.replay:
-        replay_name = rep.REPLAY
-        rep._atomic_write_text(out / replay_name, results[-1])
+    return {"trials": trials, "by_policy": by_policy, "run": len(keys),
+            "cached": sum(bool(r["cached"]) for r in results[: len(keys)]),
+            "replay": results[-1] if options.replay else None, "dir": trial_dir}
 
-    # C. experiments
-    _say(options.progress, "C: experiments, figures, report")
+
+def _model_experiments(m: dict, out: Path, task_dir: Path, options: Options,
+                       scenario: Scenario) -> None:
+    """Experiments 1-3 (the default config's task run's final forward model) into m."""
+    from drake_phri.experiments import figures
+    from drake_phri.experiments import report as rep
+    from drake_phri.learning.algorithm import iteration_seed
+    from drake_phri.learning.data import Transitions
+    from drake_phri.learning.forward_model import ForwardModel
+
+    scale = options.scale
     fm_path = task_dir / f"iter_{scale.iterations - 1:03d}" / "forward_model.npz"
     fm = ForwardModel.load(fm_path)
-    m: dict[str, Any] = {}
     held_out = Transitions.load(task_dir / "final_collection.npz")
     fm_metrics, fm_arrays = forward_model_experiment(fm, held_out, scenario.control_period)
     m["forward_model"] = {
@@ -595,29 +705,43 @@ def reproduce(options: Options) -> dict:
     m["ard"] = ard_experiment(fm)
     figures.ard_heatmap(out / rep.FIGURES["ard"], m["ard"]["inverse_lengthscales"],
                         m["ard"]["outputs"], m["ard"]["inputs"])
-    m["human_behaviour"] = human_behaviour_experiment(fm, xi)
+    m["human_behaviour"] = human_behaviour_experiment(fm, list(scenario.command_limits
+                                                               .max_velocity))
     hb = m["human_behaviour"]
     figures.human_behaviour(out / rep.FIGURES["human_behaviour"], hb["x_dot"], hb["z_dot"],
                             hb["tau"])
 
-    step_sets = {p: by_policy[p][: scale.step_trials] for p in POLICIES}
+
+def _step_experiment(m: dict, out: Path, b: dict, scale: Scale,
+                     goal: tuple[float, float]) -> None:
+    """Experiment 4: every policy of POLICIES on the first step_trials trials, into m."""
+    from drake_phri.experiments import figures
+    from drake_phri.experiments import report as rep
+
+    step_sets = {p: b["by_policy"][p][: scale.step_trials] for p in POLICIES}
     m["step_response"] = {
-        "goal_from": goal_from, "goal_to": goal_to, "step_time": scale.step_time,
-        "trials": scale.step_trials, "seeds": [dataclasses.asdict(t) for t in
-                                               trials[: scale.step_trials]],
+        "goal_from": goal[0], "goal_to": goal[1], "step_time": scale.step_time,
+        "trials": scale.step_trials,
+        "seeds": [dataclasses.asdict(t) for t in b["trials"][: scale.step_trials]],
         "policies": step_response_experiment(step_sets),
     }
     responses = {p: [(r["log"]["t"], r["log"]["true_ball_state"][:, 0]) for r in rs]
                  for p, rs in step_sets.items()}
     figures.step_responses(out / rep.FIGURES["step_response"], responses,
-                           [0.0, scale.step_time], [goal_from, goal_to])
+                           [0.0, scale.step_time], list(goal))
 
-    force_sets = {TASK_VARIANT: by_policy["trained_q"][: scale.force_trials],
-                  "with_force_term": by_policy["with_force_term"]}
+
+def _force_experiment(m: dict, out: Path, b: dict, scale: Scale) -> None:
+    """Experiment 5: the two W_c variants (default config) on force_trials trials."""
+    from drake_phri.experiments import figures
+    from drake_phri.experiments import report as rep
+
+    force_sets = {TASK_VARIANT: b["by_policy"]["trained_q"][: scale.force_trials],
+                  "with_force_term": b["by_policy"]["with_force_term"]}
     variants = force_experiment(force_sets)
     m["interaction_force"] = {
         "trials": scale.force_trials,
-        "seeds": [dataclasses.asdict(t) for t in trials[: scale.force_trials]],
+        "seeds": [dataclasses.asdict(t) for t in b["trials"][: scale.force_trials]],
         "signal": "tau = |tx| + |ty| + |tz| of the wrist F/T sensor (N m), the force term of "
                   "W_c; the human's mean force on the plank (N) is reported beside it",
         "variants": variants,
@@ -628,19 +752,26 @@ def reproduce(options: Options) -> dict:
          for k, v in variants.items()},
     )
 
+
+def _learning_curves(m: dict, out: Path, by_policy: dict, train_root: Path, scale: Scale,
+                     control_period: float) -> None:
+    """Experiment 6: every run's collection-run and fixed-trial curves, into m."""
+    from drake_phri.experiments import figures
+    from drake_phri.experiments import report as rep
+
     curves = {}
-    for variant in VARIANTS:
-        final = "trained_q" if variant == TASK_VARIANT else variant
-        per_iteration = [by_policy[f"{variant}_iter_{k}"] for k in range(scale.iterations - 1)]
-        per_iteration.append(by_policy[final][: scale.step_trials])
-        curves[variant] = learning_curve(train_root / variant, scale.iterations,
-                                         scenario.control_period, VARIANTS[variant])
-        curves[variant].update(trial_curve(per_iteration, curves[variant]["data_seconds"][1:],
-                                           scale))
-    init = [trial_cost(r["log"], scale) for r in by_policy["initial_q"]]
+    for run in RUNS:
+        per_iteration = [by_policy[f"{run}_iter_{k}"] for k in range(scale.iterations - 1)]
+        per_iteration.append(by_policy[FINAL_POLICY[run]][: scale.step_trials])
+        curves[run] = learning_curve(train_root / run, scale.iterations, control_period,
+                                     RUNS[run])
+        curves[run].update(trial_curve(per_iteration, curves[run]["data_seconds"][1:], scale))
+    init = {p: rep.summary([trial_cost(r["log"], scale) for r in by_policy[p]])
+            for p in ("initial_q", "preset_initial_q")}
     m["learning_curve"] = {
         "runs": curves,
-        "initial_q_trial_cost": rep.summary(init),
+        "initial_q_trial_cost": init["initial_q"],
+        "preset_initial_q_trial_cost": init["preset_initial_q"],
         "cost": "task cost c(s) with W_c = diag(1, 0.2, 0) per control period: task_cost = "
                 "mean c(s') over each collection run; trial_task_cost = mean over the "
                 "goal-step trials (experiment 4's seeds) of the mean c(s) after the step",
@@ -651,14 +782,20 @@ def reproduce(options: Options) -> dict:
          for k, c in curves.items()},
         dashed={f"{k}: collection runs": (c["data_seconds"], c["task_cost"])
                 for k, c in curves.items()},
-        points={"initialised-only Q (task run)": (curves[TASK_VARIANT]["policy_data_seconds"][0],
-                                                  rep.summary(init)["mean"])},
+        points={
+            "initialised-only Q (task run)": (curves[TASK_VARIANT]["policy_data_seconds"][0],
+                                              init["initial_q"]["mean"]),
+            "initialised-only Q (paper preset)": (
+                curves[PRESET_VARIANT]["policy_data_seconds"][0], init["preset_initial_q"]["mean"]),
+        },
     )
 
-    m["claims"] = rep.evaluate_claims(m)
-    m["replay"] = replay_name
-    wall = time.perf_counter() - t_start
-    m["run"] = {
+
+def _run_summary(options: Options, scenario: Scenario, trained: dict, b: dict,
+                 train_root: Path) -> dict[str, Any]:
+    """metrics["run"]'s description of the inputs and what was reused."""
+    scale = options.scale
+    return {
         "scale": scale.name,
         "sizes": scale.sizes(),
         "seeds": {"training": options.seed, "trials": f"derived from seed {options.seed}: "
@@ -666,26 +803,21 @@ def reproduce(options: Options) -> dict:
         "scenario": options.scenario_path,
         "setup": _setup_summary(scenario),
         "policies": POLICY_DESCRIPTIONS,
-        "wall_time_s": wall,
-        "timings_s": {"training": t_train, "trials": t_trials},
-        "n_jobs": n_workers,
         "backend": options.backend or "joblib default (loky processes)",
         "resumed": {k: v["resumed_from"] for k, v in trained.items() if v["resumed_from"]},
-        "trials_run": len(keys),
-        "cached_trials": cached,
-        "artifacts": {"training": str(train_root), "trials": str(trial_dir)},
+        "trials_run": b["run"],
+        "cached_trials": b["cached"],
+        "artifacts": {"training": str(train_root), "trials": str(b["dir"])},
         "versions": _versions(),
     }
-    rep.write_metrics(out / "metrics.json", m)
-    rep.write_report(out, m)
-    _say(options.progress, f"done in {wall:.0f} s: {out / 'report.md'}")
-    return m
 
 
 POLICY_DESCRIPTIONS = {
     "initial_q": "argmin Q_UCB of the Q initialised with the immediate expected cost at the "
                  "first iteration's data, before any simulated episode (policy_init.npz)",
     "trained_q": "argmin Q_UCB of the Q after all iterations of Algorithm 1 (policy.npz)",
+    "preset_initial_q": "initial_q of the run with the paper preset's learning config",
+    "preset_trained_q": "trained_q of the run with the paper preset's learning config",
     "pd": "BallPDController: the hand-tuned (LQR) ball-on-plank baseline",
     "passive": "PassiveRobot: zero velocity command (the human does the task alone)",
     "with_force_term": "trained_q of the run with W_c = diag(1, 0.2, 0.01)",
@@ -733,6 +865,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="joblib workers (-1 = one per CPU, 1 = no subprocesses)")
     parser.add_argument("--backend", default=None,
                         help="joblib backend (default loky; e.g. multiprocessing, dask, ray)")
+    parser.add_argument("--preset", default=str(DEFAULT_PRESET),
+                        help="learning config YAML of the paper preset run, trained beside the "
+                             "defaults (default: diagrams/learning_paper.yaml)")
     parser.add_argument("--no-replay", action="store_true", help="skip the Meshcat replay")
     parser.add_argument("--no-progress", action="store_true", help="no progress output")
 
@@ -754,6 +889,7 @@ def main(args: argparse.Namespace) -> int:
         backend=args.backend,
         replay=not args.no_replay,
         progress=not args.no_progress,
+        preset_path=args.preset,
     )
     try:
         reproduce(options)

@@ -1,121 +1,478 @@
-"""The learning acceptance criterion across training seeds (the table in docs/learning.md).
+"""The learning acceptance criteria across training seeds and scenarios (docs/learning.md).
 
-For each training seed: Algorithm 1 for `--iterations` on the scenario (default the equal
-partner), then the initialised-only and the trained policy on the acceptance test's 5
-goal-step trials (make_trials(5, 0), step at 1 s, 20 s); the passive and PD baselines once
-on the same trials. Prints a markdown table: mean return (sum of c(s_k) after the step,
-W_c = the paper's), trials settled within +-0.05, force stops, and whether the criterion
-holds (trained below initialised-only, every trial settled, no stop).
+For each scenario (default the equal partner) and training seed: Algorithm 1 for
+`--iterations` (drake-phri train's layout in OUT/<scenario stem>/seed_<seed>, resumed when
+it is there), then on the same goal-step trials, make_trials(--trials, 0) (goal step at
+1 s, 20 s each): the initialised-only policy (the state's initial_policy) and each
+iteration's policy (iter_NNN/policy.npz; the last is the final, "learned" one). The PD and
+passive baselines once per scenario on the same trials.
 
-  python -m drake_phri.experiments.seed_sweep --seeds 0 1 2 3 4 5 --out runs/sweep
+  python -m drake_phri.experiments.seed_sweep --seeds 0 1 2 --trials 10 --jobs 2 \\
+      --scenarios diagrams/sim_equal_partner.yaml diagrams/sim_delay_partner.yaml \\
+      --config diagrams/learning_paper.yaml --markdown runs/seed_sweep/tables.md
 
-About a minute per seed on one core; `--jobs 2` runs two seeds at a time. A learning
-config file (`--config`, as for `drake-phri train`) overrides the defaults.
+One joblib job per (scenario, training seed) and per (scenario, baseline), each building
+its own Drake objects from picklable inputs (paths, numbers); `--backend` picks the joblib
+backend (default loky processes). Each job's per-trial results are cached as JSON in OUT
+(sweep_results.json in the seed's folder, baseline_<name>.json beside them), keyed by a
+hash of everything they depend on (scenario, learning config, seed, iterations, trials,
+trial length, the package's code), so a rerun reuses the finished jobs and a rerun with
+other trials or iterations recomputes them (training resumes from its artifacts).
+
+Per trial: return = StepMetrics.trial_return, the sum of c(s_k) (W_c = the paper's,
+QuadraticCost()) over the control periods after the step; settled = |d - d*| stays within
+0.05 from some time after the step to the end (StepMetrics.settled_within is finite);
+overshoot = StepMetrics.overshoot (% of the step); cost per period = return / the number of
+logged control periods after the step (the log has one row per control period, so this is
+the mean of c(s) over them); force stop = the SafetyFilter latched a FORCE_STOP.
+
+Printed per scenario: a markdown table (one row per training seed) and verdict lines
+computed from the numbers (rules in `verdicts`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import hashlib
+import json
+import math
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENARIO = ROOT / "diagrams" / "sim_equal_partner.yaml"
+EQUAL_PARTNER = "sim_equal_partner"
+BASELINES = ("pd", "passive")
+DURATION = 20.0  # s per trial
+STEP_TIME = 1.0  # s, when the goal steps
+RESULTS_FILE = "sweep_results.json"
+CACHE_KIND = "seed_sweep_job"
+
+# criteria (verdict lines)
+PD_MARGIN = 1.05  # learned median return at most 5 % above PD's
+MAX_OVERSHOOT = 10.0  # %
+SETTLED_SHARE = 0.9  # of the seeds: every trial settled
+BEATS_SHARE = 0.9  # of the seeds: learned beats init and passive by > 1 SE
+CURVE_SHARE = 0.8  # of the seeds: the learning curve falls
 
 
-def evaluate(scenario, controller, n_trials: int) -> dict:
-    """Mean return, settled count and force-stop count of one controller on the test's
-    trials (a policy object, 'passive' or 'pd')."""
-    from drake_phri.experiments.evaluate import make_trials, run_step_trial
-    from drake_phri.learning.costs import QuadraticCost
+class SweepError(ValueError):
+    """The sweep cannot start with these inputs; the message says why."""
+
+
+# ---------------------------------------------------------------------- jobs (picklable)
+def _quiet() -> None:
+    import logging
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
+    logging.getLogger("drake_phri.safety").setLevel(logging.ERROR)
+
+
+def trial_record(m, log: dict, step_time: float = STEP_TIME) -> dict:
+    """One trial's numbers (see the module docstring) from its StepMetrics and log."""
     from drake_phri.systems.safety_filter import SafetyStatus
 
-    returns, settled, stops = [], 0, 0
+    periods = int(np.count_nonzero(np.asarray(log["t"]) >= step_time))
+    status = np.asarray(log["safety_status"])
+    return {
+        "return": float(m.trial_return),
+        "settled": bool(np.isfinite(m.settled_within)),
+        "overshoot": float(m.overshoot),
+        "cost_per_period": float(m.trial_return) / max(periods, 1),
+        "force_stop": bool(np.any(status == SafetyStatus.FORCE_STOP)),
+    }
+
+
+def evaluate(scenario, controller, n_trials: int, duration: float = DURATION) -> list[dict]:
+    """trial_record of one controller (a Policy, 'pd' or 'passive') per trial of
+    make_trials(n_trials, 0)."""
+    from drake_phri.experiments.evaluate import make_trials, run_step_trial
+    from drake_phri.learning.costs import QuadraticCost
+
+    out = []
     for trial in make_trials(n_trials, 0):
-        m, log = run_step_trial(scenario, controller, trial, QuadraticCost(), 20.0, 1.0)
-        returns.append(m.trial_return)
-        settled += int(np.isfinite(m.settled_within))
-        stops += int(np.any(np.asarray(log["safety_status"]) == SafetyStatus.FORCE_STOP))
-    return {"return": float(np.mean(returns)), "settled": settled, "stops": stops}
+        m, log = run_step_trial(scenario, controller, trial, QuadraticCost(), duration, STEP_TIME)
+        out.append(trial_record(m, log))
+    return out
 
 
-def sweep_one(seed: int, scenario_path: str, config_path: str | None, iterations: int,
-              n_trials: int, out: str) -> dict:
-    """Trains at one seed (in out/seed_<seed>) and evaluates both policies."""
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from drake_phri.experiments.train import TrainingRun, load_training_config
-    from drake_phri.learning.config import config_from_dict, config_to_dict
+def training_config(config_path: str | None, seed: int):
+    """(LearningConfig, CollectionSettings) of the config file (or the defaults) at seed."""
+    from drake_phri.experiments.train import load_training_config
+
+    config, collection = load_training_config(config_path)
+    return dataclasses.replace(config, seed=int(seed)), collection
+
+
+def train_job(scenario_path: str, config_path: str | None, seed: int, iterations: int,
+              n_trials: int, duration: float, folder: str, key: str) -> dict:
+    """Algorithm 1 at one seed in `folder` (resumed), then the initialised-only and every
+    iteration's policy on the trials; the results are cached in folder/RESULTS_FILE."""
+    _quiet()
+    from drake_phri.experiments.train import TrainingRun
+    from drake_phri.learning.policy import UCBPolicy
     from drake_phri.station.scenario import load_scenario
 
     scenario = load_scenario(scenario_path)
-    if config_path:
-        config, collection = load_training_config(config_path)
-        config = config_from_dict({**config_to_dict(config), "seed": int(seed)})
-    else:
-        config, collection = config_from_dict({"seed": int(seed)}), None
-    folder = Path(out) / f"seed_{seed}"
-    run = TrainingRun(folder, scenario, scenario_path, config, collection)
-    state = run.run(iterations, run.start_or_resume((folder / "metadata.json").exists()))
-    init = evaluate(scenario, state.initial_policy, n_trials)
-    trained = evaluate(scenario, state.policy, n_trials)
-    holds = (
-        trained["return"] < init["return"]
-        and trained["settled"] == n_trials
-        and init["stops"] == trained["stops"] == 0
-    )
-    return {"seed": seed, "init": init, "trained": trained, "holds": holds}
+    config, collection = training_config(config_path, seed)
+    out = Path(folder)
+    run = TrainingRun(out, scenario, str(scenario_path), config, collection)
+    state = run.run(iterations, run.start_or_resume((out / "metadata.json").exists()))
+    results = {
+        "init": evaluate(scenario, state.initial_policy, n_trials, duration),
+        "iterations": [
+            evaluate(scenario, UCBPolicy.load(out / f"iter_{k:03d}" / "policy.npz"), n_trials,
+                     duration)
+            for k in range(iterations)
+        ],
+    }
+    _save_cache(out / RESULTS_FILE, key, results)
+    return results
 
 
-def table(rows: list[dict], baselines: dict[str, dict], n_trials: int) -> str:
-    lines = [
-        "| training seed | initialised-only Q | trained Q | trained settled | stops | holds |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        i, t = r["init"], r["trained"]
-        lines.append(
-            f"| {r['seed']} | {i['return']:.2f} | {t['return']:.2f} | "
-            f"{t['settled']}/{n_trials} | {i['stops'] + t['stops']} | "
-            f"{'yes' if r['holds'] else 'no'} |"
-        )
-    held = sum(r["holds"] for r in rows)
-    base = ", ".join(
-        f"{name} {b['return']:.2f} ({b['settled']}/{n_trials} settled)"
-        for name, b in baselines.items()
-    )
-    lines += ["", f"criterion holds at {held} of {len(rows)} seeds; baselines: {base}"]
-    return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4, 5])
-    parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO))
-    parser.add_argument("--config", default=None, help="learning config YAML (optional)")
-    parser.add_argument("--iterations", type=int, default=3)
-    parser.add_argument("--trials", type=int, default=5)
-    parser.add_argument("--jobs", type=int, default=1)
-    parser.add_argument("--out", default="runs/seed_sweep")
-    args = parser.parse_args(argv)
-    if args.iterations < 1 or args.trials < 1 or args.jobs < 1:
-        parser.error("--iterations, --trials and --jobs must be >= 1")
-    os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
+def baseline_job(scenario_path: str, name: str, n_trials: int, duration: float, path: str,
+                 key: str) -> list[dict]:
+    """One baseline ('pd' or 'passive') on the trials, cached in `path`."""
+    _quiet()
     from drake_phri.station.scenario import load_scenario
 
-    jobs = [(s, args.scenario, args.config, args.iterations, args.trials, args.out)
-            for s in args.seeds]
-    if args.jobs == 1:
-        rows = [sweep_one(*j) for j in jobs]
+    results = evaluate(load_scenario(scenario_path), name, n_trials, duration)
+    _save_cache(Path(path), key, results)
+    return results
+
+
+# ---------------------------------------------------------------------- cache
+def job_key(**fields: Any) -> str:
+    """SHA-256 of everything a job's results depend on (plus the package's code)."""
+    from drake_phri.experiments.reproduce import code_fingerprint
+
+    body = {**fields, "code": code_fingerprint()}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _save_cache(path: Path, key: str, results: Any) -> None:
+    from drake_phri.experiments.report import _atomic_write_text, to_jsonable
+
+    body = {"kind": CACHE_KIND, "key": key, "results": to_jsonable(results)}
+    _atomic_write_text(path, json.dumps(body, allow_nan=False) + "\n")
+
+
+def _load_cache(path: Path, key: str) -> Any | None:
+    """The cached results at path if they were made with `key`, else None."""
+    try:
+        body = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(body, dict) or body.get("kind") != CACHE_KIND or body.get("key") != key:
+        return None
+    return _nan_back(body["results"])
+
+
+def _nan_back(v: Any) -> Any:
+    """JSON null (written for nan) back to nan."""
+    if isinstance(v, dict):
+        return {k: float("nan") if x is None else _nan_back(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_nan_back(x) for x in v]
+    return v
+
+
+# ---------------------------------------------------------------------- planning, running
+def plan(scenarios: Sequence[str], seeds: Sequence[int], trials: int, iterations: int,
+         config: str | None, out: Path, duration: float) -> list[dict]:
+    """One entry per job: {scenario, kind ('train' | baseline), seed, path, key, args}."""
+    from drake_phri.experiments.evaluate import make_trials
+    from drake_phri.learning.config import config_to_dict
+    from drake_phri.station.scenario import load_scenario, scenario_to_dict
+
+    stems = [Path(p).stem for p in scenarios]
+    if len(set(stems)) != len(stems):
+        raise SweepError(f"--scenarios: two files with the same name ({', '.join(stems)})")
+    common = {"trials": [dataclasses.asdict(t) for t in make_trials(trials, 0)],
+              "duration": float(duration), "step_time": STEP_TIME}
+    jobs = []
+    for path, stem in zip(scenarios, stems, strict=True):
+        sc = scenario_to_dict(load_scenario(path))
+        for seed in seeds:
+            cfg, coll = training_config(config, seed)
+            folder = out / stem / f"seed_{seed}"
+            key = job_key(kind="train", scenario=sc, config=config_to_dict(cfg),
+                          collection=dataclasses.asdict(coll), seed=int(seed),
+                          iterations=int(iterations), **common)
+            jobs.append({"scenario": stem, "kind": "train", "seed": int(seed),
+                         "path": folder / RESULTS_FILE, "key": key,
+                         "args": (train_job, str(path), config, int(seed), iterations, trials,
+                                  duration, str(folder), key)})
+        for name in BASELINES:
+            file = out / stem / f"baseline_{name}.json"
+            key = job_key(kind=name, scenario=sc, **common)
+            jobs.append({"scenario": stem, "kind": name, "seed": None, "path": file,
+                         "key": key, "args": (baseline_job, str(path), name, trials, duration,
+                                              str(file), key)})
+    return jobs
+
+
+def run_jobs(jobs: list[dict], n_jobs: int, backend: str | None) -> list[tuple[Any, bool]]:
+    """(results, cached) per job: cached results where their key matches, the others run
+    through joblib.Parallel (processes preferred; `backend` via joblib.parallel_config)."""
+    from joblib import Parallel, delayed, parallel_config
+
+    done = [_load_cache(j["path"], j["key"]) for j in jobs]
+    todo = [i for i, r in enumerate(done) if r is None]
+    print(f"[seed_sweep] {len(jobs)} jobs, {len(jobs) - len(todo)} cached, running "
+          f"{len(todo)}", file=sys.stderr, flush=True)
+    if todo:
+        config = parallel_config(backend=backend) if backend else contextlib.nullcontext()
+        with config:
+            parallel = Parallel(n_jobs=n_jobs, prefer="processes")
+            fresh = parallel(delayed(jobs[i]["args"][0])(*jobs[i]["args"][1:]) for i in todo)
+        for i, r in zip(todo, fresh, strict=True):
+            done[i] = r
+    return [(r, i not in todo) for i, r in enumerate(done)]
+
+
+def sweep(scenarios: Sequence[str | Path] = (DEFAULT_SCENARIO,),
+          seeds: Sequence[int] = tuple(range(10)), trials: int = 10, iterations: int = 3,
+          config: str | Path | None = None, jobs: int = 2, backend: str | None = None,
+          out: str | Path = "runs/seed_sweep", duration: float = DURATION) -> dict:
+    """Runs (or reuses) every job; returns {"scenarios": {stem: results, rows, verdicts,
+    table}, "markdown": every table, "jobs": {"total", "cached"}}. `duration` (s per trial,
+    default 20) is there for short tests."""
+    from drake_phri.station.scenario import load_scenario
+
+    if trials < 1 or iterations < 1 or not seeds or not scenarios:
+        raise SweepError("need >= 1 trial, iteration, seed and scenario")
+    paths = [str(p) for p in scenarios]
+    seeds = [int(s) for s in dict.fromkeys(seeds)]  # a seed once: one job per folder
+    config = None if config is None else str(config)
+    planned = plan(paths, seeds, trials, iterations, config, Path(out), duration)
+    results = run_jobs(planned, jobs, backend)
+    by_scenario: dict[str, dict] = {}
+    for path in paths:
+        name = load_scenario(path).name
+        by_scenario[Path(path).stem] = {
+            "path": path, "name": name, "trials": trials, "iterations": iterations,
+            "equal_partner": name == EQUAL_PARTNER or Path(path).resolve() == DEFAULT_SCENARIO,
+            "seeds": {}, "baselines": {}, "cached": {},
+        }
+    for job, (res, cached) in zip(planned, results, strict=True):
+        sc = by_scenario[job["scenario"]]
+        if job["kind"] == "train":
+            sc["seeds"][job["seed"]] = res
+            sc["cached"][f"seed_{job['seed']}"] = cached
+        else:
+            sc["baselines"][job["kind"]] = res
+            sc["cached"][job["kind"]] = cached
+    parts = []
+    for stem, sc in by_scenario.items():
+        sc["rows"] = [seed_row(seed, r, sc["baselines"]) for seed, r in sc["seeds"].items()]
+        sc["verdicts"] = verdicts(sc)
+        sc["table"] = scenario_markdown(stem, sc, config)
+        parts.append(sc["table"])
+    return {"scenarios": by_scenario, "markdown": "\n".join(parts),
+            "jobs": {"total": len(planned), "cached": sum(c for _, c in results)}}
+
+
+# ---------------------------------------------------------------------- statistics
+def paired(other: Sequence[float], learned: Sequence[float]) -> tuple[float, float]:
+    """(mean, SE) of other - learned over the same trials; SE = std(ddof=1) / sqrt(n)
+    (0 for a single trial, whose difference is then compared with 0)."""
+    d = np.asarray(other, dtype=float) - np.asarray(learned, dtype=float)
+    se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
+    return float(d.mean()), se
+
+
+def beats(other: Sequence[float], learned: Sequence[float]) -> bool:
+    """learned is lower than other: the paired difference other - learned has mean > SE."""
+    mean, se = paired(other, learned)
+    return bool(mean > se)
+
+
+def curve_falls(costs: Sequence[Sequence[float]]) -> bool:
+    """For each k >= 1 the mean of costs[k] (per trial) is not above costs[k - 1]'s by more
+    than one SE of the paired difference."""
+    for k in range(1, len(costs)):
+        mean, se = paired(costs[k], costs[k - 1])
+        if mean > se:
+            return False
+    return True
+
+
+def _col(records: list[dict], key: str) -> np.ndarray:
+    return np.array([r[key] for r in records], dtype=float)
+
+
+def seed_row(seed: int, res: dict, baselines: dict[str, list[dict]]) -> dict:
+    """One table row: medians, settled, overshoot, the paired tests and the curve."""
+    learned, init = res["iterations"][-1], res["init"]
+    ret = _col(learned, "return")
+    costs = [_col(it, "cost_per_period") for it in res["iterations"]]
+    return {
+        "seed": int(seed),
+        "learned_median": float(np.median(ret)),
+        "init_median": float(np.median(_col(init, "return"))),
+        "pd_median": float(np.median(_col(baselines["pd"], "return"))),
+        "passive_median": float(np.median(_col(baselines["passive"], "return"))),
+        "settled": int(sum(r["settled"] for r in learned)),
+        "n": len(learned),
+        "max_overshoot": float(np.nanmax(_col(learned, "overshoot"))),
+        "force_stops": int(sum(r["force_stop"] for r in learned + init)),
+        "beats_init": beats(_col(init, "return"), ret),
+        "beats_passive": beats(_col(baselines["passive"], "return"), ret),
+        "curve_falls": curve_falls(costs),
+        "curve": [float(c.mean()) for c in costs],
+    }
+
+
+# ---------------------------------------------------------------------- verdicts
+def _verdict(key: str, holds: bool, text: str, **numbers: Any) -> dict:
+    return {"key": key, "holds": bool(holds), "text": f"({key}) {text}: "
+            + ("holds" if holds else "fails"), **numbers}
+
+
+def verdicts(sc: dict) -> list[dict]:
+    """The criteria on one scenario's numbers:
+    (a) the median over all seeds x trials of the learned return is at most 5 % above PD's
+        median (ratio <= 1.05; below PD is fine);
+    (b) seeds whose every learned trial settled >= 0.9 x seeds;
+    (c) the max learned overshoot over all seeds and trials <= 10 %;
+    (d) seeds where learned beats init and beats passive by > 1 SE >= 0.9 x seeds;
+    (e) seeds whose learning curve falls >= 0.8 x seeds;
+    and, for a scenario other than the equal partner: (f) every learned trial settled,
+    (g) the learned median is below passive's, (h) at most 5 % above PD's, or below PD's
+    when PD does not settle every trial."""
+    rows, base = sc["rows"], sc["baselines"]
+    n = len(rows)
+    learned = [r for res in sc["seeds"].values() for r in res["iterations"][-1]]
+    med = float(np.median(_col(learned, "return")))
+    pd_med = float(np.median(_col(base["pd"], "return")))
+    pa_med = float(np.median(_col(base["passive"], "return")))
+    ratio = med / pd_med if pd_med > 0 else float("inf")
+    max_os = max(r["max_overshoot"] for r in rows)
+
+    def seeds_where(key: str, k: int, share: float, what: str) -> dict:
+        return _verdict(key, k >= share * n - 1e-9, f"{what}: {k} of {n} (criterion >= "
+                        f"{share:g} x {n} = {share * n:g})", count=k, seeds=n)
+
+    out = [
+        _verdict("a", ratio <= PD_MARGIN, f"median learned return {med:.3f} vs PD's "
+                 f"{pd_med:.3f} over all seeds x trials: ratio {ratio:.3f} (criterion: at "
+                 f"most {PD_MARGIN:.2f}, i.e. within 5 % of PD or below)",
+                 learned_median=med, pd_median=pd_med, ratio=ratio),
+        seeds_where("b", sum(r["settled"] == r["n"] for r in rows), SETTLED_SHARE,
+                    "seeds where every learned trial settled"),
+        _verdict("c", max_os <= MAX_OVERSHOOT, f"max learned overshoot over all seeds "
+                 f"{max_os:.1f} % (criterion <= {MAX_OVERSHOOT:g} %)", max_overshoot=max_os),
+        seeds_where("d", sum(r["beats_init"] and r["beats_passive"] for r in rows),
+                    BEATS_SHARE, "seeds where learned beats init and passive by > 1 SE"),
+        seeds_where("e", sum(r["curve_falls"] for r in rows), CURVE_SHARE,
+                    "seeds whose learning curve falls"),
+    ]
+    if not sc["equal_partner"]:
+        out += _other_partner_verdicts(learned, base, med, pd_med, pa_med, ratio)
+    return out
+
+
+def _other_partner_verdicts(learned, base, med, pd_med, pa_med, ratio) -> list[dict]:
+    settled = sum(r["settled"] for r in learned)
+    pd_settles = all(r["settled"] for r in base["pd"])
+    out = [
+        _verdict("f", settled == len(learned), f"learned trials settled: {settled} of "
+                 f"{len(learned)} (criterion: all)", settled=settled, trials=len(learned)),
+        _verdict("g", med < pa_med, f"median learned return {med:.3f} below passive's "
+                 f"{pa_med:.3f}", passive_median=pa_med),
+    ]
+    if pd_settles:
+        out.append(_verdict("h", ratio <= PD_MARGIN, f"median learned return at most 5 % "
+                            f"above PD's (ratio {ratio:.3f}; PD settled every trial)"))
     else:
-        with ProcessPoolExecutor(args.jobs) as pool:
-            rows = list(pool.map(sweep_one, *zip(*jobs, strict=True)))
-    scenario = load_scenario(args.scenario)
-    baselines = {name: evaluate(scenario, name, args.trials) for name in ("passive", "pd")}
-    print(table(rows, baselines, args.trials))
+        n_pd = sum(r["settled"] for r in base["pd"])
+        out.append(_verdict("h", med < pd_med, f"median learned return {med:.3f} below PD's "
+                            f"{pd_med:.3f} (PD settled {n_pd} of {len(base['pd'])} trials)"))
+    return out
+
+
+# ---------------------------------------------------------------------- markdown
+TABLE_HEAD = ("| training seed | learned (final) | initialised-only | PD | passive | "
+              "learned settled | learned max overshoot (%) | force stops | beats init | "
+              "beats passive | curve falls | learned cost per period by iteration |")
+
+
+def _yn(b: bool) -> str:
+    return "yes" if b else "no"
+
+
+def scenario_markdown(stem: str, sc: dict, config: str | None) -> str:
+    """The scenario's table and verdict lines."""
+    lines = [
+        f"### {stem} (`{sc['path']}`)", "",
+        f"{len(sc['rows'])} training seeds x {sc['trials']} trials (make_trials"
+        f"({sc['trials']}, 0), goal step at {STEP_TIME:g} s), {sc['iterations']} iterations, "
+        f"learning config `{config or 'defaults'}`. Returns: median over trials of the sum "
+        "of c(s_k) after the step (lower is better); cost per period: mean over trials of "
+        "the mean c(s) after the step, per iteration's policy; force stops: learned + "
+        "initialised-only trials.", "",
+        TABLE_HEAD, "|" + "---|" * TABLE_HEAD.count(" | ") + "---|",
+    ]
+    for r in sc["rows"]:
+        lines.append(
+            f"| {r['seed']} | {r['learned_median']:.3f} | {r['init_median']:.3f} | "
+            f"{r['pd_median']:.3f} | {r['passive_median']:.3f} | {r['settled']}/{r['n']} | "
+            f"{r['max_overshoot']:.1f} | {r['force_stops']} | {_yn(r['beats_init'])} | "
+            f"{_yn(r['beats_passive'])} | {_yn(r['curve_falls'])} | "
+            + " → ".join(f"{c:.3f}" for c in r["curve"]) + " |"
+        )
+    lines.append("")
+    lines += [f"- {v['text']}" for v in sc["verdicts"]]
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------- CLI
+def main(argv: list[str] | None = None) -> int:
+    from drake_phri.experiments.report import _atomic_write_text
+    from drake_phri.experiments.train import TrainingError
+    from drake_phri.learning.artifacts import ArtifactError
+    from drake_phri.station.scenario import ScenarioError
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", nargs="+", default=[str(DEFAULT_SCENARIO)],
+                        help="scenario YAML files (default: the equal partner)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(range(10)),
+                        help="training seeds (default 0..9)")
+    parser.add_argument("--trials", type=int, default=10,
+                        help="goal-step trials per policy: make_trials(N, 0)")
+    parser.add_argument("--iterations", type=int, default=3, help="Algorithm 1 iterations")
+    parser.add_argument("--config", default=None, help="learning config YAML (optional)")
+    parser.add_argument("--jobs", type=int, default=2, help="joblib workers")
+    parser.add_argument("--backend", default=None, help="joblib backend (default loky)")
+    parser.add_argument("--out", default="runs/seed_sweep",
+                        help="training runs and cached results")
+    parser.add_argument("--markdown", default=None, help="also write the tables to this file")
+    parser.add_argument("--duration", type=float, default=DURATION,
+                        help=f"s per trial (default {DURATION:g}; shorter for smoke runs)")
+    args = parser.parse_args(argv)
+    if args.iterations < 1 or args.trials < 1 or args.jobs == 0:
+        parser.error("--iterations and --trials must be >= 1, --jobs not 0")
+    if not args.duration > STEP_TIME:
+        parser.error(f"--duration must be > the step time ({STEP_TIME:g} s)")
+    os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
+    try:
+        result = sweep(args.scenarios, args.seeds, args.trials, args.iterations, args.config,
+                       args.jobs, args.backend, args.out, args.duration)
+    except (SweepError, TrainingError, ScenarioError, ArtifactError) as err:
+        print(f"seed_sweep: {err}", file=sys.stderr)
+        return 2
+    print(result["markdown"])
+    if args.markdown:
+        _atomic_write_text(Path(args.markdown), result["markdown"])
     return 0
 
 

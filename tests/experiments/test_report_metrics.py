@@ -131,7 +131,9 @@ def _linear_transitions(n: int, seed: int) -> Transitions:
 
 def test_evaluate_forward_model_on_a_learnable_system():
     train, test = _linear_transitions(80, 0), _linear_transitions(40, 1)
-    fm = ForwardModel(ForwardModelConfig(n_restarts=0, max_iter=80), seed=0).fit(train)
+    # a generic linear map, not the plank's physics: the plain GPs (mean: zero)
+    cfg = ForwardModelConfig(n_restarts=0, max_iter=80, mean="zero")
+    fm = ForwardModel(cfg, seed=0).fit(train)
     ev = evaluate_forward_model(fm, test)
     idx = np.array(MODELLED)
     np.testing.assert_allclose(ev.truth, test.next_states[:, idx] - test.states[:, idx])
@@ -143,7 +145,7 @@ def test_evaluate_forward_model_on_a_learnable_system():
     # a model trained on unrelated data is worse on the same held-out set
     shuffled = Transitions(train.states, train.actions[::-1], train.next_states)
     bad = evaluate_forward_model(
-        ForwardModel(ForwardModelConfig(n_restarts=0, max_iter=80), seed=0).fit(shuffled), test
+        ForwardModel(cfg, seed=0).fit(shuffled), test
     )
     assert bad.metrics["x"]["smse"] > 10 * ev.metrics["x"]["smse"]
 
@@ -213,9 +215,12 @@ def test_trial_metrics_on_a_hand_made_log():
 
 def test_scales_grow():
     s, d, p = SCALES["smoke"], SCALES["demo"], SCALES["paper"]
-    assert p.samples_per_iteration == 150 and p.episodes == 30 and p.horizon == 10
-    for key in ("iterations", "samples_per_iteration", "episodes", "horizon", "force_trials"):
+    assert p.samples_per_iteration == 150 and d.samples_per_iteration == 160
+    # demo and paper use each config's own E and H (the default's 0, the preset's 30 x 10)
+    assert d.episodes is p.episodes is d.horizon is p.horizon is None
+    for key in ("iterations", "force_trials"):
         assert getattr(s, key) <= getattr(d, key) <= getattr(p, key)
+    assert s.samples_per_iteration < d.samples_per_iteration
     assert d.force_trials == 10
 
 
@@ -315,6 +320,8 @@ def synthetic_metrics(trained_overshoot, with_force_means, with_force_std=0.1) -
                                     for i in range(3)],
                           "policies": {"initial_q": _step([30, 35, 25]),
                                        "trained_q": _step(trained_overshoot),
+                                       "preset_initial_q": _step([30, 35, 25]),
+                                       "preset_trained_q": _step([28, 36, 26]),
                                        "pd": _step([5, 5, 5]), "passive": _step([0, 0, 0])}},
         "interaction_force": {"trials": 3, "seeds": [], "signal": "tau",
                               "variants": {"without_force_term": _variant([7.0, 7.1, 6.9], 0.3),
@@ -324,6 +331,7 @@ def synthetic_metrics(trained_overshoot, with_force_means, with_force_std=0.1) -
                                                            "task_cost": [0.3, 0.1]}}},
     }
     m["claims"] = rep.evaluate_claims(m)
+    m["config_comparison"] = rep.compare_configs(m)
     return m
 
 
@@ -331,9 +339,16 @@ def test_report_reports_a_claim_that_does_not_reproduce():
     ok = rep.render_report(synthetic_metrics([5, 6, 4], [5.0, 5.1, 4.9]))
     bad = rep.render_report(synthetic_metrics([40, 45, 50], [7.5, 7.6, 7.4], 0.5))
     assert ok.count(f"**{rep.REPRODUCED}**") == 4  # table + section line, both claims
-    assert f"**{rep.NOT_REPRODUCED}**" not in ok
-    assert bad.count(f"**{rep.NOT_REPRODUCED}**") == 4
+    # the paper preset's trained Q overshoots as much as its initialised-only Q
+    assert ok.count(f"**{rep.NOT_REPRODUCED}**") == 2
+    assert bad.count(f"**{rep.NOT_REPRODUCED}**") == 6
     assert "overshoots MORE" in bad
+    assert "| overshoot improves with iterative Q training (Algorithm 1 vs initialised-only Q)" \
+        ", paper preset config | **not reproduced** |" in ok
+    # every return is 1.0 in the synthetic data: the configs do not differ
+    assert ok.count("Default learning config vs the paper preset: ") == 2
+    assert "paper preset's trained Q, by more than one SE of the paired difference over the " \
+        "same trials: **no**" in ok
     for text in (ok, bad):
         for name in rep.FIGURES.values():
             assert f"]({name})" in text
@@ -409,3 +424,109 @@ def test_figure_input_errors(tmp_path):
     with pytest.raises(ValueError, match="responses"):
         figures.step_responses(tmp_path / "x.png", {}, [0.0], [0.5])
     assert not (tmp_path / "x.png").exists()
+
+
+# ---------------------------------------------------------------------- default vs paper preset
+def test_paired_lower_uses_the_paired_difference():
+    # default 1.0, 2.0, 3.0 vs preset 1.2, 2.3, 3.1: differences 0.2, 0.3, 0.1, SE 0.0577
+    cmp = rep.paired_lower([1.0, 2.0, 3.0], [1.2, 2.3, 3.1])
+    assert cmp["lower"] is True and cmp["n"] == 3
+    assert cmp["difference"] == pytest.approx(0.2)
+    assert cmp["se"] == pytest.approx(0.1 / math.sqrt(3))
+    # the unpaired SE (about 0.6) would call the same numbers no difference
+    assert rep.compare_lower(rep.summary([1.0, 2.0, 3.0]),
+                             rep.summary([1.2, 2.3, 3.1]))["lower"] is False
+    assert rep.paired_lower([1.2, 2.3, 3.1], [1.0, 2.0, 3.0])["lower"] is False
+    assert rep.paired_lower([1.0, 2.0], [1.0, 2.0])["lower"] is False  # identical
+    nan = rep.paired_lower([1.0, None, 3.0], [1.5, 2.0, 3.5])  # trial 1 dropped
+    assert nan["n"] == 2 and nan["difference"] == pytest.approx(0.5) and nan["lower"] is True
+    assert rep.paired_lower([None], [1.0])["lower"] is None
+    with pytest.raises(ValueError, match="same trials"):
+        rep.paired_lower([1.0], [1.0, 2.0])
+
+
+def _returns(values):
+    return {"return": rep.summary(values)}
+
+
+@pytest.mark.parametrize(
+    "default, preset, answer, preset_lower",
+    [
+        ([1.0, 2.0, 3.0], [1.2, 2.3, 3.1], "yes", False),
+        ([1.2, 2.3, 3.1], [1.0, 2.0, 3.0], "no", True),
+        ([1.0, 2.0, 3.0], [1.1, 1.9, 3.05], "no", False),  # within one SE
+    ],
+)
+def test_config_comparison_follows_the_numbers(default, preset, answer, preset_lower):
+    c = rep.config_comparison({"trained_q": _returns(default),
+                               "preset_trained_q": _returns(preset)})
+    assert c["answer"] == answer and c["preset_lower"] is preset_lower
+    assert f"mean return {np.mean(default):.4g} (default) vs {np.mean(preset):.4g}" in c["why"]
+    assert ("the paper preset's return is the lower one" in c["why"]) is preset_lower
+    assert rep.config_comparison({"trained_q": _returns(default)})["answer"] == \
+        rep.NOT_MEASURABLE
+    short = {"trained_q": _returns(default), "preset_trained_q": _returns(preset[:2])}
+    assert rep.config_comparison(short)["answer"] == rep.NOT_MEASURABLE
+
+
+def test_preset_overshoot_claim_and_report_lines():
+    m = synthetic_metrics([5, 6, 4], [5.0, 5.1, 4.9])
+    m["step_response"]["policies"]["preset_trained_q"] = _step([5, 6, 4])
+    m["step_response"]["policies"]["preset_trained_q"]["return"] = rep.summary([0.5, 0.6, 0.7])
+    m["claims"] = rep.evaluate_claims(m)
+    m["config_comparison"] = rep.compare_configs(m)
+    preset = m["claims"]["overshoot_improves_with_training_paper_preset"]
+    assert preset["verdict"] == rep.REPRODUCED and preset["claim"].endswith(rep.PRESET_LABEL)
+    c = m["config_comparison"]["default_vs_preset"]
+    assert c["answer"] == "no" and c["preset_lower"] is True  # 0.6 vs 1.0, SE 0.058
+    m["run"]["preset"] = {"path": "diagrams/learning_paper.yaml",
+                          "differs_from_default": {"gamma": [0.2, 0.5]}}
+    text = rep.render_report(m)
+    assert "Claim (overshoot improves with training, paper preset): **reproduced**" in text
+    assert "the paper preset `diagrams/learning_paper.yaml`" in text
+    assert "gamma = 0.5 (default 0.2)" in text
+    assert "| preset_trained_q | " in text and "| preset_initial_q | " in text
+    del m["config_comparison"]
+    assert rep.missing_keys(m) == ["config_comparison"]
+
+
+def test_trial_plan_runs_both_configs_on_the_same_trials(tmp_path):
+    from drake_phri.experiments.reproduce import (
+        FINAL_POLICY,
+        POLICIES,
+        PRESET_VARIANT,
+        RUNS,
+        trial_plan,
+    )
+
+    scale = SCALES["demo"]
+    controllers, counts = trial_plan(tmp_path, scale)
+    assert set(POLICIES) <= set(controllers) and set(FINAL_POLICY.values()) <= set(controllers)
+    assert controllers["preset_trained_q"] == str(tmp_path / PRESET_VARIANT / "policy.npz")
+    assert controllers["preset_initial_q"] == str(tmp_path / PRESET_VARIANT / "policy_init.npz")
+    for p in POLICIES:
+        assert counts[p] >= scale.step_trials
+    for run in RUNS:
+        for k in range(scale.iterations - 1):
+            assert controllers[f"{run}_iter_{k}"].endswith(f"{run}/iter_{k:03d}/policy.npz")
+    assert len(counts) == 7 + len(RUNS) * (scale.iterations - 1)
+
+
+def test_preset_config_gets_the_scale_sizes_on_top(tmp_path):
+    from drake_phri.experiments.reproduce import _learning_config, preset_differences
+    from drake_phri.experiments.train import TrainingError
+    from drake_phri.learning.costs import PAPER_WEIGHTS
+
+    preset = tmp_path / "preset.yaml"
+    preset.write_text("gamma: 0.5\nsamples_per_iteration: 999\ncost_weights: [2.0, 0, 0]\n")
+    scale = SCALES["smoke"]
+    config, _ = _learning_config(scale, PAPER_WEIGHTS, 3, str(preset))
+    assert config.gamma == 0.5 and config.seed == 3
+    assert config.samples_per_iteration == scale.samples_per_iteration
+    assert config.forward_model.max_fit_points == scale.max_fit_points
+    assert tuple(config.cost_weights) == PAPER_WEIGHTS
+    default, collection = _learning_config(scale, PAPER_WEIGHTS, 3)
+    assert collection is None and default.gamma != 0.5
+    assert preset_differences(scale, 3, str(preset)) == {"gamma": [default.gamma, 0.5]}
+    with pytest.raises(TrainingError, match="not found"):
+        preset_differences(scale, 3, str(tmp_path / "nope.yaml"))

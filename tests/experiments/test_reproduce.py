@@ -1,6 +1,6 @@
 """`drake-phri reproduce --scale smoke`: every figure, every metric key, a report that
-references them and states the verdicts computed from metrics.json; a rerun resumes the
-training artifacts."""
+references them and states the verdicts computed from metrics.json, the paper preset's run
+beside the default config's; a rerun resumes the training artifacts."""
 
 import json
 import os
@@ -12,7 +12,7 @@ import pytest
 from matplotlib.image import imread
 
 from drake_phri.experiments import report as rep
-from drake_phri.experiments.reproduce import POLICIES, SCALES, VARIANTS
+from drake_phri.experiments.reproduce import POLICIES, PRESET_VARIANT, RUNS, SCALES, VARIANTS
 
 SMOKE = SCALES["smoke"]
 
@@ -49,9 +49,16 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
 
     # the verdicts in the report are the ones computed from the numbers in metrics.json
     recomputed = rep.evaluate_claims(metrics)
+    assert set(metrics["claims"]) == set(rep.METRIC_KEYS["claims"])
     for key, claim in metrics["claims"].items():
         assert claim["verdict"] == recomputed[key]["verdict"]
         assert f"| {claim['claim']} | **{claim['verdict']}** |" in text
+    # default config vs paper preset: computed from the same trials' returns
+    comparison = metrics["config_comparison"]["default_vs_preset"]
+    assert comparison == rep.compare_configs(metrics)["default_vs_preset"]
+    assert comparison["answer"] in ("yes", "no", rep.NOT_MEASURABLE)
+    assert f"{comparison['question']}: **{comparison['answer']}**" in text
+    assert metrics["run"]["preset"]["path"].endswith("learning_paper.yaml")
 
     # sizes as the scale says
     sr = metrics["step_response"]
@@ -68,6 +75,9 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
         # start/middle/end are the thirds of the mean curve
         thirds = np.array_split(np.asarray(v["mean_over_time"]), 3)
         assert v["end"] == pytest.approx(float(np.mean(thirds[2])))
+    assert set(metrics["learning_curve"]["runs"]) == set(RUNS)
+    assert metrics["learning_curve"]["preset_initial_q_trial_cost"]["n"] == SMOKE.step_trials
+    assert "| paper_preset | goal-step trials |" in text
     for run in metrics["learning_curve"]["runs"].values():
         assert len(run["task_cost"]) == SMOKE.iterations + 1
         assert run["data_seconds"][0] == 0 and np.all(np.diff(run["data_seconds"]) > 0)
@@ -85,8 +95,11 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
     assert np.asarray(metrics["human_behaviour"]["tau"]).shape == (11, 11)
     assert metrics["run"]["scale"] == "smoke"
     # training artifacts where a rerun finds them
-    for name in VARIANTS:
+    for name in RUNS:
         assert (out / "train" / "smoke" / name / "policy.npz").is_file()
+    preset_meta = json.loads((out / "train" / "smoke" / PRESET_VARIANT / "metadata.json")
+                             .read_text())["data"]
+    assert preset_meta["config"]["samples_per_iteration"] == SMOKE.samples_per_iteration
 
 
 @pytest.mark.slow
@@ -95,10 +108,10 @@ def test_rerun_resumes_the_training(smoke_run):
     proc = _reproduce(smoke_run, "--no-replay")
     assert proc.returncode == 0, proc.stderr[-3000:]
     after = json.loads((smoke_run / "metrics.json").read_text())
-    assert after["run"]["resumed"] == {name: SMOKE.iterations for name in VARIANTS}
-    # 4 policies + the force variant + the earlier iterations of both runs
-    n_trials = 3 * SMOKE.step_trials + 2 * max(SMOKE.step_trials, SMOKE.force_trials) \
-        + 2 * (SMOKE.iterations - 1) * SMOKE.step_trials
+    assert after["run"]["resumed"] == {name: SMOKE.iterations for name in RUNS}
+    # 6 policies + the force variant + the earlier iterations of the three runs
+    n_trials = 5 * SMOKE.step_trials + 2 * max(SMOKE.step_trials, SMOKE.force_trials) \
+        + len(RUNS) * (SMOKE.iterations - 1) * SMOKE.step_trials
     assert before["run"]["trials_run"] == after["run"]["trials_run"] == n_trials
     assert before["run"]["cached_trials"] == 0
     assert after["run"]["cached_trials"] == n_trials  # every trial log reused
@@ -124,3 +137,9 @@ def test_jobs_run_on_the_joblib_backend_in_force():
     assert os.getpid() not in _parallel(jobs(), 2, False, "x")  # default: loky processes
     with parallel_config(backend="threading"):  # what a Dask/Ray user does with theirs
         assert set(_parallel(jobs(), 2, False, "x")) == {os.getpid()}
+
+
+def test_missing_preset_is_a_clear_error(tmp_path):
+    proc = _reproduce(tmp_path / "r", "--preset", str(tmp_path / "nope.yaml"), timeout=120)
+    assert proc.returncode == 2
+    assert "nope.yaml" in proc.stderr and "Traceback" not in proc.stderr
