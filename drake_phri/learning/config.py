@@ -31,8 +31,9 @@ class LearningConfig:
     samples_per_iteration: int = 160  # T control periods collected per iteration (40 s)
     # E simulated episodes per iteration (the paper's 30 in its preset). 0 by default: the
     # sweeps already back up every data state at several actions, and the episodes'
-    # points (model rollouts, far from the data) bent Q's quadratic fit (measured at 4
-    # training seeds: returns 0.72, 0.66, 0.62, 1.09 without, 0.95, 21, 1.04, 1.39 with).
+    # points (model rollouts, far from the data) bent Q's quadratic fit (docs/learning.md:
+    # at training seeds 0-3, returns 0.62, 0.72, 0.66, 1.09 without, 1.04, 0.95, 21, 1.39
+    # with).
     episodes: int = 0
     horizon: int = 10  # H steps per simulated episode
     epsilon: float = 0.2  # epsilon-greedy exploration in the simulated episodes
