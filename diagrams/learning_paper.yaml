@@ -17,6 +17,7 @@ q:
   sweeps: 1
   actions_per_state: 0
   lengthscale_bounds: [0.1, 100.0]
+  signal_std_bounds: [0.01, 100.0]
   noise_std_bounds: [0.001, 1.0]
 search:
   pivot_arm: 0.0

@@ -41,7 +41,7 @@ from drake_phri.learning.policy import ExplorationPolicy, GreedyQPolicy, UCBPoli
 from drake_phri.learning.q_function import GPQFunction
 from drake_phri.learning.search import search_coordinates
 from drake_phri.learning.station import Policy, Station
-from drake_phri.learning.vectors import POSE_INDICES
+from drake_phri.learning.vectors import POSE_INDICES, STATE_DIM
 
 _PURPOSES = {"collect": 1, "forward_model": 2, "q": 3, "episodes": 4, "exploration": 5}
 
@@ -144,15 +144,15 @@ class Learner:
 
         # 3. Q points from the new data
         t0 = time.perf_counter()
-        rng = np.random.default_rng(iteration_seed(c.seed, it, "q"))
-        points = self.data_points(new, rng)
         q_seed = iteration_seed(c.seed, it, "q")
+        points = self.data_points(new, np.random.default_rng(q_seed))
         if state.q is None:
             q = GPQFunction(c.q, c.seed, cost, c.gamma, c.action_weights)
             mu, cov = fm.predict_batch(
-                points[:, :7], points[:, 7:], residual_mean=not c.q.plan_on_physics_mean
+                points[:, :STATE_DIM], points[:, STATE_DIM:],
+                residual_mean=not c.q.plan_on_physics_mean,
             )
-            immediate = cost.expected(mu, cov) + q.action_cost(points[:, 7:])
+            immediate = cost.expected(mu, cov) + q.action_cost(points[:, STATE_DIM:])
             q.initialise(points, immediate, seed=q_seed)
             state.initial_policy = UCBPolicy.from_q(q, c.ucb)
         else:
