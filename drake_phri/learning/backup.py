@@ -20,9 +20,16 @@ the sweeps feed on them. Measured at one training seed, one iteration: with the 
 in the min the trained policy returned 0.81, without it 0.69 (PD 0.60). The residual still
 fits what the mean leaves of the targets and gives the UCB policy its sigma.
 
-min_a' runs over a grid of the search coordinates (search.py: the pivot line by default,
-41 actions; the paper's box with at most 12 per axis), `q.backup_action_range` times the
-search box (q_function.py says why).
+min_a' is exact and unbounded over the search's directions (search.py: the pivot line by
+default): E[m(s', a')] is a quadratic in a' (QuadraticMean.min_over_actions). Unbounded:
+the next state's value as if its actions were not bounded, which keeps Q a quadratic (the
+policy itself stays within the bounds). Measured on the linear toy of
+tests/learning/test_learning_lqr_toy.py, where exploration drives the ball fast: with a
+grid min over 3x the search box the fitted mean's gains were 0.73-0.97x the LQR's (a bounded
+min bends Q where the best action is at the bound); exact, they agree to 1 %. With
+`q.bootstrap_through_gp` (the paper preset) the min is over a grid of the search
+coordinates (41 actions on the pivot line; the paper's box with at most 12 per axis),
+`q.backup_action_range` times the search box.
 """
 
 from __future__ import annotations
@@ -53,6 +60,14 @@ def action_grid(xi, search: SearchSettings | None, points_per_axis: int,
         mesh = np.meshgrid(*axes, indexing="ij")
         V[:, free] = np.stack([m.ravel() for m in mesh], axis=1)
     return V @ B.T
+
+
+def search_directions(xi, search: SearchSettings | None) -> np.ndarray:
+    """D (3, k): the action directions the search moves along (search.py: the columns of B
+    whose coordinate has a nonzero range; the pivot line by default)."""
+    s = search or SearchSettings()
+    B, xi_v = search_coordinates(np.asarray(xi, dtype=float), s.pivot_arm, s.deviation_fraction)
+    return B[:, xi_v > 0.0]
 
 
 def expected_state_weights(
@@ -88,8 +103,9 @@ def action_weights(model: SEARDModel, actions: np.ndarray) -> np.ndarray:
 def sweep_targets(q, fm, xi, search: SearchSettings | None, sweeps: int,
                   grid_points: int, cap: float) -> np.ndarray:
     """Runs `sweeps` sweeps on GPQFunction q (its targets set in place after each) with the
-    forward model fm; returns the last targets (N,). With q.config.bootstrap_through_gp
-    the min is over E[m + GP residual] (the paper's zero-mean Q has nothing else)."""
+    forward model fm; returns the last targets (N,). The min is exact over E[m]; with
+    q.config.bootstrap_through_gp it is a grid min over E[m + GP residual] (the paper's
+    zero-mean Q has nothing else). grid_points: the grid's actions per coordinate."""
     X = q.inputs
     mu, cov = fm.predict_batch(
         X[:, :STATE_DIM], X[:, STATE_DIM:], residual_mean=not q.config.plan_on_physics_mean
@@ -99,18 +115,24 @@ def sweep_targets(q, fm, xi, search: SearchSettings | None, sweeps: int,
     if q.gamma == 0.0:
         q.set_targets(targets)
         return targets
+    if not q.config.bootstrap_through_gp:
+        directions = search_directions(xi, search)
+        for _ in range(int(sweeps)):
+            values = q.mean.min_over_actions(mu, cov, directions)
+            targets = np.clip(immediate + q.gamma * values, 0.0, cap)
+            q.set_targets(targets)
+        return targets
+    # through the GP: a grid min over E[m + GP residual]
     grid = action_grid(xi, search, grid_points, q.config.backup_action_range)
-    U = E = None
-    if q.config.bootstrap_through_gp:
-        sc = q.input_scale
-        model = q.model()  # points and hyperparameters stay fixed during the sweeps
-        U = expected_state_weights(model, mu / sc[:STATE_DIM],
-                                   cov / np.outer(sc[:STATE_DIM], sc[:STATE_DIM]))
-        E = action_weights(model, grid / sc[STATE_DIM:])
+    sc = q.input_scale
+    model = q.model()  # points and hyperparameters stay fixed during the sweeps
+    U = expected_state_weights(model, mu / sc[:STATE_DIM],
+                               cov / np.outer(sc[:STATE_DIM], sc[:STATE_DIM]))
+    E = action_weights(model, grid / sc[STATE_DIM:])
     for _ in range(int(sweeps)):
         values = q.mean.expected_grid(mu, cov, grid)  # (M, G)
-        if U is not None:  # set_targets changes the GP's alpha: recomputed per sweep
-            values = values + q.target_scale * (U @ (q.gp.alpha_[:, None] * E.T))
+        # set_targets changes the GP's alpha: recomputed per sweep
+        values = values + q.target_scale * (U @ (q.gp.alpha_[:, None] * E.T))
         targets = np.clip(immediate + q.gamma * values.min(axis=1), 0.0, cap)
         q.set_targets(targets)
     return targets

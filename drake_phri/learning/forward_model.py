@@ -19,8 +19,13 @@ of d theta / d a at 2 of 4 test states; the ball itself is simple and almost lin
   fitted on the transitions that stay clear of the plank's end stops (where the ball is
   blocked, d_ddot = 0 whatever the pitch; the GPs see those).
 
-The Q update plans on the physics mean and the GPs' variance (predict(...,
-residual_mean=False); q.plan_on_physics_mean). The residual is mostly the partner's
+The Q update plans on the physics model: the physics mean with the GPs' noise variance
+(predict(..., residual_mean=False); q.plan_on_physics_mean). Why the noise variance and not
+the GPs' predictive variance: the latent part grows away from the data, so E[c(s')] grew
+with the distance of s' from the data, and Q's fitted gains fell below those of the LQR of
+the same physics mean and cost (delta_d gain 0.15 against 0.25 at one training seed, 0.09
+against 0.18 at another; with a variance the same at every input they agree to 2 %,
+docs/learning.md). The residual is mostly the partner's
 answer to the ball, which comes 0.2 s (vision) + 0.4 s (reaching) late, longer than a
 control period: in the 7-D state it looks immediate, and policies planned through the
 GPs' mean left the ball to the partner (fitted delta_d gains near 0; one iteration at
@@ -217,9 +222,10 @@ class ForwardModel:
     def predict_change(
         self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Mean (M, 6) and variance (M, 6) of the change of the modelled entries; without
-        residual_mean the mean is the physics mean plus the residuals' average only (the
-        GPs' variance is kept)."""
+        """Mean (M, 6) and variance (M, 6) of the change of the modelled entries: the GPs'
+        predictive mean and variance on top of the physics mean; without residual_mean the
+        physics model alone, the physics mean plus the residuals' average with the GPs'
+        noise variance (the transitions' own scatter about it, the same at every input)."""
         if not self.is_fitted:
             raise RuntimeError("ForwardModel is not fitted: call fit(transitions) first")
         S = np.atleast_2d(np.asarray(states, dtype=float))
@@ -234,9 +240,13 @@ class ForwardModel:
         mean = self.physics_mean(X)
         var = np.empty_like(mean)
         for j, gp in enumerate(self.gps):
-            m, s = gp.predict(Z, return_std=True, include_noise=self.config.include_noise)
-            mean[:, j] += self.y_mean[j] + (self.y_std[j] * m if residual_mean else 0.0)
-            var[:, j] = (self.y_std[j] * s) ** 2
+            if residual_mean:
+                m, s = gp.predict(Z, return_std=True, include_noise=self.config.include_noise)
+                mean[:, j] += self.y_mean[j] + self.y_std[j] * m
+                var[:, j] = (self.y_std[j] * s) ** 2
+            else:
+                mean[:, j] += self.y_mean[j]
+                var[:, j] = (self.y_std[j] * gp.noise_std_) ** 2
         return mean, var
 
     def predict_batch(

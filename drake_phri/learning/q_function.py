@@ -67,18 +67,18 @@ class QConfig:
     # Besides each collected [s, a], Q gets points at the same state with this many random
     # actions of the search box: Q's action dependence is then identified at every state.
     actions_per_state: int = 2
-    backup_grid: int = 41  # actions per searched coordinate in the backup's min (backup.py)
-    # The backup's min over a' spans this multiple of the search box: the next state's
-    # value as if its actions were not bounded, which keeps Q near a quadratic (a bounded
-    # min bends Q where the best action is at the bound, and the quadratic fit then missed
-    # the gains by up to 2x); the policy itself stays within the bounds.
-    backup_action_range: float = 3.0
+    # With bootstrap_through_gp the backup's min over a' is over a grid (backup.py; else
+    # it is exact): this many actions per searched coordinate, spanning this multiple of
+    # the search box (1 = the paper's bounded actions).
+    backup_grid: int = 41
+    backup_action_range: float = 1.0
     # The backup's min over E[m + GP residual] instead of E[m] (backup.py says why not by
     # default); the paper preset's zero-mean Q needs it.
     bootstrap_through_gp: bool = False
-    # The update's next states come from the forward model's physics mean and its GPs'
-    # variance, not the GPs' mean (forward_model.py says why); false in the paper preset,
-    # whose forward model has no physics mean.
+    # The update's next states come from the forward model's physics model (its physics
+    # mean with the GPs' noise variance), not the GPs' predictive mean and variance
+    # (forward_model.py says why); false in the paper preset, whose forward model has no
+    # physics mean.
     plan_on_physics_mean: bool = True
 
 

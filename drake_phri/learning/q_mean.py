@@ -168,6 +168,32 @@ class QuadraticMean:
         act = np.einsum("gi,ij,gj->g", ua, Haa, ua)
         return const[:, None] + act[None, :] + 2.0 * (us @ Hsa) @ ua.T
 
+    def min_over_actions(self, means: np.ndarray, covs: np.ndarray | None,
+                         directions: np.ndarray) -> np.ndarray:
+        """min over v of E[m(s, D v)] (M,) for states s ~ N(means (M, 7), covs (M, 7, 7))
+        (fixed states when covs is None), the actions a = D v spanning the columns of
+        directions D (3, k), v unbounded: exact, the mean being a quadratic in v with the
+        Hessian P^T H_aa P (PSD; P maps v to the standardised action inputs). A direction
+        along which m does not change leaves it unchanged (with H PSD, H_aa P v = 0 gives
+        H_sa P v = 0 as well, so the pseudo-inverse is the minimiser)."""
+        means = np.atleast_2d(np.asarray(means, dtype=float))
+        if self.is_zero:
+            return np.zeros(means.shape[0])
+        us, const = self._state_terms(means, covs)
+        a, sd = self._a, self.sd
+        if a.size == 0:
+            return const
+        D = np.asarray(directions, dtype=float).reshape(ACTION_DIM, -1)
+        P = D[self._a_idx] / sd[a][:, None]  # (ka, k)
+        c0 = -self.mu[a] / sd[a]  # the standardised action inputs at v = 0
+        Haa = self.H[np.ix_(a, a)]
+        Hsa = self.H[np.ix_(self._s, a)]
+        lin = us @ Hsa + c0 @ Haa  # (M, ka): half the gradient in ua at v = 0
+        at_zero = const + 2.0 * (us @ Hsa) @ c0 + c0 @ Haa @ c0
+        G = P.T @ Haa @ P
+        g = lin @ P  # (M, k)
+        return at_zero - np.einsum("mi,ij,mj->m", g, np.linalg.pinv(G), g)
+
     def over_actions(
         self, state_mean: np.ndarray, state_cov: np.ndarray | None = None
     ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:

@@ -47,7 +47,8 @@ def test_delta_d_follows_d(fitted):
 
 def test_gps_are_plain_gps_on_the_physics_mean_residuals(fitted):
     """d_dot's GP is a plain GP on the standardised inputs and the residuals of the physics
-    mean; without residual_mean the prediction is the physics mean + the residuals' mean."""
+    mean; without residual_mean the prediction is the physics mean + the residuals' mean,
+    with the GP's noise variance."""
     fm, train = fitted
     X = train.inputs
     dY = train.next_states[:, MODELLED] - train.states[:, MODELLED]
@@ -66,7 +67,8 @@ def test_gps_are_plain_gps_on_the_physics_mean_residuals(fitted):
     np.testing.assert_allclose(var[:, j], (R[:, j].std() * s) ** 2, rtol=1e-9)
     mean0, var0 = fm.predict_change(train.states[:5], train.actions[:5], residual_mean=False)
     np.testing.assert_allclose(mean0[:, j], physics, rtol=1e-12)
-    np.testing.assert_array_equal(var0, var)
+    np.testing.assert_allclose(var0[:, j], (R[:, j].std() * g.noise_std_) ** 2, rtol=1e-9)
+    assert np.all(var0[:, j] < var[:, j])  # the latent variance is left out
 
 
 def test_physics_mean_recovers_the_rolling_structure():

@@ -6,8 +6,9 @@ physics mean assumes (forward_model.py): the pitch follows the command, theta' =
 T a_theta, the measured ball velocity changes by c T theta and the ball moves by T times
 the new velocity; small Gaussian noise. Its discounted LQR for the learning cost (c(s) with
 the pitch term, plus the action cost) on the pivot line is the reference: the trained
-policy's pitch-rate gains on [theta, delta_d, d_dot] are within 35 % of the LQR's, and its
-actions at test states are close to the LQR's (clipped to the bounds).
+policy's pitch-rate gains on [theta, delta_d, d_dot] are within 5 % of the LQR's, and its
+actions at test states are within 5 % of the LQR actions' spread. (Before the backup's min
+was exact and the planning variance the transitions' noise, they were 1.4-1.9x off.)
 """
 
 import numpy as np
@@ -84,7 +85,8 @@ def trained():
 def test_trained_policy_approaches_the_lqr_solution(trained):
     config, state = trained
     w = config.cost_weights
-    K = lqr_gains(config.gamma, w[0], w[1], config.pose_weights[2], config.action_weights[2])
+    K = lqr_gains(config.gamma, w[0], w[1] + config.d_dot_weight, config.pose_weights[2],
+                  config.action_weights[2])
     policy = state.policy
     rng = np.random.default_rng(7)
     base = np.array([0.8, 0.9, 0.0, 0.0, GOAL, 0.0, 8.0])
@@ -105,7 +107,7 @@ def test_trained_policy_approaches_the_lqr_solution(trained):
     S, A = np.array(S), np.array(A)
     assert len(A) >= 30
     gains = -np.linalg.lstsq(S, A, rcond=None)[0]
-    np.testing.assert_allclose(gains, K, rtol=0.35)
-    # the actions themselves: within 35 % of the LQR action's spread
+    np.testing.assert_allclose(gains, K, rtol=0.05)
+    # the actions themselves: within 5 % of the LQR action's spread
     ref = -S @ K
-    assert np.sqrt(np.mean((A - ref) ** 2)) < 0.35 * np.std(ref)
+    assert np.sqrt(np.mean((A - ref) ** 2)) < 0.05 * np.std(ref)

@@ -4,8 +4,9 @@ Monte Carlo, the batch backup against a point-by-point one, round trips."""
 import numpy as np
 import pytest
 from _learning_toys import toy_data
+from scipy.optimize import minimize, minimize_scalar
 
-from drake_phri.learning.backup import action_grid, sweep_targets
+from drake_phri.learning.backup import sweep_targets
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
 from drake_phri.learning.q_function import GPQFunction, QConfig
@@ -119,10 +120,13 @@ def test_sweep_matches_a_point_by_point_backup(setup):
     search = pivot_search()
     targets = sweep_targets(q, fm, XI, search, 1, 21, cap=1e9)
     X = q0.inputs
-    grid = action_grid(XI, search, 21, q.config.backup_action_range)
     for i in (0, 17, 99):
         mu, cov = fm.predict(X[i, :7], X[i, 7:], residual_mean=False)
-        best = min(q0.mean.expected_grid(mu[None], cov[None], g[None])[0, 0] for g in grid)
+
+        def on_pivot_line(v, mu=mu, cov=cov):  # a = [0, L v, v], L = 1 m
+            return q0.mean.expected_grid(mu[None], cov[None], np.array([[0.0, v, v]]))[0, 0]
+
+        best = minimize_scalar(on_pivot_line, bracket=(-1.0, 1.0), tol=1e-12).fun
         want = cost.expected(mu, cov) + q0.action_cost(X[i, 7:])[0] + 0.9 * best
         assert targets[i] == pytest.approx(want, rel=1e-9)
     # the targets are Q's new targets (mean refitted, GP conditioned on the residuals)
@@ -178,3 +182,31 @@ def test_zero_mean_is_the_papers_zero_mean_gp():
 def test_mean_inputs_must_have_an_equilibrium():
     with pytest.raises(ValueError, match="'d'"):
         mean_columns(("theta", "d"))
+
+
+def test_min_over_actions_is_the_exact_unbounded_minimum():
+    """QuadraticMean.min_over_actions against a numerical minimisation of E[m(s, D v)]
+    (expected_grid, itself checked against Monte Carlo) over one and two directions, with a
+    rank-deficient PSD H (a direction m does not see)."""
+    rng = np.random.default_rng(3)
+    cols = mean_columns(("theta", "delta_d", "d_dot", "z_dot", "theta_dot"))
+    R = rng.normal(size=(5, 4))
+    H = R @ R.T  # PSD, rank 4
+    mean = QuadraticMean(cols, mu=np.zeros(5), sd=rng.uniform(0.5, 2.0, 5), b=0.3, H=H)
+    means = rng.normal(scale=0.2, size=(4, 7))
+    A = rng.normal(scale=0.05, size=(4, 7, 7))
+    covs = A @ np.transpose(A, (0, 2, 1))
+    for D in (np.array([[0.0], [1.0], [1.0]]), np.array([[0, 0], [1.0, 0], [0, 1.0]])):
+        got = mean.min_over_actions(means, covs, D)
+        for m in range(4):
+            def f(v, m=m, D=D):
+                return mean.expected_grid(means[m][None], covs[m][None], (D @ v)[None])[0, 0]
+
+            want = minimize(f, np.zeros(D.shape[1]), method="BFGS", options={"gtol": 1e-10}).fun
+            assert got[m] == pytest.approx(want, rel=1e-7, abs=1e-10)
+            assert got[m] <= f(np.zeros(D.shape[1])) + 1e-12
+    # the zero mean, and a mean without action inputs, have nothing to minimise
+    np.testing.assert_array_equal(QuadraticMean().min_over_actions(means, covs, D), 0.0)
+    state_only = QuadraticMean(cols[:3], np.zeros(3), np.ones(3), 0.1, np.eye(3))
+    np.testing.assert_allclose(state_only.min_over_actions(means, covs, D),
+                               state_only.expected_grid(means, covs, np.zeros((1, 3)))[:, 0])
