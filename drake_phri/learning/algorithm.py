@@ -2,15 +2,17 @@
 
 One iteration:
   1. collect: run the current policy on the station for T control periods (the first
-     iteration runs the exploratory initial policy);
+     iteration runs the exploratory initial policy; with `excite_policy` later ones add
+     the exploration's excitation to the policy's action, ExcitedPolicy);
   2. retrain the forward model on all data collected so far;
   3. Q points: each new data pair [s, a], plus `q.actions_per_state` random actions of the
      search box at the same state, goes through the novelty rule (q_function.py); in the
      first iteration they initialise Q with the immediate expected cost E[c(s')] + the
      action cost as targets (the initialised-only Q, whose policy is kept as the
      reference);
-  4. the Q update: `q.sweeps` sweeps of E[c(s')] + a^T W_a a + gamma min_a' E[Q(s', a')]
-     over all Q points (backup.py); then E simulated episodes of H steps on the forward
+  4. the Q update: `q.sweeps` sweeps of E[c(s')] + a^T W_a a + gamma min_a' E[m(s', a')]
+     over all Q points (backup.py; m = Q's quadratic mean, the min exact, s' from the
+     physics model); then E simulated episodes of H steps on the forward
      model from start states drawn from the data: epsilon-greedy actions (greedy = argmin_a
      of the Q mean, random = uniform over the search coordinates' box), s' sampled from
      the forward model; every visited [s, a] goes through the novelty rule;
@@ -37,7 +39,12 @@ from drake_phri.learning.config import LearningConfig
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.forward_model import ForwardModel
-from drake_phri.learning.policy import ExplorationPolicy, GreedyQPolicy, UCBPolicy
+from drake_phri.learning.policy import (
+    ExcitedPolicy,
+    ExplorationPolicy,
+    GreedyQPolicy,
+    UCBPolicy,
+)
 from drake_phri.learning.q_function import GPQFunction
 from drake_phri.learning.search import search_coordinates
 from drake_phri.learning.station import Policy, Station
@@ -89,7 +96,8 @@ class Learner:
         self.progress_or_none = progress
 
     def cost(self, state: LearnerState) -> QuadraticCost:
-        """The cost Q learns: the task cost plus the pose term (costs.py) about
+        """The cost Q learns: the task cost with config.d_dot_weight added to its d_dot
+        weight, plus the pose term (costs.py) about
         config.pose_reference, or, when that is None, about the station's start pose
         (Station.start_pose after the first collect, else the pose of the first collected
         state). Once Q exists it is Q's own cost, which its artifact stores, so a resumed
@@ -105,7 +113,8 @@ class Learner:
                 if not state.data:
                     raise RuntimeError("the pose reference comes from the data: collect first")
                 reference = state.data[0].states[0, list(POSE_INDICES)]
-        return QuadraticCost(c.cost_weights, c.pose_weights, reference)
+        weights = np.asarray(c.cost_weights, dtype=float) + [0.0, c.d_dot_weight, 0.0]
+        return QuadraticCost(weights, c.pose_weights, reference)
 
     def exploration_policy(self, iteration: int) -> ExplorationPolicy:
         return ExplorationPolicy(
@@ -120,7 +129,13 @@ class Learner:
 
         # 1. collect
         t0 = time.perf_counter()
-        policy = state.policy if state.policy is not None else self.exploration_policy(it)
+        if state.policy is None:
+            policy = self.exploration_policy(it)
+        elif c.excite_policy:
+            policy = ExcitedPolicy(state.policy, c.exploration,
+                                   iteration_seed(c.seed, it, "exploration"))
+        else:
+            policy = state.policy
         new = self.station.collect(
             policy, c.samples_per_iteration, seed=iteration_seed(c.seed, it, "collect"), episode=it
         )

@@ -45,11 +45,20 @@ class LearningConfig:
     # (1/m^2, 1/m^2, 1/rad^2; costs.py), about pose_reference [x, z, theta] (m, m, rad;
     # None = the station's start pose, Station.start_pose, else the pose of the first
     # collected state). Only the pitch: a tilted plank is where the ball is about to go.
-    pose_weights: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    pose_weights: tuple[float, float, float] = (0.0, 0.0, 0.5)
     pose_reference: tuple[float, float, float] | None = None
     # Ours (zeros = the paper's): the cost Q learns has a^T diag(action_weights) a per
     # period (s^2/m^2, s^2/m^2, s^2/rad^2): a smooth optimum instead of a bang-bang one.
-    action_weights: tuple[float, float, float] = (0.0, 0.0, 3.0)
+    action_weights: tuple[float, float, float] = (0.0, 0.0, 1.25)
+    # Ours (0 = the paper's): added to cost_weights' d_dot weight in the cost Q learns
+    # (s^2 per scaled unit^2). With the paper's 0.2 alone the optimum overshoots: the LQR
+    # of learned models (docs/learning.md, "the cost Q learns") overshot up to 12 % with
+    # it, 5.4-6.7 % with 0.6, at returns within 1 %.
+    d_dot_weight: float = 0.4
+    # Ours (false = the paper's: later iterations run the policy as it is): later
+    # iterations collect with the policy's action plus the exploration's excitation
+    # (ExcitedPolicy), so that the data keep identifying the model under feedback.
+    excite_policy: bool = True
     ucb: UCBSettings = field(default_factory=UCBSettings)
     exploration: ExplorationSettings = field(default_factory=ExplorationSettings)
     forward_model: ForwardModelConfig = field(default_factory=ForwardModelConfig)
@@ -73,6 +82,8 @@ class LearningConfig:
             fail("cost_weights", "needs 3 values >= 0 for [delta_d, d_dot, tau]")
         if len(self.pose_weights) != 3 or any(not w >= 0 for w in self.pose_weights):
             fail("pose_weights", "needs 3 values >= 0 for [x, z, theta]")
+        if not (math.isfinite(self.d_dot_weight) and self.d_dot_weight >= 0.0):
+            fail("d_dot_weight", f"must be a finite number >= 0, got {self.d_dot_weight}")
         if len(self.action_weights) != 3 or any(not w >= 0 for w in self.action_weights):
             fail("action_weights", "needs 3 values >= 0 for [x_dot, z_dot, theta_dot]")
         if self.pose_reference is not None and (

@@ -5,7 +5,7 @@ import pytest
 from _learning_toys import ToyStation
 
 from drake_phri.learning.algorithm import Learner, LearnerState, iteration_seed
-from drake_phri.learning.config import config_from_dict, config_to_dict
+from drake_phri.learning.config import LearningConfig, config_from_dict, config_to_dict
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.policy import ExplorationPolicy, UCBPolicy
 
@@ -37,8 +37,13 @@ def _run(iterations=2, **over):
 
 
 def test_iterations_use_exploration_then_the_ucb_policy():
+    """Iteration 0 explores; later ones run the UCB policy, with the exploration's
+    excitation added (excite_policy, the default) or as it is."""
+    _, plain = _run(2, excite_policy=False)
+    assert [c[0] for c in plain.calls] == ["ExplorationPolicy", "UCBPolicy"]
     state, station = _run(3)
-    assert [c[0] for c in station.calls] == ["ExplorationPolicy", "UCBPolicy", "UCBPolicy"]
+    assert [c[0] for c in station.calls] == ["ExplorationPolicy", "ExcitedPolicy",
+                                             "ExcitedPolicy"]
     assert [c[1] for c in station.calls] == [40, 40, 40]
     assert [c[3] for c in station.calls] == [0, 1, 2]
     assert len({c[2] for c in station.calls}) == 3  # a fresh seed per iteration
@@ -113,7 +118,7 @@ def test_pose_reference_is_the_start_pose_and_survives_a_rebuild():
     pose, else the first collected state's pose; Q and the policy carry it."""
     state, _ = _run(1)
     np.testing.assert_array_equal(state.q.cost.pose_reference, state.data[0].states[0, :3])
-    np.testing.assert_array_equal(state.q.cost.pose_weights, [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(state.q.cost.pose_weights, LearningConfig().pose_weights)
     # Q's quadratic mean (and so the policy's) is centred at the reference pitch
     assert state.policy.mean.mu[0] == state.data[0].states[0, 2]
     learner = Learner(config_from_dict(SMALL), StartPoseStation())
