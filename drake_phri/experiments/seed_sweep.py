@@ -4,8 +4,10 @@ For each scenario (default the equal partner) and training seed: Algorithm 1 for
 `--iterations` (drake-phri train's layout in OUT/<scenario stem>/seed_<seed>, resumed when
 it is there), then on the same goal-step trials, make_trials(--trials, 0) (goal step at
 1 s, 20 s each): the initialised-only policy (the state's initial_policy) and each
-iteration's policy (iter_NNN/policy.npz; the last is the final, "learned" one). The PD and
-passive baselines once per scenario on the same trials.
+iteration's policy (iter_NNN/policy.npz; the last is the final, "learned" one), and the
+learned-model LQR (model_lqr.py: the LQR of the last forward model's physics mean with Q's
+cost, which tells how much of a gap to PD is the model and how much Q). The PD and passive
+baselines once per scenario on the same trials.
 
   python -m drake_phri.experiments.seed_sweep --seeds 0 1 2 --trials 10 --jobs 2 \\
       --scenarios diagrams/sim_equal_partner.yaml diagrams/sim_delay_partner.yaml \\
@@ -133,9 +135,26 @@ def train_job(scenario_path: str, config_path: str | None, seed: int, iterations
                      duration)
             for k in range(iterations)
         ],
+        "model_lqr": None,
     }
+    lqr = model_lqr_policy(state, config)
+    if lqr is not None:
+        results["model_lqr"] = evaluate(scenario, lqr, n_trials, duration)
     _save_cache(out / RESULTS_FILE, key, results)
     return results
+
+
+def model_lqr_policy(state, config):
+    """The learned-model LQR baseline of a finished run (model_lqr.py): the discounted LQR
+    of its last forward model's physics mean with the cost, gamma and action cost its Q
+    learned; None when the forward model has no physics mean (the paper preset)."""
+    from drake_phri.learning.model_lqr import ModelLQRPolicy
+
+    fm, q = state.forward_model, state.q
+    if fm is None or q is None or fm.config.mean != "physics":
+        return None
+    return ModelLQRPolicy.from_model(fm, q.cost, q.gamma, q.action_weights, config.ucb.xi,
+                                     config.search.pivot_arm)
 
 
 def baseline_job(scenario_path: str, name: str, n_trials: int, duration: float, path: str,
@@ -321,6 +340,8 @@ def seed_row(seed: int, res: dict, baselines: dict[str, list[dict]]) -> dict:
         "init_median": float(np.median(_col(init, "return"))),
         "pd_median": float(np.median(_col(baselines["pd"], "return"))),
         "passive_median": float(np.median(_col(baselines["passive"], "return"))),
+        "model_lqr_median": (float(np.median(_col(res["model_lqr"], "return")))
+                             if res.get("model_lqr") else None),
         "settled": int(sum(r["settled"] for r in learned)),
         "n": len(learned),
         "max_overshoot": float(np.nanmax(_col(learned, "overshoot"))),
@@ -401,8 +422,8 @@ def _other_partner_verdicts(learned, base, med, pd_med, pa_med, ratio) -> list[d
 
 
 # ---------------------------------------------------------------------- markdown
-TABLE_HEAD = ("| training seed | learned (final) | initialised-only | PD | passive | "
-              "learned settled | learned max overshoot (%) | force stops | beats init | "
+TABLE_HEAD = ("| training seed | learned (final) | initialised-only | model LQR | PD | "
+              "passive | learned settled | learned max overshoot (%) | force stops | beats init | "
               "beats passive | curve falls | learned cost per period by iteration |")
 
 
@@ -417,7 +438,9 @@ def scenario_markdown(stem: str, sc: dict, config: str | None) -> str:
         f"{len(sc['rows'])} training seeds x {sc['trials']} trials (make_trials"
         f"({sc['trials']}, 0), goal step at {STEP_TIME:g} s), {sc['iterations']} iterations, "
         f"learning config `{config or 'defaults'}`. Returns: median over trials of the sum "
-        "of c(s_k) after the step (lower is better); cost per period: mean over trials of "
+        "of c(s_k) after the step (lower is better); model LQR: the LQR of the last "
+        "iteration's learned physics mean with Q's cost (learning/model_lqr.py, a baseline: "
+        "the same model and cost as Q, solved exactly); cost per period: mean over trials of "
         "the mean c(s) after the step, per iteration's policy; force stops: learned + "
         "initialised-only trials.", "",
         TABLE_HEAD, "|" + "---|" * TABLE_HEAD.count(" | ") + "---|",
@@ -425,6 +448,8 @@ def scenario_markdown(stem: str, sc: dict, config: str | None) -> str:
     for r in sc["rows"]:
         lines.append(
             f"| {r['seed']} | {r['learned_median']:.3f} | {r['init_median']:.3f} | "
+            + ("n/a" if r["model_lqr_median"] is None else f"{r['model_lqr_median']:.3f}")
+            + " | "
             f"{r['pd_median']:.3f} | {r['passive_median']:.3f} | {r['settled']}/{r['n']} | "
             f"{r['max_overshoot']:.1f} | {r['force_stops']} | {_yn(r['beats_init'])} | "
             f"{_yn(r['beats_passive'])} | {_yn(r['curve_falls'])} | "

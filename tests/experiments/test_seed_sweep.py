@@ -51,10 +51,12 @@ def _scenario(equal: bool, pd_settles: bool = True) -> dict:
     seeds = {
         0: {"init": [_rec(2.0), _rec(2.2), _rec(2.1)],
             "iterations": [[_rec(1.5), _rec(1.6), _rec(1.55)],
-                           [_rec(1.0), _rec(1.1), _rec(1.05)]]},
+                           [_rec(1.0), _rec(1.1), _rec(1.05)]],
+            "model_lqr": [_rec(0.9), _rec(0.95), _rec(1.3)]},
         1: {"init": [_rec(1.0), _rec(1.1), _rec(1.2)],
             "iterations": [[_rec(1.0), _rec(1.1), _rec(1.2)],
-                           [_rec(1.5), _rec(1.6, settled=False), _rec(1.4, overshoot=12.0)]]},
+                           [_rec(1.5), _rec(1.6, settled=False), _rec(1.4, overshoot=12.0)]],
+            "model_lqr": None},  # e.g. the paper preset's zero-mean forward model
     }
     base = {"pd": [_rec(1.0), _rec(1.0, settled=pd_settles), _rec(1.2)],
             "passive": [_rec(3.0), _rec(3.0), _rec(3.0)]}
@@ -73,6 +75,7 @@ def test_rows_and_verdicts_follow_the_numbers():
     assert r1["settled"] == 2 and r1["max_overshoot"] == 12.0
     assert not r1["beats_init"] and r1["beats_passive"] and not r1["curve_falls"]
     assert r0["curve"] == pytest.approx([0.155, 0.105])
+    assert r0["model_lqr_median"] == 0.95 and r1["model_lqr_median"] is None
     v = {x["key"]: x for x in sc["verdicts"]}
     assert sorted(v) == list("abcde")  # the equal partner: no (f)-(h)
     # (a) median of the 6 learned returns (1.0, 1.1, 1.05, 1.5, 1.6, 1.4) = 1.25 vs 1.0
@@ -83,8 +86,9 @@ def test_rows_and_verdicts_follow_the_numbers():
     assert v["d"]["count"] == 1 and not v["d"]["holds"]
     assert v["e"]["count"] == 1 and v["e"]["text"].endswith("fails")  # 1 < 0.8 x 2
     text = ss.scenario_markdown("x", sc, None)
-    assert "| 0 | 1.050 | 2.100 | 1.000 | 3.000 | 3/3 | 1.0 | 0 | yes | yes | yes | " \
+    assert "| 0 | 1.050 | 2.100 | 0.950 | 1.000 | 3.000 | 3/3 | 1.0 | 0 | yes | yes | yes | " \
            "0.155 → 0.105 |" in text
+    assert "| 1 | 1.500 | 1.100 | n/a | 1.000 |" in text
     assert "- (a) median learned return 1.250 vs PD's 1.000" in text
 
 
@@ -154,9 +158,11 @@ def test_tiny_sweep_table_and_computed_verdicts(swept):
         assert float(cells[1]) == pytest.approx(np.median(learned), abs=6e-4)
         assert float(cells[2]) == pytest.approx(
             np.median([r["return"] for r in res["init"]]), abs=6e-4)
-        assert cells[5] == f"{sum(r['settled'] for r in res['iterations'][-1])}/{TRIALS}"
-        assert all(c in ("yes", "no") for c in cells[8:11])
-        assert len(cells[11].split(" → ")) == ITERATIONS
+        assert float(cells[3]) == pytest.approx(
+            np.median([r["return"] for r in res["model_lqr"]]), abs=6e-4)
+        assert cells[6] == f"{sum(r['settled'] for r in res['iterations'][-1])}/{TRIALS}"
+        assert all(c in ("yes", "no") for c in cells[9:12])
+        assert len(cells[12].split(" → ")) == ITERATIONS
     # (a): the ratio line is the one the per-trial numbers give
     learned = [r["return"] for res in sc["seeds"].values() for r in res["iterations"][-1]]
     ratio = np.median(learned) / np.median([r["return"] for r in sc["baselines"]["pd"]])
