@@ -9,7 +9,7 @@ export MPLBACKEND ?= Agg
 # ~10 ms per call on 2 cores. One thread each keeps the GP math fast and steady.
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench diagrams clean
 
 $(STAMP): pyproject.toml
 	command -v dot >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq graphviz; } \
@@ -27,6 +27,13 @@ lint: $(STAMP)
 
 test: lint
 	$(PY) -m pytest -q
+
+# The committed SVGs (tests/test_committed_diagrams.py fails when they go stale).
+diagrams: $(STAMP)
+	$(VENV)/bin/drake-phri render-diagram --scenario diagrams/sim_default.yaml \
+	  --output diagrams/sim_station.svg
+	$(VENV)/bin/drake-phri render-diagram --diagram closed_loop --controller pd \
+	  --scenario diagrams/sim_equal_partner.yaml --output diagrams/closed_loop.svg
 
 bench: $(STAMP)
 	# bench/_*.py are helpers of the scripts, not benchmarks.
