@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +24,7 @@ import numpy as np
 
 CONTROLLERS = ("passive", "pd", "constant")
 LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "true_ball_state")
+PROGRESS_STEP = 1.0  # s of simulated time between progress updates
 
 
 @dataclass
@@ -71,6 +73,7 @@ def run_simulation(
     command: np.ndarray | None = None,
     realtime_rate: float = 0.0,
     goal_steps: list[list[float]] | None = None,
+    progress: Callable[[float], object] | None = None,
 ) -> SimulationResult:
     """Simulates the closed loop under a controller for `duration` s.
 
@@ -84,6 +87,8 @@ def run_simulation(
       LOG_PORTS[:3], one row per control period (see ClosedLoop.log).
     goal_steps: [[t, d*], ...], overrides scenario.goal_steps.
     realtime_rate: Simulator target rate (0 = as fast as possible).
+    progress: called with the simulated seconds of each step of at most PROGRESS_STEP s
+      (e.g. a tqdm bar's update); the simulation is the same with or without it.
     """
     from pydrake.geometry import Meshcat
     from pydrake.systems.primitives import ConstantVectorSource
@@ -115,7 +120,15 @@ def run_simulation(
         visualizer.StartRecording()
     simulator.Initialize()
     start = time.perf_counter()
-    simulator.AdvanceTo(duration)
+    if progress is None:
+        simulator.AdvanceTo(duration)
+    else:
+        done = 0.0
+        while done < duration:
+            target = min(duration, done + PROGRESS_STEP)
+            simulator.AdvanceTo(target)
+            progress(target - done)
+            done = target
     simulator.AdvancePendingEvents()  # the decision at t = duration
     wall = time.perf_counter() - start
 
@@ -190,6 +203,11 @@ def main(args: argparse.Namespace) -> int:
     rate = args.realtime_rate
     if rate is None:
         rate = 1.0 if args.meshcat else 0.0
+    from tqdm import tqdm
+
+    # on stderr, shown on a terminal only (disable=None)
+    bar = tqdm(total=args.duration, unit="sim s", desc="simulate", disable=None,
+               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
     try:
         result = run_simulation(
             scenario,
@@ -201,10 +219,13 @@ def main(args: argparse.Namespace) -> int:
             command=command,
             realtime_rate=rate,
             goal_steps=goal_steps,
+            progress=bar.update,
         )
     except ValueError as err:
         print(f"drake-phri simulate: {err}", file=sys.stderr)
         return 2
+    finally:
+        bar.close()
     pose = result.final["ee_pose"]
     ball = result.final["true_ball_state"]
     goal = result.log["s"][-1, 4] - result.log["s"][-1, 3] if len(result.log["t"]) else np.nan

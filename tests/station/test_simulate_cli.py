@@ -60,3 +60,19 @@ def test_render_diagram_writes_svg(tmp_path):
     assert "<svg" in text
     for name in ("ee_velocity_command", "ee_pose", "wrist_wrench", "ball_measurement"):
         assert name in text
+
+
+def test_progress_steps_add_up_and_do_not_change_the_run():
+    """run_simulation's progress callback gets steps of at most PROGRESS_STEP summing to
+    the duration, and the log equals the one of a run without it."""
+    from drake_phri.experiments.simulate import PROGRESS_STEP, run_simulation
+    from drake_phri.station.scenario import load_scenario
+
+    scenario = load_scenario("diagrams/sim_equal_partner.yaml")
+    steps = []
+    with_bar = run_simulation(scenario, "pd", 2.5, progress=steps.append)
+    plain = run_simulation(scenario, "pd", 2.5)
+    assert sum(steps) == pytest.approx(2.5) and max(steps) <= PROGRESS_STEP
+    assert len(steps) == 3
+    for key in ("t", "s", "a", "true_ball_state"):
+        np.testing.assert_array_equal(with_bar.log[key], plain.log[key])
