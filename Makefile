@@ -9,14 +9,14 @@ export MPLBACKEND ?= Agg
 # ~10 ms per call on 2 cores. One thread each keeps the GP math fast and steady.
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench diagrams clean
+.PHONY: demo test lint bench diagrams notebooks clean
 
 $(STAMP): pyproject.toml
 	command -v dot >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq graphviz; } \
 	  || echo "warning: graphviz not installed (drake-phri render-diagram needs dot)" >&2
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,cluster]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -27,6 +27,10 @@ lint: $(STAMP)
 
 test: lint
 	$(PY) -m pytest -q
+
+# The notebooks, stored executed (tests/test_notebooks.py checks they are).
+notebooks: $(STAMP)
+	$(PY) notebooks/build_notebooks.py
 
 # The committed SVGs (tests/test_committed_diagrams.py fails when they go stale).
 diagrams: $(STAMP)

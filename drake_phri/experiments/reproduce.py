@@ -28,8 +28,8 @@ Steps:
      the default one, and compare the two configs' trained returns.
 
 Trials run through joblib.Parallel without a fixed backend: by default joblib's
-process-based `loky`; `--backend` (or an enclosing `joblib.parallel_config(backend=...)`,
-e.g. "dask" or "ray" with their joblib plug-ins registered) sends the same jobs elsewhere.
+process-based `loky`; `--backend dask|ray` with `--address` (cluster.py, docs/cluster.md),
+or an enclosing `joblib.parallel_config(backend=...)`, sends the same jobs elsewhere.
 Every job gets picklable inputs (scenario dataclasses, file paths, seeds) and builds its
 own Drake diagram.
 """
@@ -126,6 +126,7 @@ class Options:
     seed: int = 0
     n_jobs: int = -1
     backend: str | None = None
+    address: str | None = None  # the Dask or Ray cluster (cluster.py)
     replay: bool = True
     progress: bool = True
     preset_path: str = str(DEFAULT_PRESET)
@@ -560,9 +561,10 @@ def _display_path(path: str | Path) -> str:
 
 def reproduce(options: Options) -> dict:
     """Runs steps A-C into options.out; returns the metrics (also in metrics.json)."""
-    from joblib import effective_n_jobs, parallel_config
+    from joblib import effective_n_jobs
 
     from drake_phri.experiments import report as rep
+    from drake_phri.experiments.cluster import joblib_backend
     from drake_phri.station.scenario import load_scenario
 
     t_start = time.perf_counter()
@@ -575,8 +577,7 @@ def reproduce(options: Options) -> dict:
               "differs_from_default": preset_differences(scale, options.seed,
                                                          options.preset_path)}
     train_root = out / "train" / scale.name
-    backend = {"backend": options.backend} if options.backend else {}
-    with parallel_config(**backend):
+    with joblib_backend(options.backend, options.address, options.n_jobs):
         n_workers = effective_n_jobs(options.n_jobs)
         trained = _train_all(options, scenario, train_root)
         t_train = time.perf_counter() - t_start
@@ -864,7 +865,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-jobs", type=int, default=-1,
                         help="joblib workers (-1 = one per CPU, 1 = no subprocesses)")
     parser.add_argument("--backend", default=None,
-                        help="joblib backend (default loky; e.g. multiprocessing, dask, ray)")
+                        help="joblib backend: loky (default), multiprocessing, dask or ray "
+                             "(docs/cluster.md)")
+    parser.add_argument("--address", default=None,
+                        help="the Dask scheduler or Ray cluster to run on (default: a local "
+                             "one of --n-jobs workers)")
     parser.add_argument("--preset", default=str(DEFAULT_PRESET),
                         help="learning config YAML of the paper preset run, trained beside the "
                              "defaults (default: diagrams/learning_paper.yaml)")
@@ -873,6 +878,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from drake_phri.experiments.cluster import ClusterError, check_backend
     from drake_phri.experiments.train import TrainingError
     from drake_phri.learning.artifacts import ArtifactError
     from drake_phri.station.scenario import ScenarioError
@@ -887,13 +893,15 @@ def main(args: argparse.Namespace) -> int:
         seed=args.seed,
         n_jobs=args.n_jobs,
         backend=args.backend,
+        address=args.address,
         replay=not args.no_replay,
         progress=not args.no_progress,
         preset_path=args.preset,
     )
     try:
+        check_backend(options.backend, options.address)
         reproduce(options)
-    except (ScenarioError, TrainingError, ArtifactError, ReproduceError) as err:
+    except (ScenarioError, TrainingError, ArtifactError, ReproduceError, ClusterError) as err:
         print(f"drake-phri reproduce: {err}", file=sys.stderr)
         return 2
     return 0

@@ -15,7 +15,8 @@ baselines once per scenario on the same trials.
 
 One joblib job per (scenario, training seed) and per (scenario, baseline), each building
 its own Drake objects from picklable inputs (paths, numbers); `--backend` picks the joblib
-backend (default loky processes). Each job's per-trial results are cached as JSON in OUT
+backend (default loky processes; dask or ray, on the cluster at `--address`: cluster.py,
+docs/cluster.md). Each job's per-trial results are cached as JSON in OUT
 (sweep_results.json in the seed's folder, baseline_<name>.json beside them), keyed by a
 hash of everything they depend on (scenario, learning config, seed, iterations, trials,
 trial length, the package's code), so a rerun reuses the finished jobs and a rerun with
@@ -35,7 +36,6 @@ computed from the numbers (rules in `verdicts`).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import hashlib
 import json
@@ -239,18 +239,20 @@ def plan(scenarios: Sequence[str], seeds: Sequence[int], trials: int, iterations
     return jobs
 
 
-def run_jobs(jobs: list[dict], n_jobs: int, backend: str | None) -> list[tuple[Any, bool]]:
+def run_jobs(jobs: list[dict], n_jobs: int, backend: str | None,
+             address: str | None = None) -> list[tuple[Any, bool]]:
     """(results, cached) per job: cached results where their key matches, the others run
-    through joblib.Parallel (processes preferred; `backend` via joblib.parallel_config)."""
-    from joblib import Parallel, delayed, parallel_config
+    through joblib.Parallel (processes preferred; `backend` and `address`: cluster.py)."""
+    from joblib import Parallel, delayed
+
+    from drake_phri.experiments.cluster import joblib_backend
 
     done = [_load_cache(j["path"], j["key"]) for j in jobs]
     todo = [i for i, r in enumerate(done) if r is None]
     print(f"[seed_sweep] {len(jobs)} jobs, {len(jobs) - len(todo)} cached, running "
           f"{len(todo)}", file=sys.stderr, flush=True)
     if todo:
-        config = parallel_config(backend=backend) if backend else contextlib.nullcontext()
-        with config:
+        with joblib_backend(backend, address, n_jobs):
             parallel = Parallel(n_jobs=n_jobs, prefer="processes")
             fresh = parallel(delayed(jobs[i]["args"][0])(*jobs[i]["args"][1:]) for i in todo)
         for i, r in zip(todo, fresh, strict=True):
@@ -261,7 +263,8 @@ def run_jobs(jobs: list[dict], n_jobs: int, backend: str | None) -> list[tuple[A
 def sweep(scenarios: Sequence[str | Path] = (DEFAULT_SCENARIO,),
           seeds: Sequence[int] = tuple(range(10)), trials: int = 10, iterations: int = 3,
           config: str | Path | None = None, jobs: int = 2, backend: str | None = None,
-          out: str | Path = "runs/seed_sweep", duration: float = DURATION) -> dict:
+          out: str | Path = "runs/seed_sweep", duration: float = DURATION,
+          address: str | None = None) -> dict:
     """Runs (or reuses) every job; returns {"scenarios": {stem: results, rows, verdicts,
     table}, "markdown": every table, "jobs": {"total", "cached"}}. `duration` (s per trial,
     default 20) is there for short tests."""
@@ -273,7 +276,7 @@ def sweep(scenarios: Sequence[str | Path] = (DEFAULT_SCENARIO,),
     seeds = [int(s) for s in dict.fromkeys(seeds)]  # a seed once: one job per folder
     config = None if config is None else str(config)
     planned = plan(paths, seeds, trials, iterations, config, Path(out), duration)
-    results = run_jobs(planned, jobs, backend)
+    results = run_jobs(planned, jobs, backend, address)
     by_scenario: dict[str, dict] = {}
     for path in paths:
         name = load_scenario(path).name
@@ -462,6 +465,7 @@ def scenario_markdown(stem: str, sc: dict, config: str | None) -> str:
 
 # ---------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
+    from drake_phri.experiments.cluster import ClusterError, check_backend
     from drake_phri.experiments.report import _atomic_write_text
     from drake_phri.experiments.train import TrainingError
     from drake_phri.learning.artifacts import ArtifactError
@@ -477,7 +481,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=3, help="Algorithm 1 iterations")
     parser.add_argument("--config", default=None, help="learning config YAML (optional)")
     parser.add_argument("--jobs", type=int, default=2, help="joblib workers")
-    parser.add_argument("--backend", default=None, help="joblib backend (default loky)")
+    parser.add_argument("--backend", default=None,
+                        help="joblib backend: loky (default), multiprocessing, dask or ray "
+                             "(docs/cluster.md)")
+    parser.add_argument("--address", default=None,
+                        help="the cluster to run on: a Dask scheduler (tcp://host:8786) or a "
+                             "Ray address (auto, ray://host:10001); default: a local one of "
+                             "--jobs workers")
     parser.add_argument("--out", default="runs/seed_sweep",
                         help="training runs and cached results")
     parser.add_argument("--markdown", default=None, help="also write the tables to this file")
@@ -490,9 +500,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--duration must be > the step time ({STEP_TIME:g} s)")
     os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
     try:
+        check_backend(args.backend, args.address)
         result = sweep(args.scenarios, args.seeds, args.trials, args.iterations, args.config,
-                       args.jobs, args.backend, args.out, args.duration)
-    except (SweepError, TrainingError, ScenarioError, ArtifactError) as err:
+                       args.jobs, args.backend, args.out, args.duration, args.address)
+    except (SweepError, TrainingError, ScenarioError, ArtifactError, ClusterError) as err:
         print(f"seed_sweep: {err}", file=sys.stderr)
         return 2
     print(result["markdown"])
