@@ -58,7 +58,14 @@ def test_emulator_and_runner_for_10_s_then_the_emulator_is_killed(tmp_path):
     np.testing.assert_allclose(np.diff(arrays["t"]), scenario.control_period, atol=1e-9)
     alive = arrays["status_age"] < scenario.lcm.status_timeout
     assert alive[1:].sum() >= 36
-    assert np.all(np.isfinite(arrays["states"][1:][alive[1:]]))
+    # Every alive row is finite once the ball has been seen; before the first ball
+    # message (later than the first status on a loaded machine) the ball entries are NaN
+    # by design and the policy commands zero (checked below).
+    ball_seen = np.flatnonzero(np.isfinite(arrays["states"][:, 4]))
+    assert ball_seen.size and rows - ball_seen[0] >= 30, "the ball was seen late or never"
+    after = np.arange(rows) >= ball_seen[0]
+    assert np.all(np.isfinite(arrays["states"][alive & after]))
+    assert np.all(np.isfinite(arrays["states"][1:][alive[1:], :3]))  # the pose from the start
     # ... the ball moved and the policy acted on it.
     assert np.ptp(arrays["states"][1:, 4]) > 0.01
     assert np.ptp(arrays["actions"][:, 2]) > 0.01
