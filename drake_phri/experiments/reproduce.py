@@ -324,11 +324,11 @@ def _quiet_safety_log() -> None:
 
 def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> str:
     """A Meshcat recording (standalone HTML text) of one trial of the policy."""
-    from pydrake.geometry import Meshcat
     from pydrake.systems.analysis import Simulator
 
     from drake_phri.experiments.closed_loop import build_closed_loop
     from drake_phri.experiments.evaluate import trial_scenario
+    from drake_phri.experiments.viewer import start_meshcat
     from drake_phri.learning.policy import UCBPolicy
     from drake_phri.systems.q_policy_system import QPolicySystem
 
@@ -336,7 +336,7 @@ def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> 
     sc = trial_scenario(scenario, trial, scale.step_time)
     policy = UCBPolicy.load(policy_path)
     policy.reset(trial.index)
-    meshcat = Meshcat()
+    meshcat = start_meshcat()  # only its recording is used: localhost
     try:
         loop = build_closed_loop(sc, QPolicySystem(policy, sc.control_period), meshcat=meshcat)
         visualizer = loop.station.GetSubsystemByName("meshcat_visualizer")

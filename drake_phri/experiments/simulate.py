@@ -90,10 +90,10 @@ def run_simulation(
     progress: called with the simulated seconds of each step of at most PROGRESS_STEP s
       (e.g. a tqdm bar's update); the simulation is the same with or without it.
     """
-    from pydrake.geometry import Meshcat
     from pydrake.systems.primitives import ConstantVectorSource
 
     from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator, save_log
+    from drake_phri.experiments.viewer import start_meshcat
 
     if scenario.hardware:
         raise ValueError("simulate needs a simulated scenario (scenario.hardware is true)")
@@ -110,7 +110,7 @@ def run_simulation(
             raise ValueError(f"command needs 3 values, got {u.shape[0]}")
         system = ConstantVectorSource(u)
     if record is not None and meshcat is None:
-        meshcat = Meshcat()
+        meshcat = start_meshcat()
 
     loop = build_closed_loop(scenario, system, goal_steps=goal_steps, meshcat=meshcat)
     simulator = make_simulator(loop, realtime_rate)
@@ -157,6 +157,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--command", default=None, help="'x_dot,z_dot,theta_dot' for --controller constant"
     )
     parser.add_argument("--meshcat", action="store_true", help="show it live in Meshcat")
+    parser.add_argument(
+        "--meshcat-host",
+        default="localhost",
+        help="interface Meshcat listens on (default localhost; 0.0.0.0 or * opens it to the "
+        "network)",
+    )
     parser.add_argument("--record", default=None, help="write a standalone HTML replay here")
     parser.add_argument(
         "--goal-steps",
@@ -194,11 +200,11 @@ def main(args: argparse.Namespace) -> int:
     except (ScenarioError, ValueError) as err:
         print(f"drake-phri simulate: {err}", file=sys.stderr)
         return 2
+    from drake_phri.experiments.viewer import start_meshcat
+
     meshcat = None
     if args.meshcat:
-        from pydrake.geometry import StartMeshcat
-
-        meshcat = StartMeshcat()
+        meshcat = start_meshcat(args.meshcat_host)
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
     rate = args.realtime_rate
     if rate is None:
