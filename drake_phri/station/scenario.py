@@ -138,12 +138,67 @@ def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"scenario file not found: {path}")
+    check_yaml_file(path)
     try:
         scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=Scenario())
     except (RuntimeError, ValueError, TypeError) as err:
         raise ScenarioError(f"{path}: {err}") from err
     validate_scenario(scenario, source=str(path))
     return scenario
+
+
+def check_yaml_file(path: Path) -> None:
+    """ScenarioError naming the file (and line) unless it is UTF-8 text holding one YAML
+    mapping without duplicate keys (PyYAML lets a repeated key silently win)."""
+    import yaml
+
+    class _Loader(yaml.SafeLoader):
+        pass
+
+    def mapping(loader, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=deep)
+            if key in seen:
+                line = key_node.start_mark.line + 1
+                raise ScenarioError(
+                    f"{path}: line {line}: key '{key}' repeated (first at line {seen[key]})"
+                )
+            seen[key] = key_node.start_mark.line + 1
+        return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+    _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text (UTF-8) YAML file") from None
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        what = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ScenarioError(f"{path}: YAML syntax error at {where}{what}") from None
+    if data is not None and not isinstance(data, dict):
+        raise ScenarioError(f"{path}: must hold a mapping of scenario keys, got "
+                            f"{type(data).__name__}")
+
+
+def _non_finite(value, key: str):
+    """The first (key path, value) with a NaN or infinite float in a scenario value."""
+    if dataclasses.is_dataclass(value):
+        for f in dataclasses.fields(value):
+            found = _non_finite(getattr(value, f.name), f"{key}.{f.name}" if key else f.name)
+            if found:
+                return found
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            found = _non_finite(item, f"{key}[{i}]")
+            if found:
+                return found
+    elif isinstance(value, float) and not math.isfinite(value):
+        return key, value
+    return None
 
 
 def save_scenario(scenario: Scenario, path: str | Path) -> None:
@@ -165,6 +220,10 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> None:
 
     def fail(key: str, why: str) -> None:
         raise ScenarioError(f"{source}: key '{key}': {why}")
+
+    bad = _non_finite(scenario, "")
+    if bad is not None:  # every number of a scenario is finite (no .inf bounds, no NaN)
+        fail(bad[0], f"must be a finite number, got {bad[1]}")
 
     if scenario.time_step <= 0:
         fail("time_step", f"must be > 0, got {scenario.time_step}")

@@ -122,6 +122,33 @@ def test_a_mistyped_key_is_named(tmp_path):
         load_scenario(path)
 
 
+@pytest.mark.parametrize("text,message", [
+    ("name: x\ncontrol_period: [1\n", r"YAML syntax error at line 3, column 1"),
+    ("name: a\ntime_step: 0.01\nname: b\n", r"line 3: key 'name' repeated \(first at line 1\)"),
+    ("plank:\n  length: 1.0\n  length: 2.0\n", r"line 3: key 'length' repeated"),
+    ("- 1\n- 2\n", r"must hold a mapping"),
+    ("command_limits:\n  max_velocity: [0.1, .inf, 0.2]\n",
+     r"key 'command_limits.max_velocity\[1\]': must be a finite number, got inf"),
+    ("control_period: .inf\n", r"key 'control_period': must be a finite number"),
+    ("goal_steps: [[.nan, 0.5]]\n", r"key 'goal_steps\[0\]\[0\]': must be a finite number"),
+])
+def test_a_bad_file_is_one_clear_error(tmp_path, text, message):
+    """Syntax errors, repeated keys, a non-mapping and non-finite numbers: ScenarioError
+    naming the file and the line or key (no traceback from the YAML parser)."""
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=message) as err:
+        load_scenario(path)
+    assert str(err.value).startswith(str(path))
+
+
+def test_a_binary_file_is_refused(tmp_path):
+    path = tmp_path / "bin.yaml"
+    path.write_bytes(bytes(range(256)))
+    with pytest.raises(ScenarioError, match="not a text"):
+        load_scenario(path)
+
+
 def test_torso_lift_raises_the_plant_and_the_control_model_alike():
     poses = []
     for lift in (0.0, 0.1):
