@@ -100,6 +100,7 @@ def load_npz(path: str | Path, kind: str) -> tuple[dict[str, np.ndarray], dict]:
     if not path.is_file():
         raise ArtifactError(f"{path}: artifact file not found")
     try:
+        _check_member_sizes(path)
         with np.load(path, allow_pickle=False) as z:
             names = list(z.files)
             if _HEADER not in names:
@@ -139,6 +140,34 @@ def load_npz(path: str | Path, kind: str) -> tuple[dict[str, np.ndarray], dict]:
                 f"{path}: array {name!r} fails its checksum (file edited or corrupted)"
             )
     return data, header["meta"]
+
+
+def _check_member_sizes(path: Path) -> None:
+    """ArtifactError when an .npy member's header declares more data than the member holds
+    (read before anything is allocated: a shape of 2^43 would otherwise be a MemoryError)."""
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            with zf.open(info) as f:
+                try:
+                    version = np.lib.format.read_magic(f)
+                    read = {(1, 0): np.lib.format.read_array_header_1_0,
+                            (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+                    if read is None:
+                        raise ValueError(f"unsupported .npy version {version}")
+                    shape, _, dtype = read(f, max_header_size=10_000)
+                except (ValueError, TypeError, SyntaxError) as err:
+                    raise ArtifactError(f"{path}: member {info.filename!r} is not an .npy "
+                                        f"array ({err})") from None
+                data_bytes = info.file_size - f.tell()
+            name = info.filename.removesuffix(".npy")
+            if dtype.hasobject:
+                raise ArtifactError(f"{path}: unreadable or corrupted .npz (array {name!r} "
+                                    "holds pickled objects, refused)")
+            declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if declared != data_bytes:
+                raise ArtifactError(
+                    f"{path}: array {name!r} declares shape "
+                    f"{list(shape)} ({declared} bytes) but holds {data_bytes} bytes")
 
 
 def _check_header(path: Path, header: Any, kind: str) -> None:

@@ -44,6 +44,39 @@ class UCBSettings:
     search: SearchSettings = field(default_factory=pivot_search)
 
 
+def validate_ucb_settings(settings: UCBSettings) -> None:
+    """ValueError naming the first bad setting (a policy file's settings are checked when
+    it is loaded, not at its first decision)."""
+    def fail(key: str, why: str, value) -> None:
+        raise ValueError(f"setting '{key}' {why}, got {value!r}")
+
+    xi = np.asarray(settings.xi, dtype=float)
+    if xi.shape != (ACTION_DIM,) or not np.all(np.isfinite(xi)) or not np.all(xi > 0):
+        fail("xi", f"must be {ACTION_DIM} finite bounds > 0", list(settings.xi))
+    if not np.isfinite(settings.delta):
+        fail("delta", "must be finite", settings.delta)
+    if not (np.isfinite(settings.prune) and settings.prune >= 0):
+        fail("prune", "must be finite and >= 0", settings.prune)
+    if settings.max_variance_points < 1:
+        fail("max_variance_points", "must be >= 1", settings.max_variance_points)
+    s = settings.search
+    if not np.all(np.isfinite(np.asarray(s.grid_levels, dtype=float))):
+        fail("search.grid_levels", "must be finite", list(s.grid_levels))
+    if s.n_grid_starts < 0:
+        fail("search.n_grid_starts", "must be >= 0", s.n_grid_starts)
+    if not (np.isfinite(s.pivot_arm) and s.pivot_arm >= 0):
+        fail("search.pivot_arm", "must be finite and >= 0 m", s.pivot_arm)
+    if not 0.0 <= s.deviation_fraction <= 1.0:
+        fail("search.deviation_fraction", "must be in [0, 1]", s.deviation_fraction)
+    r = s.rprop
+    if r.max_iter < 1:
+        fail("search.rprop.max_iter", "must be >= 1", r.max_iter)
+    for key in ("eta_plus", "eta_minus", "step0", "step_min", "step_max", "step_tol", "f_tol"):
+        v = getattr(r, key)
+        if not (np.isfinite(v) and v >= 0):
+            fail(f"search.rprop.{key}", "must be finite and >= 0", v)
+
+
 class UCBPolicy(Policy):
     """a = argmin_a m(s, a) - delta sigma(s, a) over |a_j| < xi_j."""
 
@@ -60,6 +93,7 @@ class UCBPolicy(Policy):
         mean: QuadraticMean | None = None,
     ) -> None:
         self.settings = settings or UCBSettings()
+        validate_ucb_settings(self.settings)
         self.xi = np.asarray(self.settings.xi, dtype=float)
         gp = GaussianProcess(optimize=False)
         gp.set_hyperparameters(lengthscales, signal_std, noise_std)

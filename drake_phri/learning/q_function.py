@@ -346,7 +346,13 @@ def check_q_model_arrays(arrays: dict) -> tuple[np.ndarray, np.ndarray, np.ndarr
     if Z.ndim != 2 or Z.shape[1] != INPUT_DIM or y.shape != (Z.shape[0],):
         raise ValueError(f"arrays 'Z' {Z.shape} / 'y' {y.shape} must be (N, 10) / (N,)")
     input_scale = np.asarray(arrays["input_scale"], float)
-    if input_scale.shape != (INPUT_DIM,) or not np.all(input_scale > 0):
-        raise ValueError(f"array 'input_scale' must be ({INPUT_DIM},) > 0, got {input_scale}")
+    if (input_scale.shape != (INPUT_DIM,) or not np.all(np.isfinite(input_scale))
+            or not np.all(input_scale > 0)):
+        raise ValueError(
+            f"array 'input_scale' must be ({INPUT_DIM},) finite > 0, got {input_scale}")
+    for name in ("target_scale", "signal_std", "noise_std"):
+        v = np.asarray(arrays[name], float)
+        if v.shape != () or not (np.isfinite(v) and v > 0):
+            raise ValueError(f"array '{name}' must be one finite number > 0, got {v}")
     return Z, y, input_scale
 

@@ -87,6 +87,22 @@ def test_foreign_npz_and_pickled_object(tmp_path):
         artifacts.load_npz(notzip, "thing")
 
 
+def test_a_member_declaring_more_data_than_it_holds_is_refused_before_allocating(tmp_path):
+    """An .npy header edited to shape 2^43 (checksums recomputed would not help: the
+    array is never read) is an ArtifactError naming the array, not a MemoryError."""
+    path, _ = _write(tmp_path)
+    with zipfile.ZipFile(path) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    raw = members["w.npy"]
+    members["w.npy"] = raw.replace(b"(2, 3)", b"(8796093022208,)".ljust(6))
+    assert members["w.npy"] != raw
+    with zipfile.ZipFile(path, "w") as z:
+        for n, b in members.items():
+            z.writestr(n, b)
+    with pytest.raises(ArtifactError, match=r"array 'w' declares shape \[8796093022208\]"):
+        artifacts.load_npz(path, "thing")
+
+
 def test_non_numeric_arrays_are_refused_on_save(tmp_path):
     with pytest.raises(ArtifactError, match="non-numeric"):
         artifacts.save_npz(tmp_path / "x.npz", "thing", {"s": np.array(["a"])})

@@ -153,6 +153,55 @@ def test_save_load_gives_identical_actions(which, request, tmp_path):
         UCBPolicy.load(tmp_path / "bad.npz")
 
 
+def _set_target_scale(a, m):
+    a["target_scale"] = np.array(np.nan)
+
+
+def _set_input_scale(a, m):
+    a["input_scale"][3] = np.inf
+
+
+def _set_noise(a, m):
+    a["noise_std"] = np.array(-1.0)
+
+
+def _set_xi(value):
+    def edit(a, m):
+        m["settings"]["xi"] = value
+    return edit
+
+
+def _set_search(key, value):
+    def edit(a, m):
+        m["settings"]["search"][key] = value
+    return edit
+
+
+@pytest.mark.parametrize("edit,field", [
+    (_set_target_scale, "target_scale"),
+    (_set_input_scale, "input_scale"),
+    (_set_noise, "noise_std"),
+    (_set_xi([0.1, 0.1]), "xi"),
+    (_set_xi([0.1, -0.1, 0.2]), "xi"),
+    (_set_search("deviation_fraction", 2.0), "search.deviation_fraction"),
+    (_set_search("n_grid_starts", -1), "search.n_grid_starts"),
+])
+def test_a_policy_file_with_a_bad_value_is_refused_at_load(policy, tmp_path, edit, field):
+    """Values edited with the checksums recomputed (so the checksum cannot catch them):
+    ArtifactError naming the file and the field when loaded, before any decision."""
+    from drake_phri.learning import artifacts
+
+    pol, _ = policy
+    good = tmp_path / "good.npz"
+    pol.save(good)
+    arrays, meta = artifacts.load_npz(good, "policy")
+    edit(arrays, meta)
+    bad = tmp_path / "bad.npz"
+    artifacts.save_npz(bad, "policy", arrays, meta)
+    with pytest.raises(ArtifactError, match=f"{bad}.*'{field}'"):
+        UCBPolicy.load(bad)
+
+
 def test_exploration_policy_is_seeded_bounded_and_pulls_back():
     s0 = np.array([0.6, 0.9, 0.0, -0.2, 0.3, 0.0, 2.0])
     runs = []
