@@ -64,9 +64,11 @@ class HardwareDataStation(Station):
             self.scenario, controller, self.lcm, log, (num_steps + 1) * period + 0.5 * period
         )
         self.log_paths.append(path)
-        if result.outcome in ("no_robot", "robot_silent"):
+        if result.outcome in ("no_robot", "robot_silent", "force_stop"):
             raise RobotUnavailableError(result.describe(self.scenario))
-        if result.outcome == "interrupted":
+        if result.outcome in ("interrupted", "terminated"):
             raise KeyboardInterrupt
+        if result.outcome == "error":
+            raise RuntimeError(f"collect: {result.describe(self.scenario)}")
         arrays, _ = load_hardware_log(path)
         return log_to_transitions(arrays, episode=episode)

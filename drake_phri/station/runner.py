@@ -49,7 +49,10 @@ EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_SILENT = 3
 EXIT_NO_ROBOT = 4
-EXIT_INTERRUPTED = 130
+EXIT_FORCE_STOP = 5  # the SafetyFilter latched a FORCE_STOP (wrist force over the limit)
+EXIT_ERROR = 6  # an unexpected error inside the loop (zero twists sent, log closed)
+EXIT_INTERRUPTED = 130  # Ctrl-C (SIGINT)
+EXIT_TERMINATED = 143  # SIGTERM
 
 CONTROLLERS = ("pd", "ball_pd", "passive")  # ball_pd = pd (the BallPDController)
 
@@ -153,6 +156,7 @@ class _EventCollector:
         self.root_context = None
         self.written = 0
         self.last_safety = SafetyStatus.OK
+        self.force_stopped = False  # a FORCE_STOP was seen (the SafetyFilter latches it)
 
     def receiver_state(self):
         """The station's PhriStatusReceiver state (ReceiverState) in the root context."""
@@ -184,6 +188,7 @@ class _EventCollector:
                 )
             self.written = state.num_events
         safety = SafetyStatus(int(row["safety_status"][0]))
+        self.force_stopped |= safety == SafetyStatus.FORCE_STOP
         if safety != self.last_safety:
             self.log.add_event(
                 {
@@ -201,12 +206,13 @@ class _EventCollector:
 class RunResult:
     """How a run on the robot ended."""
 
-    outcome: str  # done | robot_silent | no_robot | interrupted
+    outcome: str  # done | robot_silent | no_robot | force_stop | interrupted | terminated | error
     t_end: float  # s, controller clock
     decisions: int  # rows logged
     log_path: Path
     silent_at: float = float("nan")  # s, when the silence was noticed
     silence: float = float("nan")  # s without a valid status at that time
+    error: str = ""  # outcome "error": what was raised
 
     def describe(self, scenario: Scenario) -> str:
         lcm = scenario.lcm
@@ -225,7 +231,21 @@ class RunResult:
             )
         if self.outcome == "interrupted":
             return f"interrupted at t = {self.t_end:.2f} s; zero twists sent; {logged}"
+        if self.outcome == "terminated":
+            return f"terminated (SIGTERM) at t = {self.t_end:.2f} s; zero twists sent; {logged}"
+        if self.outcome == "force_stop":
+            return (
+                f"the wrist force exceeded safety.max_wrist_force "
+                f"({scenario.safety.max_wrist_force:g} N): FORCE_STOP latched, zero commands "
+                f"from then on, ran to t = {self.t_end:.2f} s; {logged}"
+            )
+        if self.outcome == "error":
+            return f"error at t = {self.t_end:.2f} s ({self.error}); zero twists sent; {logged}"
         return f"done, {logged}"
+
+
+class _Terminated(BaseException):
+    """SIGTERM arrived (raised from the signal handler inside the loop)."""
 
 
 def run_on_robot(
@@ -258,17 +278,33 @@ def run_on_robot(
 
     simulator.set_monitor(monitor)
     simulator.set_target_realtime_rate(1.0)
-    outcome = "done"
+    outcome, error = "done", ""
+
+    def on_sigterm(signum, frame):
+        raise _Terminated()
+
+    previous = _install_sigterm(on_sigterm)
     try:
         simulator.Initialize()
         simulator.AdvanceTo(duration)
     except KeyboardInterrupt:
         outcome = "interrupted"
-    t_end = context.get_time()
-    send_zero_twists(scenario, lcm, int(round(t_end * 1e6)) + 1)
-    if silent:
+    except _Terminated:
+        outcome = "terminated"
+    except Exception as err:  # noqa: BLE001 (every exit path stops the robot and logs why)
+        outcome, error = "error", f"{type(err).__name__}: {err}"
+    finally:
+        # every exit path: zero twists, then the log closed with its reason
+        t_end = context.get_time()
+        try:
+            send_zero_twists(scenario, lcm, int(round(t_end * 1e6)) + 1)
+        finally:
+            _install_sigterm(previous)
+    if silent and outcome == "done":
         outcome = "robot_silent"
-    path = log.close(exit=outcome, t_end=t_end)
+    elif outcome == "done" and collector.force_stopped:
+        outcome = "force_stop"
+    path = log.close(exit=outcome, t_end=t_end, **({"error": error} if error else {}))
     return RunResult(
         outcome,
         t_end,
@@ -276,7 +312,18 @@ def run_on_robot(
         path,
         silent.get("t", float("nan")),
         silent.get("silence", float("nan")),
+        error,
     )
+
+
+def _install_sigterm(handler):
+    """Installs a SIGTERM handler (main thread only; elsewhere none) and returns the old."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or handler is None:
+        return None
+    return signal.signal(signal.SIGTERM, handler)
 
 
 def _fail(message: str, code: int) -> int:
@@ -321,7 +368,10 @@ def main(args: argparse.Namespace) -> int:
         "done": EXIT_OK,
         "robot_silent": EXIT_SILENT,
         "no_robot": EXIT_NO_ROBOT,
+        "force_stop": EXIT_FORCE_STOP,
+        "error": EXIT_ERROR,
         "interrupted": EXIT_INTERRUPTED,
+        "terminated": EXIT_TERMINATED,
     }
     if result.outcome != "done":
         return _fail(result.describe(scenario), codes[result.outcome])

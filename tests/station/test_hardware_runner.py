@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_phri.station import lcm_messages as m
 from drake_phri.station.decision_log import load_hardware_log
+from drake_phri.station.runner import EXIT_FORCE_STOP, EXIT_TERMINATED
 from drake_phri.systems.ball_pd_controller import BallPDController
 from drake_phri.systems.safety_filter import SafetyStatus
 
@@ -73,9 +74,10 @@ def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_
         code, out, err = finish(runner, 30)
     finally:
         robot.stop()
-    assert code == 0, err
-    assert "Traceback" not in err
+    assert code == EXIT_FORCE_STOP, err  # not "done": the run ended in a latched stop
+    assert "FORCE_STOP latched" in err and "Traceback" not in err
     arrays, meta = load_hardware_log(log)
+    assert meta["exit"] == "force_stop"
     events = meta["events"]
     status_events = [e["reason"] for e in events if e["source"] == "robot_status"]
     assert status_events == [
@@ -186,3 +188,68 @@ def test_truncated_edited_or_foreign_policy_file_is_a_clear_error_and_nothing_is
         assert not (tmp_path / f"{name}_log.npz").exists()
     assert "checksum" in results[2][2]  # edited: array 'y' fails its checksum
     assert listener.commands == [] and listener.bad == 0  # nothing reached the bus
+
+
+def test_sigterm_sends_zero_twists_and_closes_the_log_with_its_own_exit_code(tmp_path):
+    import signal
+
+    scenario, path = scenario_file(tmp_path, 8)
+    robot = ScriptedRobot(scenario)
+    robot.start()
+    log = tmp_path / "hw.npz"
+    runner = drake_phri(
+        "run-hardware", "--controller", "ball_pd", "--scenario", str(path),
+        "--duration", "60", "--log", str(log),
+    )  # fmt: skip
+    try:
+        assert wait_for(lambda: any(np.any(t != 0) for _, t in list(robot.commands)), 30), (
+            "runner never commanded a motion")
+        runner.send_signal(signal.SIGTERM)
+        code, out, err = finish(runner, 30)
+        time.sleep(0.2)
+    finally:
+        robot.stop()
+    assert code == EXIT_TERMINATED, err
+    assert "terminated (SIGTERM)" in err and "Traceback" not in err
+    arrays, meta = load_hardware_log(log)
+    assert meta["exit"] == "terminated" and len(arrays["t"]) >= 1
+    utimes, twists = robot.arrays()
+    assert np.all(twists[-5:] == 0.0)  # it stopped the robot on the way out
+
+
+class _FailingController(BallPDController):
+    """The ball PD controller, whose decisions raise from t = 1 s on (a bug in a policy)."""
+
+    def __init__(self, scenario):
+        super().__init__(control_period=scenario.control_period)
+        self.DeclarePeriodicDiscreteUpdateEvent(scenario.control_period, 0.0, self._fail)
+
+    def _fail(self, context, state):
+        if context.get_time() >= 1.0:
+            raise RuntimeError("policy bug")
+
+
+def test_an_error_inside_the_loop_sends_zero_twists_and_closes_the_log(tmp_path):
+    from pydrake.lcm import DrakeLcm
+
+    from drake_phri.station.decision_log import DecisionLog
+    from drake_phri.station.runner import run_on_robot
+
+    scenario, _ = scenario_file(tmp_path, 9)
+    robot = ScriptedRobot(scenario)
+    robot.start()
+    try:
+        assert wait_for(lambda: robot.is_alive(), 5)
+        log = DecisionLog(tmp_path / "hw.npz", {"source": "test"})
+        result = run_on_robot(scenario, _FailingController(scenario), DrakeLcm(scenario.lcm.url),
+                              log, 30.0)
+        time.sleep(0.2)
+    finally:
+        robot.stop()
+    assert result.outcome == "error" and "RuntimeError: policy bug" in result.error
+    assert 0.9 <= result.t_end < 5.0
+    assert "policy bug" in result.describe(scenario)
+    arrays, meta = load_hardware_log(tmp_path / "hw.npz")
+    assert meta["exit"] == "error" and "policy bug" in meta["error"]
+    utimes, twists = robot.arrays()
+    assert len(utimes) and np.all(twists[-5:] == 0.0)
