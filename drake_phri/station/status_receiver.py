@@ -31,9 +31,15 @@ _DECODERS: tuple[Callable[[bytes], Decoded], ...] = (
 )
 MAX_EVENTS_KEPT = 100
 # s: a message's utime may run ahead of the local time elapsed since the last accepted
-# one by at most this much (jitter); a bigger jump is a garbage timestamp (bad_utime)
-# that would otherwise lock out every later message.
+# one by at most min(MAX_CLOCK_LEAD, the channel's timeout / 2) (jitter); a bigger jump is
+# a garbage timestamp (bad_utime). Half the timeout: an outlier just inside the lead that
+# is accepted holds the real messages off (old_utime) for less than that, so one outlier
+# can never make the channel stale (with a lead of 1 s it did, for a second).
 MAX_CLOCK_LEAD = 1.0
+# A sender whose clock really jumped ahead (or a receiver that fell behind real time) sends
+# messages that all run ahead: this many in a row, consistent with each other, re-anchor
+# the channel on the new clock (event "reanchored"). One outlier cannot.
+REANCHOR_COUNT = 3
 
 
 class StatusEvent(NamedTuple):
@@ -41,7 +47,7 @@ class StatusEvent(NamedTuple):
 
     time: float  # s, receiver clock (context time)
     channel: str  # one of CHANNELS
-    reason: str  # lcm_messages.REASONS, or old_utime | stale | recovered
+    reason: str  # lcm_messages.REASONS, or old_utime | bad_utime | reanchored | stale | recovered
     detail: str
     age: float = math.nan  # s since the channel's latest valid message (stale events)
 
@@ -56,6 +62,9 @@ class _Channel:
     ok: bool = True  # False while the latest message is invalid
     stale_reported: bool = False
     ball_held: tuple = (math.nan, math.nan)  # ball only: the latest valid [d, d_dot]
+    ahead_utime: int = -1  # the latest message rejected as running ahead (bad_utime)
+    ahead_time: float = -math.inf  # its receipt time
+    ahead_count: int = 0  # consecutive such messages consistent with each other
 
 
 @dataclass(frozen=True)
@@ -87,7 +96,8 @@ class PhriStatusReceiver(LeafSystem):
     Every message is processed once, in order of arrival; one with the same bytes as
     the previous is a repeat and ignored; a message is accepted when it decodes,
     validates, and its utime is later than the last accepted one but not further ahead
-    of it than the local time elapsed since + MAX_CLOCK_LEAD.
+    of it than the local time elapsed since + min(MAX_CLOCK_LEAD, timeout / 2), or when it
+    is the REANCHOR_COUNT-th of consecutive messages that run ahead consistently.
     """
 
     def __init__(self, period: float, status_timeout: float, ball_timeout: float):
@@ -95,6 +105,7 @@ class PhriStatusReceiver(LeafSystem):
         if period <= 0 or status_timeout <= 0 or ball_timeout <= 0:
             raise ValueError("period, status_timeout and ball_timeout must be > 0")
         self._timeouts = (status_timeout, status_timeout, ball_timeout)
+        self._leads = tuple(min(MAX_CLOCK_LEAD, 0.5 * timeout) for timeout in self._timeouts)
         self._inputs = [
             self.DeclareAbstractInputPort(f"{name}_bytes", AbstractValue.Make(()))
             for name in CHANNELS
@@ -132,7 +143,7 @@ class PhriStatusReceiver(LeafSystem):
                 if raw == channel.raw:  # the same bytes again: a repeat, not news
                     channel = replace(channel, seq=seq)
                     continue
-                channel, event = self._receive(name, i, channel, seq, raw, t)
+                channel, event = self._receive(name, i, channel, seq, raw, t, self._leads[i])
                 if event is not None:
                     events.append(event)
             if (
@@ -153,8 +164,9 @@ class PhriStatusReceiver(LeafSystem):
         state.get_mutable_abstract_state(self._state_index).set_value(new)
 
     @staticmethod
-    def _receive(name: str, i: int, channel: _Channel, seq: int, raw: bytes, t: float):
-        rejected = replace(channel, seq=seq, raw=raw, ok=False)
+    def _receive(name: str, i: int, channel: _Channel, seq: int, raw: bytes, t: float,
+                 lead: float):
+        rejected = replace(channel, seq=seq, raw=raw, ok=False, ahead_count=0)
         try:
             decoded = _DECODERS[i](raw)
         except MessageError as err:
@@ -162,14 +174,29 @@ class PhriStatusReceiver(LeafSystem):
         if decoded.utime <= channel.utime:
             detail = f"utime {decoded.utime} us not after the last accepted {channel.utime} us"
             return rejected, StatusEvent(t, name, "old_utime", detail)
+        event = None
         if channel.utime >= 0:
             ahead = (decoded.utime - channel.utime) * 1e-6
             elapsed = t - channel.receipt_time
-            if ahead > elapsed + MAX_CLOCK_LEAD:  # the sender's clock cannot run that fast
-                detail = f"utime jumped {ahead:.3f} s ahead in {elapsed:.3f} s"
-                return rejected, StatusEvent(t, name, "bad_utime", detail)
-        event = None
-        if not channel.ok or channel.stale_reported:
+            if ahead > elapsed + lead:  # the sender's clock cannot run that fast
+                consistent = (
+                    channel.ahead_count > 0
+                    and decoded.utime > channel.ahead_utime
+                    and (decoded.utime - channel.ahead_utime) * 1e-6
+                    <= t - channel.ahead_time + lead
+                )
+                count = channel.ahead_count + 1 if consistent else 1
+                if count < REANCHOR_COUNT:
+                    detail = f"utime jumped {ahead:.3f} s ahead in {elapsed:.3f} s"
+                    return (
+                        replace(rejected, ahead_utime=decoded.utime, ahead_time=t,
+                                ahead_count=count),
+                        StatusEvent(t, name, "bad_utime", detail),
+                    )
+                detail = (f"{REANCHOR_COUNT} consistent messages {ahead:.3f} s ahead of the "
+                          "last accepted one: the sender's clock moved on")
+                event = StatusEvent(t, name, "reanchored", detail)
+        if event is None and (not channel.ok or channel.stale_reported):
             event = StatusEvent(t, name, "recovered", f"valid message, utime {decoded.utime} us")
         held = channel.ball_held
         if name == "ball_measurement" and decoded.values[2] == 1.0:

@@ -249,6 +249,57 @@ def test_a_garbage_future_utime_is_rejected_and_does_not_lock_the_channel_out():
     np.testing.assert_allclose(rig.commands[-1][1], ACTION, atol=1e-7)
 
 
+def _ages(rig, seconds):
+    """Advances with a good status every 10 ms; status_age after each step."""
+    ages = []
+    end = rig.context.get_time() + seconds
+    while rig.context.get_time() < end - 1e-9:
+        rig.advance(0.01)
+        ages.append(rig.out("status_age")[0])
+    return np.array(ages)
+
+
+def test_one_outlier_inside_the_old_lead_does_not_lock_out_the_real_stream():
+    """A status 0.9 s ahead (the lead used to be 1 s: accepted, then every real status was
+    old for 0.9 s and the channel went stale) is rejected; one just inside the lead
+    (timeout / 2) is accepted and holds the real stream off (old_utime: zero commands)
+    for less than the lead, never long enough to go stale."""
+    rig = Rig()
+    rig.advance(0.1)
+    rig.publish(status=m.encode_robot_status(rig.utime + 900_000, POSE))
+    rig.advance(0.005, status_every=0)  # taken in before the next status replaces it
+    ages = _ages(rig, 1.2)
+    reasons = [e.reason for e in rig.events()]
+    assert reasons == ["bad_utime", "recovered"], reasons
+    assert np.all(ages < rig.scenario.lcm.status_timeout)
+    lead = 0.5 * rig.scenario.lcm.status_timeout
+    rig.publish(status=m.encode_robot_status(rig.utime + int(0.8 * lead * 1e6), POSE))
+    rig.advance(0.005, status_every=0)
+    ages = _ages(rig, 0.3)
+    reasons = [e.reason for e in rig.events()][2:]
+    assert "stale" not in reasons and "bad_utime" not in reasons, reasons
+    assert "old_utime" in reasons  # the real stream was held off ...
+    held_off = np.sum(~np.isfinite(ages)) * 0.01
+    assert held_off <= lead + 1e-9  # ... for at most the lead
+    assert np.all(ages[-10:] < 0.02)
+    np.testing.assert_allclose(rig.commands[-1][1], ACTION, atol=1e-7)
+
+
+def test_a_sender_clock_that_really_jumped_is_followed_after_a_few_messages():
+    """Every message from some point on runs 5 s ahead: after REANCHOR_COUNT of them the
+    channel takes the new clock ('reanchored') and the status is fresh again."""
+    from drake_phri.station.status_receiver import REANCHOR_COUNT
+
+    rig = Rig()
+    rig.advance(0.1)
+    rig.utime += 5_000_000
+    rig.advance(0.2)
+    reasons = [e.reason for e in rig.events() if e.channel == "robot_status"]
+    assert reasons == ["bad_utime"] * (REANCHOR_COUNT - 1) + ["reanchored"], reasons
+    assert rig.out("status_age")[0] < 0.02
+    np.testing.assert_allclose(rig.commands[-1][1], ACTION, atol=1e-7)
+
+
 def test_the_closed_loop_on_the_hardware_station_wires_status_age_into_the_safety_filter():
     from drake_phri.experiments.closed_loop import build_closed_loop
 
