@@ -31,14 +31,17 @@ _DECODERS: tuple[Callable[[bytes], Decoded], ...] = (
 )
 MAX_EVENTS_KEPT = 100
 # s: a message's utime may run ahead of the local time elapsed since the last accepted
-# one by at most min(MAX_CLOCK_LEAD, the channel's timeout / 2) (jitter); a bigger jump is
-# a garbage timestamp (bad_utime). Half the timeout: an outlier just inside the lead that
-# is accepted holds the real messages off (old_utime) for less than that, so one outlier
-# can never make the channel stale (with a lead of 1 s it did, for a second).
+# one by at most this much (jitter, and the runner falling behind real time under load);
+# a bigger jump is a garbage timestamp (bad_utime).
 MAX_CLOCK_LEAD = 1.0
-# A sender whose clock really jumped ahead (or a receiver that fell behind real time) sends
-# messages that all run ahead: this many in a row, consistent with each other, re-anchor
-# the channel on the new clock (event "reanchored"). One outlier cannot.
+# One outlier must not lock the real stream out. Two ways it could: an outlier inside the
+# lead is accepted, and every real message after it is old (old_utime) until the real
+# clock passes it (with a 1 s lead the channel went stale and the run exited 3); or the
+# sender's clock really jumped ahead (or the runner fell behind by more than the lead),
+# and every message runs ahead (bad_utime). Either way, this many consecutive rejected
+# messages that are consistent with each other (increasing, no faster than the local
+# clock + the lead; for old ones also later than the message accepted before the last)
+# re-anchor the channel on them (event "reanchored"). One outlier alone cannot.
 REANCHOR_COUNT = 3
 
 
@@ -47,7 +50,8 @@ class StatusEvent(NamedTuple):
 
     time: float  # s, receiver clock (context time)
     channel: str  # one of CHANNELS
-    reason: str  # lcm_messages.REASONS, or old_utime | bad_utime | reanchored | stale | recovered
+    # lcm_messages.REASONS, or old_utime | bad_utime | reanchored | stale | recovered
+    reason: str
     detail: str
     age: float = math.nan  # s since the channel's latest valid message (stale events)
 
@@ -62,9 +66,10 @@ class _Channel:
     ok: bool = True  # False while the latest message is invalid
     stale_reported: bool = False
     ball_held: tuple = (math.nan, math.nan)  # ball only: the latest valid [d, d_dot]
-    ahead_utime: int = -1  # the latest message rejected as running ahead (bad_utime)
-    ahead_time: float = -math.inf  # its receipt time
-    ahead_count: int = 0  # consecutive such messages consistent with each other
+    prev_utime: int = -1  # the utime accepted before the latest one
+    pending_utime: int = -1  # the latest message rejected for its utime (old or ahead)
+    pending_time: float = -math.inf  # its receipt time
+    pending_count: int = 0  # consecutive such messages consistent with each other
 
 
 @dataclass(frozen=True)
@@ -96,8 +101,9 @@ class PhriStatusReceiver(LeafSystem):
     Every message is processed once, in order of arrival; one with the same bytes as
     the previous is a repeat and ignored; a message is accepted when it decodes,
     validates, and its utime is later than the last accepted one but not further ahead
-    of it than the local time elapsed since + min(MAX_CLOCK_LEAD, timeout / 2), or when it
-    is the REANCHOR_COUNT-th of consecutive messages that run ahead consistently.
+    of it than the local time elapsed since + MAX_CLOCK_LEAD, or when it is the
+    REANCHOR_COUNT-th consecutive message rejected for its utime consistently with the
+    ones before it (the module's REANCHOR_COUNT comment says why).
     """
 
     def __init__(self, period: float, status_timeout: float, ball_timeout: float):
@@ -105,7 +111,6 @@ class PhriStatusReceiver(LeafSystem):
         if period <= 0 or status_timeout <= 0 or ball_timeout <= 0:
             raise ValueError("period, status_timeout and ball_timeout must be > 0")
         self._timeouts = (status_timeout, status_timeout, ball_timeout)
-        self._leads = tuple(min(MAX_CLOCK_LEAD, 0.5 * timeout) for timeout in self._timeouts)
         self._inputs = [
             self.DeclareAbstractInputPort(f"{name}_bytes", AbstractValue.Make(()))
             for name in CHANNELS
@@ -143,7 +148,7 @@ class PhriStatusReceiver(LeafSystem):
                 if raw == channel.raw:  # the same bytes again: a repeat, not news
                     channel = replace(channel, seq=seq)
                     continue
-                channel, event = self._receive(name, i, channel, seq, raw, t, self._leads[i])
+                channel, event = self._receive(name, i, channel, seq, raw, t)
                 if event is not None:
                     events.append(event)
             if (
@@ -164,45 +169,51 @@ class PhriStatusReceiver(LeafSystem):
         state.get_mutable_abstract_state(self._state_index).set_value(new)
 
     @staticmethod
-    def _receive(name: str, i: int, channel: _Channel, seq: int, raw: bytes, t: float,
-                 lead: float):
-        rejected = replace(channel, seq=seq, raw=raw, ok=False, ahead_count=0)
+    def _receive(name: str, i: int, channel: _Channel, seq: int, raw: bytes, t: float):
+        rejected = replace(channel, seq=seq, raw=raw, ok=False, pending_count=0)
         try:
             decoded = _DECODERS[i](raw)
         except MessageError as err:
             return rejected, StatusEvent(t, name, err.reason, err.detail)
+        reason = ""
         if decoded.utime <= channel.utime:
+            reason = "old_utime"
             detail = f"utime {decoded.utime} us not after the last accepted {channel.utime} us"
-            return rejected, StatusEvent(t, name, "old_utime", detail)
-        event = None
-        if channel.utime >= 0:
+            # a real stream held off by an accepted outlier is later than what came before it
+            could_reanchor = decoded.utime > channel.prev_utime
+        elif channel.utime >= 0:
             ahead = (decoded.utime - channel.utime) * 1e-6
             elapsed = t - channel.receipt_time
-            if ahead > elapsed + lead:  # the sender's clock cannot run that fast
-                consistent = (
-                    channel.ahead_count > 0
-                    and decoded.utime > channel.ahead_utime
-                    and (decoded.utime - channel.ahead_utime) * 1e-6
-                    <= t - channel.ahead_time + lead
-                )
-                count = channel.ahead_count + 1 if consistent else 1
-                if count < REANCHOR_COUNT:
-                    detail = f"utime jumped {ahead:.3f} s ahead in {elapsed:.3f} s"
-                    return (
-                        replace(rejected, ahead_utime=decoded.utime, ahead_time=t,
-                                ahead_count=count),
-                        StatusEvent(t, name, "bad_utime", detail),
-                    )
-                detail = (f"{REANCHOR_COUNT} consistent messages {ahead:.3f} s ahead of the "
-                          "last accepted one: the sender's clock moved on")
-                event = StatusEvent(t, name, "reanchored", detail)
+            if ahead > elapsed + MAX_CLOCK_LEAD:  # the sender's clock cannot run that fast
+                reason = "bad_utime"
+                detail = f"utime jumped {ahead:.3f} s ahead in {elapsed:.3f} s"
+                could_reanchor = True
+        event = None
+        if reason:
+            consistent = (
+                channel.pending_count > 0
+                and decoded.utime > channel.pending_utime
+                and (decoded.utime - channel.pending_utime) * 1e-6
+                <= t - channel.pending_time + MAX_CLOCK_LEAD
+            )
+            count = (channel.pending_count + 1 if consistent else 1) if could_reanchor else 0
+            if count < REANCHOR_COUNT:
+                pending = replace(rejected, pending_utime=decoded.utime, pending_time=t,
+                                  pending_count=count)
+                return pending, StatusEvent(t, name, reason, detail)
+            event = StatusEvent(
+                t, name, "reanchored",
+                f"{REANCHOR_COUNT} consistent messages ({reason} against the last accepted "
+                f"utime {channel.utime} us): now on utime {decoded.utime} us",
+            )
         if event is None and (not channel.ok or channel.stale_reported):
             event = StatusEvent(t, name, "recovered", f"valid message, utime {decoded.utime} us")
         held = channel.ball_held
         if name == "ball_measurement" and decoded.values[2] == 1.0:
             held = (float(decoded.values[0]), float(decoded.values[1]))
         values = tuple(float(v) for v in decoded.values)
-        return _Channel(seq, raw, decoded.utime, values, t, True, False, held), event
+        return _Channel(seq, raw, decoded.utime, values, t, True, False, held,
+                        prev_utime=channel.utime), event
 
     def _values(self, context: Context, i: int) -> np.ndarray:
         channel = self._state(context).channels[i]

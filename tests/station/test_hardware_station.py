@@ -259,30 +259,31 @@ def _ages(rig, seconds):
     return np.array(ages)
 
 
-def test_one_outlier_inside_the_old_lead_does_not_lock_out_the_real_stream():
-    """A status 0.9 s ahead (the lead used to be 1 s: accepted, then every real status was
-    old for 0.9 s and the channel went stale) is rejected; one just inside the lead
-    (timeout / 2) is accepted and holds the real stream off (old_utime: zero commands)
-    for less than the lead, never long enough to go stale."""
+def test_one_outlier_inside_the_lead_does_not_lock_out_the_real_stream():
+    """A status 0.9 s ahead is inside the 1 s lead and accepted; every real status after
+    it is older. They used to be rejected until the real clock passed the outlier (0.9 s:
+    the channel went stale, the run exited 3). Now REANCHOR_COUNT of them, consistent
+    with each other and later than the status before the outlier, re-anchor the channel:
+    zero commands for a few messages, never stale."""
+    from drake_phri.station.status_receiver import REANCHOR_COUNT
+
     rig = Rig()
     rig.advance(0.1)
     rig.publish(status=m.encode_robot_status(rig.utime + 900_000, POSE))
     rig.advance(0.005, status_every=0)  # taken in before the next status replaces it
-    ages = _ages(rig, 1.2)
+    ages = _ages(rig, 0.5)
     reasons = [e.reason for e in rig.events()]
-    assert reasons == ["bad_utime", "recovered"], reasons
-    assert np.all(ages < rig.scenario.lcm.status_timeout)
-    lead = 0.5 * rig.scenario.lcm.status_timeout
-    rig.publish(status=m.encode_robot_status(rig.utime + int(0.8 * lead * 1e6), POSE))
-    rig.advance(0.005, status_every=0)
-    ages = _ages(rig, 0.3)
-    reasons = [e.reason for e in rig.events()][2:]
-    assert "stale" not in reasons and "bad_utime" not in reasons, reasons
-    assert "old_utime" in reasons  # the real stream was held off ...
+    assert reasons == ["old_utime"] * (REANCHOR_COUNT - 1) + ["reanchored"], reasons
     held_off = np.sum(~np.isfinite(ages)) * 0.01
-    assert held_off <= lead + 1e-9  # ... for at most the lead
-    assert np.all(ages[-10:] < 0.02)
+    assert held_off <= REANCHOR_COUNT * 0.01 + 1e-9
+    assert np.all(ages[np.isfinite(ages)] < rig.scenario.lcm.status_timeout)
     np.testing.assert_allclose(rig.commands[-1][1], ACTION, atol=1e-7)
+    # an older replay (before the status preceding the last accepted) never re-anchors
+    before = rig.utime - 50_000
+    for k in range(2 * REANCHOR_COUNT):
+        rig.publish(status=m.encode_robot_status(before + k, POSE))
+        rig.advance(0.005, status_every=0)
+    assert {e.reason for e in rig.events()[REANCHOR_COUNT:]} == {"old_utime"}
 
 
 def test_a_sender_clock_that_really_jumped_is_followed_after_a_few_messages():
