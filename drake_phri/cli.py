@@ -38,8 +38,18 @@ def _top_parser() -> argparse.ArgumentParser:
     lines = "\n".join(f"  {name:16s}{text}" for name, (_, text) in COMMANDS.items())
     parser.epilog = "commands:\n" + lines
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     parser.add_argument("command", choices=sorted(COMMANDS), metavar="command")
     return parser
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("drake_phri")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def main(argv: list[str] | None = None) -> int:

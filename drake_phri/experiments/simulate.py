@@ -181,8 +181,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    import math
     import sys
 
+    from drake_phri.outputs import check_output_file
     from drake_phri.station.scenario import ScenarioError, load_scenario
 
     try:
@@ -193,8 +195,10 @@ def main(args: argparse.Namespace) -> int:
             from drake_phri.experiments.closed_loop import parse_goal_steps
 
             goal_steps = parse_goal_steps(args.goal_steps)
-        if not args.duration > 0:
-            raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise ValueError(f"--duration must be a finite number > 0 s, got {args.duration}")
+        check_output_file(args.record, "--record")
+        check_output_file(args.log, "--log")
         if args.controller == "constant" and command is None:
             raise ValueError("--controller constant needs --command 'x_dot,z_dot,theta_dot'")
     except (ScenarioError, ValueError) as err:

@@ -46,12 +46,17 @@ def make_controller(name: str, scenario: Scenario) -> LeafSystem:
 
 
 def check_goal_steps(steps: Sequence[Sequence[float]], what: str = "goal_steps") -> None:
-    """Times finite and strictly increasing, goals in [0, 1]; errors name the entry."""
+    """Times finite, >= 0 and strictly increasing, goals in [0, 1]; errors name the entry
+    and what is wrong with it."""
     if not steps:
         raise ValueError(f"{what}: needs at least one [t, d_star] entry")
     for i, step in enumerate(steps):
-        if len(step) != 2 or not np.isfinite(step[0]) or not 0.0 <= step[1] <= 1.0:
-            raise ValueError(f"{what}[{i}]: needs [t, d_star] with d_star in [0, 1], got {step}")
+        if len(step) != 2:
+            raise ValueError(f"{what}[{i}]: needs [t, d_star], got {step}")
+        if not (np.isfinite(step[0]) and step[0] >= 0.0):
+            raise ValueError(f"{what}[{i}]: the time t must be finite and >= 0 s, got {step[0]}")
+        if not 0.0 <= step[1] <= 1.0:
+            raise ValueError(f"{what}[{i}]: d_star must be in [0, 1], got {step[1]}")
         if i and not step[0] > steps[i - 1][0]:
             raise ValueError(
                 f"{what}[{i}]: times must increase, got {step[0]} after {steps[i - 1][0]}"

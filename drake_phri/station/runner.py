@@ -17,6 +17,7 @@ during the run; 4 no robot status before the run; 130 interrupted (Ctrl-C).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -34,6 +35,7 @@ from pydrake.systems.framework import (
 )
 
 from drake_phri.learning.artifacts import ArtifactError
+from drake_phri.outputs import check_output_file
 from drake_phri.station import lcm_messages
 from drake_phri.station.decision_log import DecisionLog, DecisionRecorder
 from drake_phri.station.hardware_station import (
@@ -336,8 +338,13 @@ def main(args: argparse.Namespace) -> int:
         scenario = load_hardware_scenario(args.scenario, args.lcm_url)
     except ScenarioError as err:
         return _fail(str(err), EXIT_BAD_INPUT)
-    if not args.duration > 0:
-        return _fail(f"--duration must be > 0 s, got {args.duration}", EXIT_BAD_INPUT)
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        return _fail(f"--duration must be a finite number > 0 s, got {args.duration}",
+                     EXIT_BAD_INPUT)
+    try:
+        check_output_file(args.log, "--log")
+    except ValueError as err:
+        return _fail(f"{err}; nothing was sent", EXIT_BAD_INPUT)
     # The policy is checked before the bus is opened: a bad file sends nothing.
     try:
         if args.policy is not None:

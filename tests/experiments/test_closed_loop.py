@@ -158,3 +158,17 @@ def test_render_closed_loop_diagram(tmp_path):
     text = svg.read_text()
     for name in ("sensorimotor_state", "controller", "safety_filter", "sim_goal", "goal_source"):
         assert name in text
+
+
+@pytest.mark.parametrize("text,message", [
+    ("-5:0.5", r"--goal-steps\[0\]: the time t must be finite and >= 0 s, got -5.0"),
+    ("nan:0.5", r"--goal-steps\[0\]: the time t must be finite"),
+    ("0:0.3,inf:0.5", r"--goal-steps\[1\]: the time t must be finite"),
+    ("0:1.5", r"--goal-steps\[0\]: d_star must be in \[0, 1\], got 1.5"),
+    ("0:0.3,0:0.5", r"--goal-steps\[1\]: times must increase"),
+])
+def test_goal_steps_errors_say_which_entry_and_what(text, message):
+    from drake_phri.experiments.closed_loop import parse_goal_steps
+
+    with pytest.raises(ValueError, match=message):
+        parse_goal_steps(text)

@@ -253,3 +253,20 @@ def test_an_error_inside_the_loop_sends_zero_twists_and_closes_the_log(tmp_path)
     assert meta["exit"] == "error" and "policy bug" in meta["error"]
     utimes, twists = robot.arrays()
     assert len(utimes) and np.all(twists[-5:] == 0.0)
+
+
+def test_bad_duration_or_log_path_exits_2_before_any_traffic(tmp_path, capsys):
+    from drake_phri import cli
+
+    scenario, path = scenario_file(tmp_path, 10)
+    listener = CommandListener(scenario)
+    listener.start()
+    try:
+        base = ["run-hardware", "--controller", "ball_pd", "--scenario", str(path)]
+        assert cli.main(base + ["--duration", "inf"]) == 2
+        assert "--duration must be a finite number" in capsys.readouterr().err
+        assert cli.main(base + ["--duration", "5", "--log", str(tmp_path)]) == 2
+        assert "is a folder" in capsys.readouterr().err
+    finally:
+        listener.stop()
+    assert listener.commands == []

@@ -76,3 +76,35 @@ def test_progress_steps_add_up_and_do_not_change_the_run():
     assert len(steps) == 3
     for key in ("t", "s", "a", "true_ball_state"):
         np.testing.assert_array_equal(with_bar.log[key], plain.log[key])
+
+
+def test_bad_outputs_and_durations_fail_before_the_run(tmp_path, capsys):
+    """A folder given as --log, an unwritable --record folder and an infinite duration are
+    refused at once (exit 2, the option named), not after the simulation."""
+    import os
+
+    base = ["simulate", "--scenario", SCENARIO, "--duration", "0.5"]
+    assert cli.main(base + ["--log", str(tmp_path)]) == 2
+    assert f"--log {tmp_path}: is a folder" in capsys.readouterr().err
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if not os.access(locked, os.W_OK):  # (root may write anywhere)
+            assert cli.main(base + ["--record", str(locked / "sim.html")]) == 2
+            assert "is not writable" in capsys.readouterr().err
+    finally:
+        locked.chmod(0o700)
+    file = tmp_path / "a_file"
+    file.write_text("x")
+    assert cli.main(base + ["--log", str(file / "log.npz")]) == 2
+    assert "cannot create its folder" in capsys.readouterr().err
+    assert cli.main(["simulate", "--scenario", SCENARIO, "--duration", "inf"]) == 2
+    assert "--duration must be a finite number" in capsys.readouterr().err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as done:
+        cli.main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.startswith("drake-phri ")
