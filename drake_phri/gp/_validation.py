@@ -15,7 +15,10 @@ def _first_bad(a: np.ndarray) -> tuple[int, ...]:
 
 
 def as_float_array(name: str, a, ndim: int) -> np.ndarray:
-    """Convert `a` to a float64 array of exactly `ndim` dimensions with finite values."""
+    """Convert `a` to a float64 array of exactly `ndim` dimensions with finite values
+    (complex input is refused: converting it would silently drop the imaginary part)."""
+    if np.iscomplexobj(a):
+        raise ValueError(f"{name} must be real, got a complex array")
     try:
         arr = np.asarray(a, dtype=np.float64)
     except (TypeError, ValueError) as err:

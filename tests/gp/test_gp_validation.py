@@ -54,6 +54,17 @@ def test_wrong_shapes_and_lengths():
         gp.predict(X, return_std=True, return_cov=True)
 
 
+def test_complex_input_is_refused_not_truncated_to_its_real_part():
+    X, y = smooth_data(10, 3)
+    with pytest.raises(ValueError, match="X must be real, got a complex array"):
+        GaussianProcess().fit(X + 1e-3j, y)
+    with pytest.raises(ValueError, match="y must be real"):
+        GaussianProcess().fit(X, y.astype(complex))
+    gp = fixed_gp(X, y)
+    with pytest.raises(ValueError, match="Xs must be real"):
+        gp.predict(X[:2] * (1 + 0j))
+
+
 def test_bad_input_covariance():
     gp = fixed_gp(*smooth_data(10, 3))
     S = np.eye(3)
