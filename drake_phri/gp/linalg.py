@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import blas, cho_solve, lapack, solve_triangular
+from scipy.linalg import blas, lapack, solve_triangular
 
 #: Relative jitter levels tried (times the mean diagonal) when a Cholesky factorisation fails.
 JITTER_LADDER = (0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
@@ -69,8 +69,10 @@ def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def cho_solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(L L^T)^-1 b for lower-triangular L."""
-    return cho_solve((L, True), b, check_finite=False)
+    """(L L^T)^-1 b for lower-triangular L, as two triangular solves. (scipy's cho_solve
+    copies a C-ordered factor, as cholesky_append builds, to Fortran order on every call:
+    444 ms at N = 4000 against 15 ms for the two solves, which take either order.)"""
+    return solve_triangular(L, solve_lower(L, b), lower=True, trans="T", check_finite=False)
 
 
 def cholesky_append(
