@@ -51,9 +51,10 @@ class LearningConfig:
     # period (s^2/m^2, s^2/m^2, s^2/rad^2): a smooth optimum instead of a bang-bang one.
     action_weights: tuple[float, float, float] = (0.0, 0.0, 1.25)
     # Ours (0 = the paper's): added to cost_weights' d_dot weight in the cost Q learns
-    # (s^2 per scaled unit^2). With the paper's 0.2 alone the optimum overshoots: the LQR
-    # of learned models (docs/learning.md, "the cost Q learns") overshot up to 12 % with
-    # it, 5.4-6.7 % with 0.6, at returns within 1 %.
+    # (s^2 per scaled unit^2). With the paper's 0.2 alone the optimum overshoots more (the
+    # LQR of learned models: up to 12 %, docs/learning.md "the cost Q learns"); 10 seeds
+    # with 0.4: median 1.03 x PD's, overshoot up to 13 %; with 0.8: 1.12 x PD's (one seed
+    # failed), overshoot up to 43 %.
     d_dot_weight: float = 0.4
     # Ours (false = the paper's: later iterations run the policy as it is): later
     # iterations collect with the policy's action plus the exploration's excitation
