@@ -1,9 +1,13 @@
-"""Writes the notebooks of this folder (unexecuted) with nbformat.
+"""Writes the notebooks of this folder with nbformat, and executes them with nbclient so
+that they are stored with their outputs (figures included) and read on a code host.
 
-    .venv/bin/python notebooks/build_notebooks.py
+    .venv/bin/python notebooks/build_notebooks.py             # build and execute all
+    .venv/bin/python notebooks/build_notebooks.py --no-execute  # sources only
+    make notebooks                                            # the same as the first
 
-The notebooks are the source of truth for readers; this script is how they are made, so
-that a change is a reviewable diff here. tests/test_notebooks.py executes each one.
+The cells are written here, so that a change is a reviewable diff; tests/test_notebooks.py
+fails when a stored notebook's cells differ from this script's or it has no outputs, and
+executes each one.
 """
 
 from __future__ import annotations
@@ -99,10 +103,11 @@ A Meshcat replay: record 3 s of the same loop into a standalone HTML file (open 
 browser). The Meshcat server is closed when the object is dropped.
 """),
     ("code", """
-from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-meshcat = Meshcat()
+from drake_phri.experiments.viewer import start_meshcat
+
+meshcat = start_meshcat()  # on localhost (Drake's default listens on every interface)
 replay_loop = build_closed_loop(scenario, "pd", meshcat=meshcat)
 visualizer = replay_loop.station.GetSubsystemByName("meshcat_visualizer")
 replay = Simulator(replay_loop.diagram)
@@ -304,11 +309,50 @@ NOTEBOOKS = {
 }
 
 
-def main() -> None:
-    for name, cells in NOTEBOOKS.items():
-        book = nb(cells)
+CELL_TIMEOUT = 240  # s per cell
+
+
+def execute(book: nbformat.NotebookNode) -> nbformat.NotebookNode:
+    """Runs every cell in a python3 kernel started from this folder (the interpreter's
+    environment: the venv's python3 first on PATH); raises on a failing cell."""
+    import os
+    import sys
+
+    from nbclient import NotebookClient
+
+    env_path = str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", "")
+    os.environ["PATH"] = env_path
+    os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
+    client = NotebookClient(book, timeout=CELL_TIMEOUT, kernel_name="python3",
+                            resources={"metadata": {"path": str(HERE)}})
+    client.execute()
+    return book
+
+
+def write_atomic(book: nbformat.NotebookNode, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    nbformat.write(book, tmp)
+    tmp.replace(path)
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--no-execute", action="store_true", help="write the sources only")
+    parser.add_argument("names", nargs="*", help="notebooks to write (default: all)")
+    args = parser.parse_args(argv)
+    names = args.names or list(NOTEBOOKS)
+    unknown = [n for n in names if n not in NOTEBOOKS]
+    if unknown:
+        parser.error(f"unknown notebook(s) {', '.join(unknown)}; one of {', '.join(NOTEBOOKS)}")
+    for name in names:
+        book = nb(NOTEBOOKS[name])
         nbformat.validate(book)
-        nbformat.write(book, HERE / name)
+        if not args.no_execute:
+            print(f"executing {name} ...", flush=True)
+            execute(book)
+        write_atomic(book, HERE / name)
         print(f"wrote {HERE / name}")
 
 

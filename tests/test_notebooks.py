@@ -1,6 +1,7 @@
 """Every notebook in notebooks/ runs top to bottom (nbclient, the venv's python3 kernel);
-a failing cell fails the test. The .ipynb files match what notebooks/build_notebooks.py
-writes."""
+a failing cell fails the test. The stored .ipynb files have the cells
+notebooks/build_notebooks.py writes and are stored executed: every code cell ran, without
+errors, and each notebook shows a figure (`make notebooks` re-executes them)."""
 
 import importlib.util
 import os
@@ -43,6 +44,32 @@ def test_the_four_notebooks_exist_and_match_their_builder():
         )
 
 
+def _images(book) -> list:
+    return [o for c in book.cells if c.cell_type == "code" for o in c.get("outputs", [])
+            if "image/png" in o.get("data", {})]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_stored_notebook_is_executed_with_its_outputs(name):
+    book = nbformat.read(NOTEBOOKS / name, as_version=4)
+    code = [c for c in book.cells if c.cell_type == "code"]
+    not_run = [i for i, c in enumerate(code) if c.get("execution_count") is None]
+    assert not not_run, f"{name}: code cells {not_run} were not executed: run `make notebooks`"
+    assert [c.execution_count for c in code] == list(range(1, len(code) + 1)), (
+        f"{name}: cells not executed top to bottom in one kernel: run `make notebooks`")
+    errors = [o for c in code for o in c.get("outputs", []) if o.get("output_type") == "error"]
+    assert not errors, f"{name}: stored with an error output"
+    assert _images(book), f"{name}: stored without a figure"
+
+
+def test_an_unexecuted_notebook_is_caught():
+    """The stored-output check can fail: the builder's unexecuted notebook has none."""
+    builder = _builder()
+    book = builder.nb(builder.NOTEBOOKS[NAMES[0]])
+    assert all(c.get("execution_count") is None for c in book.cells if c.cell_type == "code")
+    assert not _images(book)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs(name, monkeypatch):
@@ -60,6 +87,4 @@ def test_notebook_runs(name, monkeypatch):
     errors = [o for c in book.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]
     assert not errors
-    images = [o for c in book.cells if c.cell_type == "code" for o in c.get("outputs", [])
-              if "image/png" in o.get("data", {})]
-    assert images, f"{name} shows no figure"
+    assert _images(book), f"{name} shows no figure"
