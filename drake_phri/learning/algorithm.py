@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drake_phri.learning.backup import sweep_targets
+from drake_phri.learning.backup import planning_prediction, sweep_targets
 from drake_phri.learning.config import LearningConfig
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.data import Transitions
@@ -163,10 +163,8 @@ class Learner:
         points = self.data_points(new, np.random.default_rng(q_seed))
         if state.q is None:
             q = GPQFunction(c.q, c.seed, cost, c.gamma, c.action_weights)
-            mu, cov = fm.predict_batch(
-                points[:, :STATE_DIM], points[:, STATE_DIM:],
-                residual_mean=not c.q.plan_on_physics_mean,
-            )
+            mu, cov = planning_prediction(fm, c.q, cost.pose_reference,
+                                          points[:, :STATE_DIM], points[:, STATE_DIM:])
             immediate = cost.expected(mu, cov) + q.action_cost(points[:, STATE_DIM:])
             q.initialise(points, immediate, seed=q_seed)
             state.initial_policy = UCBPolicy.from_q(q, c.ucb)

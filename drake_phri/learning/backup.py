@@ -38,7 +38,14 @@ import numpy as np
 
 from drake_phri.learning.action_slice import SEARDModel
 from drake_phri.learning.search import SearchSettings, search_coordinates
-from drake_phri.learning.vectors import ACTION_DIM, STATE_DIM
+from drake_phri.learning.vectors import (
+    ACTION_DIM,
+    D_DOT,
+    DELTA_D,
+    POSE_INDICES,
+    STATE_DIM,
+    D,
+)
 
 MAX_GRID = 2000  # actions in the backup's grid at most
 
@@ -60,6 +67,39 @@ def action_grid(xi, search: SearchSettings | None, points_per_axis: int,
         mesh = np.meshgrid(*axes, indexing="ij")
         V[:, free] = np.stack([m.ravel() for m in mesh], axis=1)
     return V @ B.T
+
+
+def planning_prediction(fm, q_config, pose_reference, states: np.ndarray,
+                        actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The next-state distribution (M, 7), (M, 7, 7) the Q update plans with.
+
+    With `plan_on_physics_mean` (the default): the physics model (the physics mean with the
+    GPs' noise variance, forward_model.py), shifted so that the task's equilibrium (the
+    pose at pose_reference, delta_d = d_dot = 0, no action) is a fixed point of the pose,
+    d (with delta_d) and d_dot. The physics mean is linear, so the shift is one constant:
+    it drops the model's constant terms (its intercepts and the residuals' mean), as
+    model_lqr.py does. Why: Q's quadratic mean is centred at the equilibrium without a
+    linear term (q_mean.py); with the constants, Q's targets are a quadratic plus a linear
+    part, which that fit aliases into its quadratic weights. Measured at a training seed
+    whose exploration left the ball at the end stops half the time (the ball's velocity
+    changed by -0.059 per period at the equilibrium): the fitted gains were [15.8, 6.5,
+    6.8] against the model LQR's [3.6, 0.43, 0.50], shifted [3.55, 0.41, 0.48], residual
+    RMS 0.098 -> 0.0038 (docs/learning.md). Without it (the paper preset): the GPs'
+    predictive mean and variance as they are."""
+    S = np.atleast_2d(np.asarray(states, dtype=float))
+    A = np.atleast_2d(np.asarray(actions, dtype=float))
+    if not q_config.plan_on_physics_mean:
+        return fm.predict_batch(S, A, residual_mean=True)
+    mu, cov = fm.predict_batch(S, A, residual_mean=False)
+    s_eq = S[0].copy()
+    s_eq[list(POSE_INDICES)] = np.asarray(pose_reference, dtype=float)
+    s_eq[DELTA_D] = 0.0
+    s_eq[D_DOT] = 0.0
+    mu_eq, _ = fm.predict_batch(s_eq[None], np.zeros((1, ACTION_DIM)), residual_mean=False)
+    shifted = list(POSE_INDICES) + [DELTA_D, D, D_DOT]
+    mu = mu.copy()
+    mu[:, shifted] -= (mu_eq[0] - s_eq)[shifted]
+    return mu, cov
 
 
 def search_directions(xi, search: SearchSettings | None) -> np.ndarray:
@@ -107,9 +147,8 @@ def sweep_targets(q, fm, xi, search: SearchSettings | None, sweeps: int,
     q.config.bootstrap_through_gp it is a grid min over E[m + GP residual] (the paper's
     zero-mean Q has nothing else). grid_points: the grid's actions per coordinate."""
     X = q.inputs
-    mu, cov = fm.predict_batch(
-        X[:, :STATE_DIM], X[:, STATE_DIM:], residual_mean=not q.config.plan_on_physics_mean
-    )
+    mu, cov = planning_prediction(fm, q.config, q.cost.pose_reference, X[:, :STATE_DIM],
+                                  X[:, STATE_DIM:])
     immediate = q.cost.expected(mu, cov) + q.action_cost(X[:, STATE_DIM:])
     targets = np.clip(immediate, 0.0, cap)
     if q.gamma == 0.0:

@@ -6,7 +6,7 @@ import pytest
 from _learning_toys import toy_data
 from scipy.optimize import minimize, minimize_scalar
 
-from drake_phri.learning.backup import sweep_targets
+from drake_phri.learning.backup import planning_prediction, sweep_targets
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
 from drake_phri.learning.q_function import GPQFunction, QConfig
@@ -121,7 +121,9 @@ def test_sweep_matches_a_point_by_point_backup(setup):
     targets = sweep_targets(q, fm, XI, search, 1, 21, cap=1e9)
     X = q0.inputs
     for i in (0, 17, 99):
-        mu, cov = fm.predict(X[i, :7], X[i, 7:], residual_mean=False)
+        mu, cov = planning_prediction(fm, q0.config, cost.pose_reference, X[i:i + 1, :7],
+                                      X[i:i + 1, 7:])
+        mu, cov = mu[0], cov[0]
 
         def on_pivot_line(v, mu=mu, cov=cov):  # a = [0, L v, v], L = 1 m
             return q0.mean.expected_grid(mu[None], cov[None], np.array([[0.0, v, v]]))[0, 0]
@@ -210,3 +212,29 @@ def test_min_over_actions_is_the_exact_unbounded_minimum():
     state_only = QuadraticMean(cols[:3], np.zeros(3), np.ones(3), 0.1, np.eye(3))
     np.testing.assert_allclose(state_only.min_over_actions(means, covs, D),
                                state_only.expected_grid(means, covs, np.zeros((1, 3)))[:, 0])
+
+
+def test_the_planning_model_is_the_physics_model_with_the_equilibrium_a_fixed_point(setup):
+    """planning_prediction: the physics model (noise variance) shifted by one constant, so
+    that the equilibrium (pose reference, delta_d = d_dot = 0, no action) maps to itself
+    in the pose, d, delta_d and d_dot; tau is not shifted; the paper's planning (the GP)
+    is unchanged."""
+    from dataclasses import replace
+
+    data, fm, cost, q0 = setup
+    S, A = data.states[:20], data.actions[:20]
+    mu, cov = planning_prediction(fm, q0.config, cost.pose_reference, S, A)
+    mu0, cov0 = fm.predict_batch(S, A, residual_mean=False)
+    np.testing.assert_array_equal(cov, cov0)
+    shift = mu0 - mu
+    np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape), atol=1e-12)
+    assert np.all(shift[:, 6] == 0.0)  # tau
+    np.testing.assert_allclose(shift[:, 3], shift[:, 4], atol=1e-15)  # delta_d follows d
+    eq = S[5].copy()
+    eq[:3] = cost.pose_reference
+    eq[3] = eq[5] = 0.0
+    nxt, _ = planning_prediction(fm, q0.config, cost.pose_reference, eq[None], np.zeros((1, 3)))
+    np.testing.assert_allclose(nxt[0][[0, 1, 2, 3, 5]], eq[[0, 1, 2, 3, 5]], atol=1e-12)
+    paper = replace(q0.config, plan_on_physics_mean=False)
+    gp_mu, _ = planning_prediction(fm, paper, cost.pose_reference, S, A)
+    np.testing.assert_array_equal(gp_mu, fm.predict_batch(S, A, residual_mean=True)[0])
