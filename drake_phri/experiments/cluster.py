@@ -93,7 +93,7 @@ def joblib_backend(backend: str | None, address: str | None = None,
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
             else:
                 ray.init(address=address, log_to_driver=False)
-        except ConnectionError as err:
+        except (ConnectionError, RuntimeError, ValueError) as err:
             raise ClusterError(f"--address {address}: no Ray cluster ({err})") from None
     register_ray()
     try:
