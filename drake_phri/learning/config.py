@@ -53,8 +53,9 @@ class LearningConfig:
     # Ours (0 = the paper's): added to cost_weights' d_dot weight in the cost Q learns
     # (s^2 per scaled unit^2). With the paper's 0.2 alone the optimum overshoots more (the
     # LQR of learned models: up to 12 %, docs/learning.md "the cost Q learns"); 10 seeds
-    # with 0.4: median 1.03 x PD's, overshoot up to 13 %; with 0.8: 1.12 x PD's (one seed
-    # failed), overshoot up to 43 %.
+    # with 0.4: median 1.03 x PD's, overshoot up to 13 % (11.7 % with the shifted planning
+    # model); with 0.8: 1.12 x PD's (one seed failed, before that shift), overshoot up to
+    # 43 %.
     d_dot_weight: float = 0.4
     # Ours (false = the paper's: later iterations run the policy as it is): later
     # iterations collect with the policy's action plus the exploration's excitation
