@@ -12,7 +12,8 @@ One iteration:
      reference);
   4. the Q update: `q.sweeps` sweeps of E[c(s')] + a^T W_a a + gamma min_a' E[m(s', a')]
      over all Q points (backup.py; m = Q's quadratic mean, the min exact, s' from the
-     physics model); then E simulated episodes of H steps on the forward
+     physics model shifted to the equilibrium, backup.planning_prediction); then E
+     simulated episodes of H steps on the forward
      model from start states drawn from the data: epsilon-greedy actions (greedy = argmin_a
      of the Q mean, random = uniform over the search coordinates' box), s' sampled from
      the forward model; every visited [s, a] goes through the novelty rule;

@@ -76,7 +76,8 @@ class QConfig:
     # default); the paper preset's zero-mean Q needs it.
     bootstrap_through_gp: bool = False
     # The update's next states come from the forward model's physics model (its physics
-    # mean with the GPs' noise variance), not the GPs' predictive mean and variance
+    # mean with the GPs' noise variance, shifted so that the equilibrium is a fixed point:
+    # backup.planning_prediction), not the GPs' predictive mean and variance
     # (forward_model.py says why); false in the paper preset, whose forward model has no
     # physics mean.
     plan_on_physics_mean: bool = True
