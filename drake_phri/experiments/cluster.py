@@ -73,15 +73,14 @@ def joblib_backend(backend: str | None, address: str | None = None,
                 cluster = stack.enter_context(distributed.LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True,
                     dashboard_address=None))
-                client = stack.enter_context(distributed.Client(cluster))
+                stack.enter_context(distributed.Client(cluster))
             else:
                 try:
-                    client = stack.enter_context(distributed.Client(address, timeout=30))
+                    stack.enter_context(distributed.Client(address, timeout=30))
                 except OSError as err:
                     raise ClusterError(f"--address {address}: no Dask scheduler ({err})") from None
             with parallel_config(backend="dask", wait_for_workers_timeout=60):
                 yield
-            client.close()
         return
     ray = _import("ray")
     from ray.util.joblib import register_ray

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_phri.experiments.viewer import DEFAULT_HOST
+
 CONTROLLERS = ("passive", "pd", "constant")
 LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "true_ball_state")
 PROGRESS_STEP = 1.0  # s of simulated time between progress updates
@@ -159,7 +161,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--meshcat", action="store_true", help="show it live in Meshcat")
     parser.add_argument(
         "--meshcat-host",
-        default="localhost",
+        default=DEFAULT_HOST,
         help="interface Meshcat listens on (default localhost; 0.0.0.0 or * opens it to the "
         "network)",
     )
