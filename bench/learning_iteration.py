@@ -9,9 +9,14 @@ Target: < 20 s per iteration.
 
 Part 2: the Q operations at N Q points: "set targets" (one backup sweep's refit: the
 quadratic mean and the GP's weights for new targets, no refactorisation) and "join" (the
-novelty rule admits a point: Cholesky extension), against the peer "full refit per
+novelty rule admits a point: Cholesky extension in place), against the peer "full refit per
 update": set_data on the updated targets (Cholesky from scratch, O(N^3)). The slope of
-log(time) over log(N) shows the order (2 vs 3).
+log(time) over log(N) shows the order (2 vs 3). "first join" is the first of the joins
+after the factorisation, which also grows the factor's buffer (GrowingCholesky: one O(N^2)
+copy per 1.5x growth); the other columns are medians.
+Target: a join costs at most 4.5x more per doubling of N from 1000 to 4000 points (O(N^2)
+is 4x), both sizes measured in the same run (from the smallest to the largest size when
+1000 or 4000 is not among --sizes).
 
 Usage: .venv/bin/python bench/learning_iteration.py [--sizes 250 500 1000 2000 4000]
 """
@@ -74,10 +79,10 @@ def part_updates(sizes: list[int], repeats: int) -> None:
     cost = QuadraticCost()
     targets = cost(data.next_states)
     print(
-        "\n| Q points | set targets ms | join ms | full refit per update ms "
+        "\n| Q points | set targets ms | join ms | first join ms | full refit per update ms "
         "| refit / set targets | local slope set targets / join / refit |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     rows = []
     for n in sizes:
         q = GPQFunction(QConfig(budget=n + repeats + 5, n_restarts=0, max_fit_points=300))
@@ -109,6 +114,7 @@ def part_updates(sizes: list[int], repeats: int) -> None:
             peer.set_data(g.X_train_, y)
             t_full.append(time.perf_counter() - t0)
         re, jo, fu = (np.median(v) * 1e3 for v in (t_re, t_join, t_full))
+        first = t_join[0] * 1e3
         rows.append((n, re, jo, fu))
         if len(rows) > 1:
             (n0, *a), (n1, *b) = rows[-2], rows[-1]
@@ -116,11 +122,27 @@ def part_updates(sizes: list[int], repeats: int) -> None:
             local = " / ".join(f"{v:.2f}" for v in sl)
         else:
             local = "-"
-        print(f"| {n} | {re:.2f} | {jo:.2f} | {fu:.2f} | {fu / re:.1f} | {local} |", flush=True)
+        print(
+            f"| {n} | {re:.2f} | {jo:.2f} | {first:.2f} | {fu:.2f} | {fu / re:.1f} | {local} |",
+            flush=True,
+        )
     logn = np.log([r[0] for r in rows])
     for name, col in (("set targets", 1), ("join", 2), ("full refit", 3)):
         slope = np.polyfit(logn, np.log([r[col] for r in rows]), 1)[0]
         print(f"log-log slope {name}: {slope:.2f}")
+    if len(rows) > 1:
+        by_n = {r[0]: r for r in rows}
+        lo, hi = (1000, 4000) if 1000 in by_n and 4000 in by_n else (rows[0][0], rows[-1][0])
+        doublings = np.log2(hi / lo)
+        for name, col, target in (("join", 2, 4.5), ("set targets", 1, None)):
+            per = (by_n[hi][col] / by_n[lo][col]) ** (1.0 / doublings)
+            verdict = "" if target is None else (
+                f" (target <= {target}x: {'met' if per <= target else 'MISSED'})"
+            )
+            print(
+                f"{name}: {by_n[hi][col] / by_n[lo][col]:.1f}x from {lo} to {hi} points, "
+                f"{per:.2f}x per doubling{verdict}"
+            )
 
 
 def main() -> int:

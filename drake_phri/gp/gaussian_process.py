@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.optimize import minimize
 
 from ._validation import check_bounds, check_positive, check_X, check_y
@@ -17,14 +18,13 @@ from .kernels import _se_ard, scaled_sqdist
 from .linalg import (
     JITTER_LADDER,
     CholeskyError,
+    GrowingCholesky,
     cho_solve_lower,
-    cholesky_append,
     cholesky_delete,
     cholesky_insert,
     cholesky_inverse,
     jittered_cholesky,
     matmul,
-    solve_lower,
 )
 from .uncertain import expected_mean_and_gradient, predict_uncertain_multi
 
@@ -129,7 +129,7 @@ class GaussianProcess:
             raise NotFittedError("GaussianProcess has no hyperparameters: call fit first")
 
     def _check_fitted(self) -> None:
-        if not hasattr(self, "L_"):
+        if not hasattr(self, "_chol"):
             raise NotFittedError(
                 "GaussianProcess is not fitted: call fit(X, y) or set_data(X, y) first"
             )
@@ -150,13 +150,23 @@ class GaussianProcess:
         L, jitter = jittered_cholesky(K, "K(X, X) + noise")
         self.X_train_ = X.copy()
         self.y_train_ = y.copy()
-        self.L_ = L
+        self._set_factor(L)
         self.jitter_ = jitter
         self._update_alpha()
 
-    def _update_alpha(self) -> None:
-        """alpha_ = K^-1 y and the log marginal likelihood from L_, O(N^2)."""
-        self.alpha_ = cho_solve_lower(self.L_, self.y_train_)
+    @property
+    def L_(self) -> np.ndarray:
+        """Lower Cholesky factor of K (N, N), read-only (a view of the growing factor)."""
+        return self._chol.L
+
+    def _set_factor(self, L: np.ndarray) -> None:
+        self._chol = GrowingCholesky(L)
+
+    def _update_alpha(self, z: np.ndarray | None = None) -> None:
+        """alpha_ = K^-1 y and the log marginal likelihood from the factor, O(N^2); z = L^-1 y
+        when the caller has it (add_points extends the previous one), else solved here."""
+        self._z = self._chol.solve(self.y_train_) if z is None else z
+        self.alpha_ = self._chol.solve_transposed(self._z)
         n = self.y_train_.shape[0]
         self.log_marginal_likelihood_ = float(
             -0.5 * self.y_train_ @ self.alpha_
@@ -264,7 +274,7 @@ class GaussianProcess:
         mean = Ks @ self.alpha_
         if not (return_std or return_cov):
             return mean
-        V = solve_lower(self.L_, Ks.T)
+        V = self._chol.solve(Ks.T)
         noise = self.noise_std_**2 if include_noise else 0.0
         if return_std:
             var = self.signal_std_**2 + noise - np.einsum("ij,ij->j", V, V)
@@ -287,7 +297,7 @@ class GaussianProcess:
         Ka = Ks @ self.alpha_
         mean = Ka
         dmean = -(Xsc * Ka[:, None] - matmul(Ks, self.alpha_[:, None] * Xc)) / ell2
-        beta = cho_solve_lower(self.L_, Ks.T)  # (N, M)
+        beta = self._chol.cho_solve(Ks.T)  # (N, M)
         P = Ks * beta.T
         noise = self.noise_std_**2 if include_noise else 0.0
         var = self.signal_std_**2 + noise - P.sum(axis=1)
@@ -325,7 +335,8 @@ class GaussianProcess:
         return JITTER_LADDER[1] * (self.signal_std_**2 + self.noise_std_**2)
 
     def add_points(self, X_new, y_new) -> GaussianProcess:
-        """Append points, keep hyperparameters; O(N^2 M) Cholesky extension."""
+        """Append points, keep hyperparameters; O(N^2 M): the factor is extended in place
+        (GrowingCholesky) and alpha_ takes one triangular solve (L^-1 y is extended)."""
         self._check_fitted()
         X_new = check_X("X_new", X_new, self.X_train_.shape[1])
         y_new = check_y("y_new", y_new, X_new.shape[0], "X_new")
@@ -335,12 +346,13 @@ class GaussianProcess:
         X = np.vstack([self.X_train_, X_new])
         y = np.concatenate([self.y_train_, y_new])
         try:
-            L = cholesky_append(self.L_, B, C, self._min_pivot2())
+            L21, L22 = self._chol.append(B, C, self._min_pivot2())
         except CholeskyError:
             self._factorize(X, y)
             return self
-        self.X_train_, self.y_train_, self.L_ = X, y, L
-        self._update_alpha()
+        z_new = solve_triangular(L22, y_new - L21 @ self._z, lower=True, check_finite=False)
+        self.X_train_, self.y_train_ = X, y
+        self._update_alpha(np.concatenate([self._z, z_new]))
         return self
 
     def update_targets(self, y_new_all) -> GaussianProcess:
@@ -374,7 +386,7 @@ class GaussianProcess:
         i = self._check_index(i)
         if self.X_train_.shape[0] == 1:
             raise ValueError("cannot remove the only training point")
-        self.L_ = cholesky_delete(self.L_, i)
+        self._set_factor(cholesky_delete(self.L_, i))
         self.X_train_ = np.delete(self.X_train_, i, axis=0)
         self.y_train_ = np.delete(self.y_train_, i)
         self._update_alpha()
@@ -406,7 +418,8 @@ class GaussianProcess:
         except CholeskyError:
             self._factorize(X, yv)
             return self
-        self.X_train_, self.y_train_, self.L_ = X, yv, L
+        self.X_train_, self.y_train_ = X, yv
+        self._set_factor(L)
         self._update_alpha()
         return self
 

@@ -1,4 +1,5 @@
-"""Cholesky helpers: a jitter ladder, extension, row removal and insertion in O(N^2)."""
+"""Cholesky helpers: a jitter ladder, in-place extension (GrowingCholesky), row removal and
+insertion in O(N^2)."""
 
 from __future__ import annotations
 
@@ -69,31 +70,90 @@ def solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def cho_solve_lower(L: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(L L^T)^-1 b for lower-triangular L, as two triangular solves. (scipy's cho_solve
-    copies a C-ordered factor, as cholesky_append builds, to Fortran order on every call:
-    444 ms at N = 4000 against 15 ms for the two solves, which take either order.)"""
+    """(L L^T)^-1 b for lower-triangular L, as two triangular solves, which take L in either
+    memory order (scipy's cho_solve copies a C-ordered factor to Fortran order on every call:
+    444 ms at N = 4000 against 15 ms for the two solves)."""
     return solve_triangular(L, solve_lower(L, b), lower=True, trans="T", check_finite=False)
 
 
-def cholesky_append(
-    L: np.ndarray, B: np.ndarray, C: np.ndarray, min_pivot2: float = 0.0
-) -> np.ndarray:
-    """Cholesky factor of [[A, B], [B^T, C]] given L = chol(A), in O(N^2 M).
+def _trtrs(A: np.ndarray, n: int, b: np.ndarray, trans: int) -> np.ndarray:
+    """L^-1 b (trans 0) or L^-T b (trans 1) for the lower factor L = A[:n, :n] of a
+    Fortran-ordered A, passed to LAPACK as its first n columns with leading dimension
+    A.shape[0] (no copy of A)."""
+    x, info = lapack.dtrtrs(A[:, :n], b, lower=1, trans=trans)
+    if info != 0:
+        raise CholeskyError(f"triangular solve failed with info={info}")
+    return x
 
-    Raises CholeskyError when the Schur complement is not positive definite or a new squared
-    pivot is <= min_pivot2 (the caller then refactorises with the jitter ladder).
+
+class GrowingCholesky:
+    """Lower Cholesky factor L (n x n) of a matrix that grows by appended rows and columns.
+
+    L is the leading block of a Fortran-ordered (capacity x capacity) buffer: `append`
+    writes the new rows in place, O(N^2 M) with no copy of L, and the capacity grows by
+    GROWTH when full (one O(N^2) copy, amortised O(N) per appended row). Solves hand the
+    buffer to LAPACK with its leading dimension, so they copy nothing either. Rows below n
+    are never read, and the leading n x n block is never written again: a view `L` taken
+    earlier stays valid after later appends.
     """
-    n, m = L.shape[0], C.shape[0]
-    L21 = solve_lower(L, B).T if n else np.zeros((m, 0))
-    schur = C - matmul(L21, L21.T)
-    L22, info = _potrf(schur)
-    if info != 0 or not np.all(np.isfinite(L22)) or not np.all(np.diag(L22) ** 2 > min_pivot2):
-        raise CholeskyError("Schur complement of the appended block is not positive definite")
-    out = np.zeros((n + m, n + m))
-    out[:n, :n] = L
-    out[n:, :n] = L21
-    out[n:, n:] = L22
-    return out
+
+    GROWTH = 1.5
+
+    def __init__(self, L: np.ndarray) -> None:
+        if L.ndim != 2 or L.shape[0] != L.shape[1]:
+            raise ValueError(f"L must be square, got shape {L.shape}")
+        self._buf = np.asfortranarray(L, dtype=np.float64)  # potrf's output: no copy
+        self.n = int(L.shape[0])
+
+    @property
+    def capacity(self) -> int:
+        return int(self._buf.shape[0])
+
+    @property
+    def L(self) -> np.ndarray:
+        """The factor (n, n), a read-only view of the buffer."""
+        view = self._buf[: self.n, : self.n]
+        view.flags.writeable = False
+        return view
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        """L^-1 b for b (n,) or (n, k)."""
+        return _trtrs(self._buf, self.n, b, 0)
+
+    def solve_transposed(self, b: np.ndarray) -> np.ndarray:
+        """L^-T b for b (n,) or (n, k)."""
+        return _trtrs(self._buf, self.n, b, 1)
+
+    def cho_solve(self, b: np.ndarray) -> np.ndarray:
+        """(L L^T)^-1 b for b (n,) or (n, k)."""
+        return self.solve_transposed(self.solve(b))
+
+    def append(
+        self, B: np.ndarray, C: np.ndarray, min_pivot2: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Extend L to the factor of [[A, B], [B^T, C]] (B (n, m), C (m, m)) in place, O(N^2 M).
+
+        Returns the new blocks (L21 (m, n), L22 (m, m)). Raises CholeskyError, leaving L as
+        it was, when the Schur complement is not positive definite or a new squared pivot is
+        <= min_pivot2 (the caller then refactorises with the jitter ladder).
+        """
+        n, m = self.n, C.shape[0]
+        L21 = self.solve(B).T if n else np.zeros((m, 0))
+        schur = C - matmul(L21, L21.T)
+        L22, info = _potrf(schur)
+        if info != 0 or not np.all(np.isfinite(L22)) or not np.all(np.diag(L22) ** 2 > min_pivot2):
+            raise CholeskyError("Schur complement of the appended block is not positive definite")
+        if n + m > self.capacity:
+            cap = max(n + m, int(self.GROWTH * self.capacity) + 1)
+            buf = np.zeros((cap, cap), order="F")
+            buf[:n, :n] = self._buf[:n, :n]
+            self._buf = buf
+        # rows n.. of columns ..n+m are zero above the diagonal: the buffer is zeroed when
+        # allocated and those entries were never written
+        self._buf[n : n + m, :n] = L21
+        self._buf[n : n + m, n : n + m] = L22
+        self.n = n + m
+        return L21, L22
 
 
 def _rank_one_update(

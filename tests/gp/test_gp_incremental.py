@@ -2,7 +2,10 @@
 
 import numpy as np
 import pytest
-from _gp_data import fixed_gp, smooth_data
+from _gp_data import ELL, SF, SN, fixed_gp, smooth_data
+
+from drake_phri.gp import CholeskyError
+from drake_phri.gp.linalg import GrowingCholesky
 
 TOL = 1e-8
 
@@ -133,3 +136,64 @@ def test_cannot_remove_last_point_and_index_checked(data):
         gp.add_points(X[:1], y[:2])
     with pytest.raises(ValueError, match="y_new_all has 3 entries but X_train_ has 40 rows"):
         gp.update_targets(y[:3])
+
+
+def test_one_by_one_adds_across_buffer_growth_equal_full_refit_and_sklearn():
+    """Adds of one and of several points, past several capacity growths of the factor's
+    buffer, equal a full refactorisation and scikit-learn with the same hyperparameters."""
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, WhiteKernel
+    from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+    X, y = smooth_data(90, 3, seed=25)
+    Xs = np.random.default_rng(26).normal(size=(8, 3))
+    gp = fixed_gp(X[:4], y[:4])
+    capacities = {gp._chol.capacity}
+    for i in range(4, 60):
+        gp.add_points(X[i : i + 1], y[i : i + 1])
+        capacities.add(gp._chol.capacity)
+    gp.add_points(X[60:75], y[60:75])
+    gp.add_points(X[75:], y[75:])
+    assert len(capacities) >= 5  # the buffer grew several times
+    assert_same(gp, fixed_gp(X, y), Xs)
+    np.testing.assert_array_equal(np.triu(gp.L_, 1), 0.0)
+    kernel = C(SF**2, "fixed") * RBF(ELL, "fixed") + WhiteKernel(SN**2, "fixed")
+    sk = GaussianProcessRegressor(kernel, alpha=0.0, optimizer=None).fit(X, y)
+    m_sk, s_sk = sk.predict(Xs, return_std=True)
+    m, s = gp.predict(Xs, return_std=True, include_noise=True)
+    np.testing.assert_allclose(m, m_sk, rtol=TOL, atol=1e-12)
+    np.testing.assert_allclose(s, s_sk, rtol=TOL)
+    np.testing.assert_allclose(gp.alpha_, sk.alpha_, rtol=TOL, atol=1e-12)
+    assert gp.log_marginal_likelihood_ == pytest.approx(sk.log_marginal_likelihood(), rel=TOL)
+
+
+def test_factor_view_stays_valid_after_adds_and_is_read_only(data):
+    X, y, _ = data
+    gp = fixed_gp(X[:30], y[:30])
+    gp.add_points(X[30:31], y[30:31])  # grows the buffer
+    view = gp.L_
+    copy = view.copy()
+    gp.add_points(X[31:], y[31:])  # in place, past the view's rows
+    np.testing.assert_array_equal(view, copy)
+    np.testing.assert_array_equal(gp.L_[:31, :31], copy)
+    with pytest.raises(ValueError, match="read-only"):
+        view[0, 0] = 1.0
+
+
+def test_growing_cholesky_against_numpy_and_a_failed_append_changes_nothing():
+    rng = np.random.default_rng(27)
+    A = rng.normal(size=(12, 12))
+    K = A @ A.T + 12 * np.eye(12)
+    f = GrowingCholesky(np.linalg.cholesky(K[:5, :5]))
+    f.append(K[:5, 5:6], K[5:6, 5:6])
+    f.append(K[:6, 6:12], K[6:12, 6:12])
+    np.testing.assert_allclose(f.L, np.linalg.cholesky(K), rtol=1e-12, atol=1e-13)
+    b = rng.normal(size=(12, 2))
+    np.testing.assert_allclose(f.cho_solve(b), np.linalg.solve(K, b), rtol=1e-10)
+    np.testing.assert_allclose(f.solve(b), np.linalg.solve(f.L, b), rtol=1e-10)
+    before, n = f.L.copy(), f.n
+    B = rng.normal(size=(12, 1))
+    with pytest.raises(CholeskyError):  # Schur complement C - |L^-1 B|^2 < 0
+        f.append(B, np.array([[1e-3]]))
+    assert f.n == n
+    np.testing.assert_array_equal(f.L, before)
