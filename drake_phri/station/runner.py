@@ -7,11 +7,14 @@
 Runs in real time (Simulator target realtime rate 1.0). Before anything is sent the
 policy file is checked (a truncated, edited or foreign file is an error) and the
 run waits, at most lcm.first_status_timeout s, for the robot's first valid status.
-Every decision is logged (drake_phri/station/decision_log.py). The run ends after
+Every decision, every rejected message and every SafetyFilter change is logged
+(RunLogCollector -> drake_phri/station/decision_log.py, written by the log's own
+thread; a flood of one kind is folded into counted records). The run ends after
 --duration s, or when the robot has been silent for lcm.silence_timeout s.
 
 Exit status: 0 done; 2 bad input (scenario, policy file); 3 the robot went silent
-during the run; 4 no robot status before the run; 130 interrupted (Ctrl-C).
+during the run; 4 no robot status before the run; 5 FORCE_STOP latched; 6 an error
+inside the loop; 130 interrupted (Ctrl-C); 143 SIGTERM.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import numpy as np
 from pydrake.lcm import DrakeLcm, DrakeLcmInterface
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import (
+    Context,
     Diagram,
     DiagramBuilder,
     EventStatus,
@@ -37,7 +41,7 @@ from pydrake.systems.framework import (
 from drake_phri.learning.artifacts import ArtifactError
 from drake_phri.outputs import check_output_file
 from drake_phri.station import lcm_messages
-from drake_phri.station.decision_log import DecisionLog, DecisionRecorder
+from drake_phri.station.decision_log import DecisionLog, DecisionRecorder, EventFolder
 from drake_phri.station.hardware_station import (
     RECEIVER_NAME,
     load_hardware_scenario,
@@ -45,6 +49,7 @@ from drake_phri.station.hardware_station import (
 )
 from drake_phri.station.policy_side import add_policy_side, make_controller
 from drake_phri.station.scenario import Scenario, ScenarioError
+from drake_phri.station.status_receiver import ReceiverState
 from drake_phri.systems.safety_filter import SafetyFilter, SafetyStatus
 
 EXIT_OK = 0
@@ -91,21 +96,31 @@ def build_hardware_loop(
     scenario: Scenario,
     controller: LeafSystem,
     lcm: DrakeLcmInterface,
-    sink: Callable[[dict], None],
+    collector: RunLogCollector,
 ) -> HardwareLoop:
-    """The closed loop around the hardware station; `sink` gets one row per decision."""
+    """The closed loop around the hardware station; `collector` gets one row per
+    decision (DecisionRecorder, wall_time from its log) and a tick per command period
+    (LogTap)."""
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("hardware_station", make_hardware_station(scenario, lcm))
     side = add_policy_side(builder, station, controller, scenario)
     sensorimotor, safety = side.sensorimotor_state, side.safety_filter
-    recorder = builder.AddNamedSystem("recorder", DecisionRecorder(scenario.control_period, sink))
+    recorder = builder.AddNamedSystem(
+        "recorder",
+        DecisionRecorder(
+            scenario.control_period, collector.row, wall_clock=collector.log.wall_time
+        ),
+    )
     builder.Connect(sensorimotor.GetOutputPort("state"), recorder.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("action"), recorder.GetInputPort("action"))
     builder.Connect(safety.GetOutputPort("ee_velocity_command"), recorder.GetInputPort("command"))
     builder.Connect(safety.GetOutputPort("safety_status"), recorder.GetInputPort("safety_status"))
     builder.Connect(station.GetOutputPort("status_age"), recorder.GetInputPort("status_age"))
+    tap = builder.AddNamedSystem("log_tap", LogTap(1.0 / scenario.lcm.command_rate, collector.tick))
+    builder.Connect(safety.GetOutputPort("safety_status"), tap.GetInputPort("safety_status"))
     diagram = builder.Build()
     diagram.set_name("run_hardware")
+    collector.receiver_system = station.GetSubsystemByName(RECEIVER_NAME)
     return HardwareLoop(diagram, station, controller, safety, lcm)
 
 
@@ -148,21 +163,53 @@ def send_zero_twists(scenario: Scenario, lcm: DrakeLcmInterface, utime: int, sec
         time.sleep(period)
 
 
-class _EventCollector:
-    """The DecisionRecorder's sink: moves each row, the station's status events and the
-    SafetyFilter's status changes into the log."""
+class LogTap(LeafSystem):
+    """Calls `sink(t, safety_status)` every `period` s from t = 0. At the command
+    period these are the instants at which commands are published and the SafetyFilter
+    updates (publish events of one instant see the same values), so every change of
+    the status that was sent is seen.
 
-    def __init__(self, log: DecisionLog):
+    Input port: safety_status (1): the SafetyFilter's SafetyStatus code.
+    """
+
+    def __init__(self, period: float, sink: Callable[[float, int], None]):
+        super().__init__()
+        self._sink = sink
+        self._status = self.DeclareVectorInputPort("safety_status", 1)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
+
+    def _publish(self, context: Context) -> None:
+        self._sink(context.get_time(), int(self._status.Eval(context)[0]))
+
+
+class RunLogCollector:
+    """Moves a run's decisions, the status receiver's events and the SafetyFilter's
+    status changes into a DecisionLog, through an EventFolder (a flood of one kind
+    becomes counted "folded" records). Only appends to in-memory lists and the log's
+    queue: no file I/O on the control thread.
+
+    `row` is the DecisionRecorder's sink, `tick` the LogTap's (it reads the receiver's
+    state from `root_context`, which the caller sets once the Simulator exists);
+    `finish` (the close path) collects what came after the last tick.
+    """
+
+    def __init__(self, log: DecisionLog, folder: EventFolder | None = None):
         self.log = log
-        self.loop: HardwareLoop | None = None
-        self.root_context = None
-        self.written = 0
+        self.folder = folder if folder is not None else EventFolder()
+        self.receiver_system: LeafSystem | None = None  # set by build_hardware_loop
+        self.root_context: Context | None = None
         self.last_safety = SafetyStatus.OK
         self.force_stopped = False  # a FORCE_STOP was seen (the SafetyFilter latches it)
+        self.receiver: ReceiverState | None = None  # the latest state seen
+        self._taken = 0  # receiver events taken from its buffer (its num_events)
+        self._seen: dict[tuple[str, str], int] = {}  # messages listed or folded, per kind
 
-    def receiver_state(self):
+    def row(self, row: dict) -> None:
+        self.log.add_row(row)
+
+    def receiver_state(self) -> ReceiverState:
         """The station's PhriStatusReceiver state (ReceiverState) in the root context."""
-        receiver = self.loop.station.GetSubsystemByName(RECEIVER_NAME)
+        receiver = self.receiver_system
         return receiver.GetOutputPort("status_events").Eval(
             receiver.GetMyContextFromRoot(self.root_context)
         )
@@ -174,34 +221,70 @@ class _EventCollector:
         oldest = max(0.0, min(status.receipt_time, wrench.receipt_time))
         return self.root_context.get_time() - oldest
 
-    def __call__(self, row: dict) -> None:
-        if self.root_context is not None:
-            state = self.receiver_state()
-            new = min(state.num_events - self.written, len(state.events))
-            for event in state.events[len(state.events) - new :]:
-                self.log.add_event(
-                    {
-                        "t": event.time,
-                        "source": event.channel,
-                        "reason": event.reason,
-                        "detail": event.detail,
-                        "age": event.age,
-                    }
-                )
-            self.written = state.num_events
-        safety = SafetyStatus(int(row["safety_status"][0]))
+    def tick(self, t: float, safety_status: int) -> None:
+        """One command period: new receiver events, a SafetyFilter change, folded records
+        of windows that are over."""
+        self._take_receiver_events(t, self.receiver_state())
+        safety = SafetyStatus(safety_status)
         self.force_stopped |= safety == SafetyStatus.FORCE_STOP
         if safety != self.last_safety:
-            self.log.add_event(
+            self._add(
                 {
-                    "t": row["t"],
+                    "t": t,
                     "source": "safety_filter",
                     "reason": safety.name,
                     "detail": f"{self.last_safety.name} -> {safety.name}",
                 }
             )
             self.last_safety = safety
-        self.log.add_row(row)
+        for record in self.folder.due(t):
+            self._write(record)
+
+    def finish(self, t: float, safety_status: int | None) -> None:
+        """The close path: the receiver's events since the last tick and the
+        SafetyFilter's last change (safety_status None: unknown), then every pending
+        folded record."""
+        if self.root_context is not None:
+            if safety_status is None:
+                self._take_receiver_events(t, self.receiver_state())
+            else:
+                self.tick(t, safety_status)
+        for record in self.folder.flush():
+            self._write(record)
+
+    def _take_receiver_events(self, t: float, receiver: ReceiverState) -> None:
+        if receiver is self.receiver:
+            return  # nothing new (the receiver makes a new state per update)
+        self.receiver = receiver
+        new = receiver.num_events - self._taken
+        for event in receiver.events[len(receiver.events) - min(new, len(receiver.events)) :]:
+            kind = (event.channel, event.reason)
+            self._seen[kind] = self._seen.get(kind, 0) + event.count
+            record = {
+                "t": event.time,
+                "source": event.channel,
+                "reason": event.reason,
+                "detail": event.detail,
+                "age": event.age,
+            }
+            if event.count != 1:
+                record["count"] = event.count
+            self._add(record)
+        self._taken = receiver.num_events
+        # Events that left the receiver's buffer before this tick: known by count only.
+        for (source, reason), total in receiver.counts.items():
+            missing = total - self._seen.get((source, reason), 0)
+            if missing > 0:
+                self._seen[(source, reason)] = total
+                for record in self.folder.add_count(source, reason, missing, t):
+                    self._write(record)
+
+    def _add(self, event: dict) -> None:
+        for record in self.folder.add(event):
+            self._write(record)
+
+    def _write(self, record: dict) -> None:
+        self.log.add_event({**record, "wall_time": self.log.wall_time()})
 
 
 @dataclass
@@ -260,9 +343,8 @@ def run_on_robot(
     """Waits (bounded) for the robot, runs `controller` in real time for `duration` s
     or until the robot is silent for lcm.silence_timeout s, sends zero twists, closes
     `log`. Never raises for a robot problem: the RunResult says what happened."""
-    collector = _EventCollector(log)
+    collector = RunLogCollector(log)
     loop = build_hardware_loop(scenario, controller, lcm, collector)
-    collector.loop = loop
     if not wait_for_status(scenario, lcm, scenario.lcm.first_status_timeout):
         log.close(exit="no_robot")
         return RunResult("no_robot", 0.0, 0, log.path)
@@ -302,6 +384,7 @@ def run_on_robot(
             send_zero_twists(scenario, lcm, int(round(t_end * 1e6)) + 1)
         finally:
             _install_sigterm(previous)
+    _collect_last_events(loop, collector, context)
     if silent and outcome == "done":
         outcome = "robot_silent"
     elif outcome == "done" and collector.force_stopped:
@@ -316,6 +399,33 @@ def run_on_robot(
         silent.get("silence", float("nan")),
         error,
     )
+
+
+def _collect_last_events(loop: HardwareLoop, collector: RunLogCollector, context) -> None:
+    """The close path's share of the log: what the receiver and the SafetyFilter did
+    after the last LogTap tick, and the pending folded records. After an error inside
+    the loop the SafetyFilter's status may not evaluate (it reads the controller): the
+    receiver's events are collected without it."""
+    t = context.get_time()
+    try:
+        status = int(
+            loop.safety.GetOutputPort("safety_status").Eval(
+                loop.safety.GetMyContextFromRoot(context)
+            )[0]
+        )
+    except Exception:  # noqa: BLE001 (the run's error is already recorded)
+        status = None
+    try:
+        collector.finish(t, status)
+    except Exception as err:  # noqa: BLE001 (the log must still close)
+        collector.log.add_event(
+            {
+                "t": t,
+                "source": "run_log",
+                "reason": "not_collected",
+                "detail": f"the last events could not be collected: {type(err).__name__}: {err}",
+            }
+        )
 
 
 def _install_sigterm(handler):
@@ -339,8 +449,9 @@ def main(args: argparse.Namespace) -> int:
     except ScenarioError as err:
         return _fail(str(err), EXIT_BAD_INPUT)
     if not (math.isfinite(args.duration) and args.duration > 0):
-        return _fail(f"--duration must be a finite number > 0 s, got {args.duration}",
-                     EXIT_BAD_INPUT)
+        return _fail(
+            f"--duration must be a finite number > 0 s, got {args.duration}", EXIT_BAD_INPUT
+        )
     try:
         check_output_file(args.log, "--log")
     except ValueError as err:

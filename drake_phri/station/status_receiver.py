@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -29,7 +29,13 @@ _DECODERS: tuple[Callable[[bytes], Decoded], ...] = (
     decode_wrist_wrench,
     decode_ball_measurement,
 )
-MAX_EVENTS_KEPT = 100
+# Events kept in the state for a reader (the run log drains them every command period,
+# more often than the receiver can fill this; `counts` covers every event regardless).
+MAX_EVENTS_KEPT = 256
+# The receiver's own log lines (logger drake_phri.hardware): at most this many per kind
+# (channel, reason) per LOG_WINDOW s; the run log counts every event.
+LOG_PER_WINDOW = 5
+LOG_WINDOW = 1.0  # s, receiver clock
 # s: a message's utime may run ahead of the local time elapsed since the last accepted
 # one by at most this much (jitter, and the runner falling behind real time under load);
 # a bigger jump is a garbage timestamp (bad_utime).
@@ -51,9 +57,11 @@ class StatusEvent(NamedTuple):
     time: float  # s, receiver clock (context time)
     channel: str  # one of CHANNELS
     # lcm_messages.REASONS, or old_utime | bad_utime | reanchored | stale | recovered
+    # | unread (messages that left the subscriber's history before an update read them)
     reason: str
     detail: str
     age: float = math.nan  # s since the channel's latest valid message (stale events)
+    count: int = 1  # messages the event stands for (> 1 for unread only)
 
 
 @dataclass(frozen=True)
@@ -74,9 +82,18 @@ class _Channel:
 
 @dataclass(frozen=True)
 class ReceiverState:
+    """Immutable (a new one per update, `counts` included), so copies share it."""
+
     channels: tuple[_Channel, ...]
     events: tuple[StatusEvent, ...] = ()  # the latest MAX_EVENTS_KEPT
     num_events: int = 0  # all events since start
+    # (channel, reason) -> messages of that kind since start (the sum of event.count)
+    counts: Mapping[tuple[str, str], int] = field(default_factory=dict)
+
+    def __deepcopy__(self, memo) -> ReceiverState:
+        # Drake copies abstract state with deepcopy at every update: an immutable
+        # state can be shared (a real copy of 100 events cost ~0.4 ms per update).
+        return self
 
 
 class PhriStatusReceiver(LeafSystem):
@@ -97,8 +114,11 @@ class PhriStatusReceiver(LeafSystem):
       status_age (1): seconds since the older of the latest valid robot status and
         wrench messages; +inf before both arrived or while either channel's latest
         message is invalid.
-      status_events (abstract ReceiverState): events (rejections, staleness), for logs.
-    Every message is processed once, in order of arrival; one with the same bytes as
+      status_events (abstract ReceiverState): events (rejections, staleness), for logs:
+        the latest MAX_EVENTS_KEPT, and `counts` of every kind since start.
+    Every message in the subscriber's history is processed once, in order of arrival
+    (work per message: one decode and at most one event; messages that left the
+    history unread are counted as one "unread" event); one with the same bytes as
     the previous is a repeat and ignored; a message is accepted when it decodes,
     validates, and its utime is later than the last accepted one but not further ahead
     of it than the local time elapsed since + MAX_CLOCK_LEAD, or when it is the
@@ -111,6 +131,8 @@ class PhriStatusReceiver(LeafSystem):
         if period <= 0 or status_timeout <= 0 or ball_timeout <= 0:
             raise ValueError("period, status_timeout and ball_timeout must be > 0")
         self._timeouts = (status_timeout, status_timeout, ball_timeout)
+        self._period = period
+        self._log_windows: dict[tuple[str, str], tuple[float, int]] = {}
         self._inputs = [
             self.DeclareAbstractInputPort(f"{name}_bytes", AbstractValue.Make(()))
             for name in CHANNELS
@@ -142,7 +164,16 @@ class PhriStatusReceiver(LeafSystem):
         events: list[StatusEvent] = []
         for i, name in enumerate(CHANNELS):
             channel = channels[i]
-            for seq, raw in self._inputs[i].Eval(context):
+            history = self._inputs[i].Eval(context)
+            if history and history[0][0] > channel.seq + 1:
+                # more messages arrived between two updates than the history holds
+                missed = history[0][0] - channel.seq - 1
+                detail = (
+                    f"{missed} messages left the subscriber's history before an update read "
+                    f"them (more than {len(history)} in {self._period:g} s)"
+                )
+                events.append(StatusEvent(t, name, "unread", detail, count=missed))
+            for seq, raw in history:
                 if seq <= channel.seq:
                     continue  # processed at an earlier update
                 if raw == channel.raw:  # the same bytes again: a repeat, not news
@@ -162,11 +193,33 @@ class PhriStatusReceiver(LeafSystem):
                 events.append(StatusEvent(t, name, "stale", detail, age))
                 channel = replace(channel, stale_reported=True)
             channels[i] = channel
+        counts = dict(old.counts) if events else old.counts  # never changed in place
         for event in events:
-            LOGGER.warning("t=%.3f %s: %s: %s", *event[:4])
-        kept = (old.events + tuple(events))[-MAX_EVENTS_KEPT:]
-        new = ReceiverState(tuple(channels), kept, old.num_events + len(events))
+            kind = (event.channel, event.reason)
+            counts[kind] = counts.get(kind, 0) + event.count
+            self._log(event)
+        kept = (old.events + tuple(events))[-MAX_EVENTS_KEPT:] if events else old.events
+        new = ReceiverState(tuple(channels), kept, old.num_events + len(events), counts)
         state.get_mutable_abstract_state(self._state_index).set_value(new)
+
+    def _log(self, event: StatusEvent) -> None:
+        """A warning on logger drake_phri.hardware, at most LOG_PER_WINDOW per kind per
+        LOG_WINDOW s (a log side effect only: the state and the run log count all)."""
+        kind = (event.channel, event.reason)
+        start, n = self._log_windows.get(kind, (-math.inf, 0))
+        if event.time >= start + LOG_WINDOW:
+            start, n = event.time, 0
+        self._log_windows[kind] = (start, n + 1)
+        if n < LOG_PER_WINDOW:
+            LOGGER.warning("t=%.3f %s: %s: %s", *event[:4])
+        elif n == LOG_PER_WINDOW:
+            LOGGER.warning(
+                "t=%.3f %s: more %s events until t=%.3f are counted, not printed",
+                event.time,
+                event.channel,
+                event.reason,
+                start + LOG_WINDOW,
+            )
 
     @staticmethod
     def _receive(name: str, i: int, channel: _Channel, seq: int, raw: bytes, t: float):
@@ -198,11 +251,14 @@ class PhriStatusReceiver(LeafSystem):
             )
             count = (channel.pending_count + 1 if consistent else 1) if could_reanchor else 0
             if count < REANCHOR_COUNT:
-                pending = replace(rejected, pending_utime=decoded.utime, pending_time=t,
-                                  pending_count=count)
+                pending = replace(
+                    rejected, pending_utime=decoded.utime, pending_time=t, pending_count=count
+                )
                 return pending, StatusEvent(t, name, reason, detail)
             event = StatusEvent(
-                t, name, "reanchored",
+                t,
+                name,
+                "reanchored",
                 f"{REANCHOR_COUNT} consistent messages ({reason} against the last accepted "
                 f"utime {channel.utime} us): now on utime {decoded.utime} us",
             )
@@ -212,8 +268,9 @@ class PhriStatusReceiver(LeafSystem):
         if name == "ball_measurement" and decoded.values[2] == 1.0:
             held = (float(decoded.values[0]), float(decoded.values[1]))
         values = tuple(float(v) for v in decoded.values)
-        return _Channel(seq, raw, decoded.utime, values, t, True, False, held,
-                        prev_utime=channel.utime), event
+        return _Channel(
+            seq, raw, decoded.utime, values, t, True, False, held, prev_utime=channel.utime
+        ), event
 
     def _values(self, context: Context, i: int) -> np.ndarray:
         channel = self._state(context).channels[i]

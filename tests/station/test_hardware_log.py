@@ -12,6 +12,7 @@ from drake_phri.station.decision_log import DecisionLog, load_hardware_log, log_
 def _row(k):
     return {
         "t": 0.25 * k,
+        "wall_time": 100.0 + 0.25 * k,
         "state": [0.8, 0.9, 0.01 * k, 0.1 - 0.01 * k, 0.6, 0.0, 7.5],
         "action": [0.0, 0.01 * k, -0.02 * k],
         "command": [0.0, 0.01 * k, -0.02 * k],
@@ -43,6 +44,7 @@ def test_a_crashed_run_leaves_every_row_but_the_one_being_written(tmp_path):
     log = DecisionLog(tmp_path / "hw.npz")
     for k in range(4):
         log.add_row(_row(k))
+    log.flush()  # the writer thread wrote them
     # The process dies: no close(); the last line is cut in the middle.
     with open(log.jsonl_path, "a", encoding="utf-8") as f:
         f.write('{"row": {"t": 1.0, "state": [0.8, ')
