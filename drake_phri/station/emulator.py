@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import math
 import signal
 import sys
 from collections.abc import Callable
@@ -119,11 +120,20 @@ def make_robot_emulator(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", type=Path, required=True, help="scenario YAML")
+    parser.add_argument(
+        "--scenario",
+        type=Path,
+        required=True,
+        help="scenario YAML: a path, or a name in the package's diagrams/ (hardware_pr2)",
+    )
     parser.add_argument(
         "--duration", type=float, default=float("inf"), help="seconds to run (default: forever)"
     )
-    parser.add_argument("--lcm-url", default=None, help="override the scenario's lcm.url")
+    parser.add_argument(
+        "--lcm-url",
+        default=None,
+        help="override the scenario's lcm.url (udpm://GROUP:PORT?ttl=N or memq://)",
+    )
     parser.add_argument(
         "--realtime-rate", type=float, default=1.0, help="target realtime rate (1 = real time)"
     )
@@ -142,12 +152,20 @@ def main(args: argparse.Namespace) -> int:
     except ScenarioError as err:
         print(f"drake-phri emulate-robot: {err}", file=sys.stderr)
         return 2
-    if not args.duration > 0 or not args.realtime_rate > 0:
+    if not args.duration > 0 or not (math.isfinite(args.realtime_rate) and args.realtime_rate > 0):
         print(
-            "drake-phri emulate-robot: --duration and --realtime-rate must be > 0", file=sys.stderr
+            "drake-phri emulate-robot: --duration must be > 0 s (inf: forever) and "
+            f"--realtime-rate a finite number > 0, got {args.duration} and {args.realtime_rate}",
+            file=sys.stderr,
         )
         return 2
-    lcm = DrakeLcm(scenario.lcm.url)
+    try:
+        lcm = DrakeLcm(scenario.lcm.url)
+    except RuntimeError as err:  # e.g. no multicast route (docs/hardware_protocol.md, Bus)
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        print(f"drake-phri emulate-robot: lcm.url '{scenario.lcm.url}': LCM cannot open the "
+              f"bus ({first})", file=sys.stderr)
+        return 2
     diagram = make_robot_emulator(scenario, lcm)
     simulator = Simulator(diagram)
     simulator.set_target_realtime_rate(args.realtime_rate)

@@ -25,7 +25,13 @@ from pydrake.systems.lcm import (
 
 from drake_phri.station.command_sender import PhriCommandSender
 from drake_phri.station.lcm_raw import RawLcmHistorySerializer
-from drake_phri.station.scenario import LcmConfig, Scenario, ScenarioError, load_scenario
+from drake_phri.station.scenario import (
+    LcmConfig,
+    Scenario,
+    ScenarioError,
+    check_lcm_url,
+    load_scenario,
+)
 from drake_phri.station.status_receiver import PhriStatusReceiver
 
 # Ports a hardware station exports (DESIGN.md's station ports + status_age).
@@ -39,7 +45,10 @@ def load_hardware_scenario(path: str | Path, lcm_url: str | None = None) -> Scen
     """load_scenario + an optional lcm.url override + validate_lcm_config (the set-up
     of emulate-robot and run-hardware); raises ScenarioError naming the file and key."""
     scenario = load_scenario(path)
-    if lcm_url:
+    if lcm_url is not None:
+        why = check_lcm_url(lcm_url)
+        if why:
+            raise ScenarioError(f"--lcm-url: {why}")
         scenario.lcm.url = lcm_url
     validate_lcm_config(scenario.lcm, source=str(path))
     return scenario
@@ -51,8 +60,9 @@ def validate_lcm_config(config: LcmConfig, source: str = "scenario") -> None:
     def fail(key: str, why: str) -> None:
         raise ScenarioError(f"{source}: key 'lcm.{key}': {why}")
 
-    if not config.url.startswith(("udpm://", "memq://")):
-        fail("url", f"needs a udpm:// or memq:// LCM URL, got '{config.url}'")
+    why = check_lcm_url(config.url)
+    if why:
+        fail("url", why)
     channels = [
         config.command_channel,
         config.status_channel,
