@@ -52,13 +52,39 @@ def _version() -> str:
         return "unknown (not installed)"
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Every option's help ends with its default, "(default: ...)", unless the help already
+    says it or there is none to show (a required option, a flag, a default of None: the
+    help says what leaving it out does)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if (
+            "default" in text
+            or action.required
+            or action.default in (None, False, argparse.SUPPRESS)
+            or not action.option_strings
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def make_parser(name: str, module) -> argparse.ArgumentParser:
+    """The parser of subcommand `name` (its module's add_arguments)."""
+    parser = argparse.ArgumentParser(
+        prog=f"drake-phri {name}", description=COMMANDS[name][1], formatter_class=HelpFormatter
+    )
+    module.add_arguments(parser)
+    return parser
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] not in COMMANDS:
         _top_parser().parse_args(argv)  # prints help or a usage error, exits
         return 2
     name = argv[0]
-    module_name, text = COMMANDS[name]
+    module_name, _ = COMMANDS[name]
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as err:
@@ -66,9 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"drake-phri {name}: not available in this version", file=sys.stderr)
             return 2
         raise
-    parser = argparse.ArgumentParser(prog=f"drake-phri {name}", description=text)
-    module.add_arguments(parser)
-    args = parser.parse_args(argv[1:])
+    args = make_parser(name, module).parse_args(argv[1:])
     return int(module.main(args) or 0)
 
 

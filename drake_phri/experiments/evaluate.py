@@ -150,20 +150,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="scenario YAML (default: the one the policy was trained on, if recorded)",
     )
-    parser.add_argument("--trials", type=int, default=10)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--trials", type=int, default=10, help="goal-step trials per controller")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the trials' goals and noise")
     parser.add_argument("--duration", type=float, default=20.0, help="s per trial")
     parser.add_argument("--step-time", type=float, default=1.0, help="s, when the goal steps")
     parser.add_argument(
         "--baselines", default="pd,passive", help="comma-separated: pd, passive (or empty)"
     )
     parser.add_argument("--out", default=None, help="write the results as JSON here")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def main(args: argparse.Namespace) -> int:
+    import math
+
     from drake_phri.learning.artifacts import ArtifactError, save_json
     from drake_phri.learning.policy import UCBPolicy
+    from drake_phri.outputs import check_output_file
     from drake_phri.station.scenario import ScenarioError, load_scenario
 
     try:
@@ -178,11 +181,19 @@ def main(args: argparse.Namespace) -> int:
     except ScenarioError as err:
         print(f"drake-phri evaluate: {err}", file=sys.stderr)
         return 2
-    if args.trials < 1 or not args.duration > args.step_time >= 0:
+    if (args.trials < 1 or args.seed < 0 or not math.isfinite(args.duration)
+            or not args.duration > args.step_time >= 0):
         print(
-            "drake-phri evaluate: need --trials >= 1 and --duration > --step-time >= 0",
+            "drake-phri evaluate: need --trials >= 1, --seed >= 0 and a finite "
+            f"--duration > --step-time >= 0, got --trials {args.trials} --seed {args.seed} "
+            f"--duration {args.duration} --step-time {args.step_time}",
             file=sys.stderr,
         )
+        return 2
+    try:
+        check_output_file(args.out, "--out")
+    except ValueError as err:
+        print(f"drake-phri evaluate: {err}", file=sys.stderr)
         return 2
     baselines = [b for b in args.baselines.split(",") if b]
     for b in baselines:

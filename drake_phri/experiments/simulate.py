@@ -152,9 +152,18 @@ def run_simulation(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="diagrams/sim_default.yaml", help="scenario YAML")
+    parser.add_argument(
+        "--scenario",
+        default="diagrams/sim_default.yaml",
+        help="scenario YAML: a path, or a name in the package's diagrams/ (sim_equal_partner)",
+    )
     parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
-    parser.add_argument("--controller", choices=CONTROLLERS, default="passive")
+    parser.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default="passive",
+        help="who moves the end effector: " + ", ".join(CONTROLLERS),
+    )
     parser.add_argument(
         "--command", default=None, help="'x_dot,z_dot,theta_dot' for --controller constant"
     )
@@ -162,8 +171,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--meshcat-host",
         default=DEFAULT_HOST,
-        help="interface Meshcat listens on (default localhost; 0.0.0.0 or * opens it to the "
-        "network)",
+        help="interface Meshcat listens on (default: %(default)s; 0.0.0.0 or * opens it to "
+        "the network)",
     )
     parser.add_argument("--record", default=None, help="write a standalone HTML replay here")
     parser.add_argument(
