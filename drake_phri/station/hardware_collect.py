@@ -5,25 +5,52 @@ QPolicySystem, behind the SafetyFilter) against whatever answers on the scenario
 LCM bus (the PR2, or `drake-phri emulate-robot`), in real time, exactly as
 `drake-phri run-hardware` does, and returns the transitions (s_k, a_k, s_k+1) with
 a_k = the command actually sent. Each collection run keeps its decision log.
+
+A transition whose wall-clock period (the log's wall_time) is off the control period
+by more than 20 % (decision_log.MAX_PERIOD_ERROR) is dropped, not flagged: the robot
+moved for another time than the model assumes. `summaries` says how many per run
+(and a warning on logger drake_phri.hardware).
 """
 
 from __future__ import annotations
 
+import logging
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from pydrake.lcm import DrakeLcm, DrakeLcmInterface
 
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.station import Policy, Station
-from drake_phri.station.decision_log import DecisionLog, load_hardware_log, log_to_transitions
+from drake_phri.station.decision_log import (
+    MAX_PERIOD_ERROR,
+    DecisionLog,
+    load_hardware_log,
+    log_to_transitions,
+)
 from drake_phri.station.hardware_station import validate_lcm_config
 from drake_phri.station.runner import run_on_robot
 from drake_phri.station.scenario import Scenario
 
+LOGGER = logging.getLogger("drake_phri.hardware")
+
 
 class RobotUnavailableError(RuntimeError):
     """The robot did not answer, or went silent, during a collection run."""
+
+
+@dataclass(frozen=True)
+class CollectSummary:
+    """One collection run: what the log held and what became transitions."""
+
+    episode: int
+    log_path: Path
+    decisions: int  # rows logged
+    transitions: int  # returned
+    off_period: int  # valid transitions dropped: wall-clock period off by > MAX_PERIOD_ERROR
+    worst_period: float  # s, the wall-clock period furthest from the control period
 
 
 class HardwareDataStation(Station):
@@ -40,11 +67,13 @@ class HardwareDataStation(Station):
         self.lcm = lcm if lcm is not None else DrakeLcm(scenario.lcm.url)
         self.log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp())
         self.log_paths: list[Path] = []
+        self.summaries: list[CollectSummary] = []
 
     def collect(
         self, policy: Policy, num_steps: int, *, seed: int = 0, episode: int = 0
     ) -> Transitions:
-        """num_steps transitions (fewer when states were invalid, e.g. vision dropouts).
+        """num_steps transitions (fewer when states were invalid, e.g. vision dropouts,
+        or a wall-clock period was off by more than MAX_PERIOD_ERROR: see `summaries`).
 
         Runs (num_steps + 1) control periods plus a little: the first decision (t = 0)
         comes before the first status is processed and has no valid state.
@@ -71,4 +100,17 @@ class HardwareDataStation(Station):
         if result.outcome == "error":
             raise RuntimeError(f"collect: {result.describe(self.scenario)}")
         arrays, _ = load_hardware_log(path)
-        return log_to_transitions(arrays, episode=episode)
+        data = log_to_transitions(arrays, episode=episode, control_period=period)
+        off = len(log_to_transitions(arrays)) - len(data)  # valid but off period
+        periods = np.diff(arrays["wall_time"])
+        worst = float(periods[np.argmax(np.abs(periods - period))]) if len(periods) else 0.0
+        summary = CollectSummary(episode, path, len(arrays["t"]), len(data), off, worst)
+        self.summaries.append(summary)
+        if summary.off_period:
+            LOGGER.warning(
+                "collect episode %d: %d of %d transitions dropped, their wall-clock period "
+                "was off %.3f s by more than %d %% (worst %.3f s); log %s",
+                episode, off, off + len(data), period, round(100 * MAX_PERIOD_ERROR),
+                worst, path,
+            )  # fmt: skip
+        return data

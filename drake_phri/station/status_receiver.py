@@ -87,7 +87,8 @@ class ReceiverState:
     channels: tuple[_Channel, ...]
     events: tuple[StatusEvent, ...] = ()  # the latest MAX_EVENTS_KEPT
     num_events: int = 0  # all events since start
-    # (channel, reason) -> messages of that kind since start (the sum of event.count)
+    # (channel, reason) -> messages of that kind since start (the sum of event.count;
+    # "repeat": messages ignored as exact repeats, counted without an event)
     counts: Mapping[tuple[str, str], int] = field(default_factory=dict)
 
     def __deepcopy__(self, memo) -> ReceiverState:
@@ -162,6 +163,7 @@ class PhriStatusReceiver(LeafSystem):
         t = context.get_time()
         channels = list(old.channels)
         events: list[StatusEvent] = []
+        repeats: dict[str, int] = {}  # counted, no event each
         for i, name in enumerate(CHANNELS):
             channel = channels[i]
             history = self._inputs[i].Eval(context)
@@ -178,6 +180,7 @@ class PhriStatusReceiver(LeafSystem):
                     continue  # processed at an earlier update
                 if raw == channel.raw:  # the same bytes again: a repeat, not news
                     channel = replace(channel, seq=seq)
+                    repeats[name] = repeats.get(name, 0) + 1
                     continue
                 channel, event = self._receive(name, i, channel, seq, raw, t)
                 if event is not None:
@@ -193,7 +196,9 @@ class PhriStatusReceiver(LeafSystem):
                 events.append(StatusEvent(t, name, "stale", detail, age))
                 channel = replace(channel, stale_reported=True)
             channels[i] = channel
-        counts = dict(old.counts) if events else old.counts  # never changed in place
+        counts = dict(old.counts) if events or repeats else old.counts  # never changed in place
+        for name, n in repeats.items():
+            counts[(name, "repeat")] = counts.get((name, "repeat"), 0) + n
         for event in events:
             kind = (event.channel, event.reason)
             counts[kind] = counts.get(kind, 0) + event.count

@@ -1,5 +1,6 @@
 """Test helpers for the hardware tests: a scripted robot on a real udpm LCM bus, and
-runner / emulator subprocesses. Each test uses its own UDP port (no cross-talk)."""
+runner / emulator subprocesses (each test uses its own UDP port: no cross-talk); and
+run-hardware's loop on an in-process memq bus, stepped by hand (LoopRig)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.lcm import DrakeLcm
+from pydrake.systems.framework import LeafSystem
 
 from drake_phri.station import lcm_messages as m
 from drake_phri.station.scenario import Scenario, load_scenario, save_scenario
@@ -211,3 +213,83 @@ def make_test_policy(path: Path, seed: int = 0) -> Path:
     policy = UCBPolicy(Z, q / 0.1, np.full(10, 2.0), 1.0, 0.05, scale, 0.1)
     policy.save(path)
     return path
+
+
+class ConstantAction(LeafSystem):
+    """A controller (state (7) -> action (3)) that always asks for `action` (m/s, m/s,
+    rad/s): its command is non-zero exactly while the SafetyFilter passes it."""
+
+    def __init__(self, action):
+        super().__init__()
+        self._action = np.asarray(action, dtype=float)
+        self.DeclareVectorInputPort("state", 7)
+        self.DeclareVectorOutputPort(
+            "action", 3, lambda context, out: out.SetFromVector(self._action)
+        )
+
+
+class LoopRig:
+    """run-hardware's loop (build_hardware_loop, RunLogCollector, DecisionLog) on an
+    in-process memq bus, advanced by hand with no real-time pacing: the test publishes
+    the robot's messages between steps, so nothing depends on the wall clock. Each
+    `step` is one simulator step, in which the loop handles what was published before
+    it (one message per channel per step reaches the receiver)."""
+
+    def __init__(self, log_path: Path, action=(0.05, 0.0, 0.0), folder=None):
+        from pydrake.systems.analysis import Simulator
+
+        from drake_phri.station.decision_log import DecisionLog
+        from drake_phri.station.runner import RunLogCollector, build_hardware_loop
+
+        scenario = load_scenario(REPO / "diagrams" / "hardware_pr2.yaml")
+        scenario.lcm.url = "memq://"
+        self.scenario = scenario
+        self.lcm = DrakeLcm("memq://")
+        self.log = DecisionLog(log_path, {"source": "LoopRig"})
+        self.collector = RunLogCollector(self.log, folder)
+        self.loop = build_hardware_loop(scenario, ConstantAction(action), self.lcm, self.collector)
+        self.simulator = Simulator(self.loop.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.collector.root_context = self.context
+        self.commands: list[tuple[int, np.ndarray]] = []
+        self.lcm.Subscribe(scenario.lcm.command_channel, self._on_command)
+        self.utime = 0  # robot clock, us
+        self.simulator.Initialize()
+
+    def _on_command(self, data: bytes) -> None:
+        d = m.decode_twist_command(data, self.scenario.command_limits.max_velocity)
+        self.commands.append((d.utime, d.values))
+
+    @property
+    def t(self) -> float:
+        return self.context.get_time()
+
+    def publish(self, channel: str, data: bytes) -> None:
+        self.lcm.Publish(channel, data)
+
+    def good(self) -> None:
+        """A valid status and wrench (and a ball message every 0.25 s of robot clock)."""
+        ch = self.scenario.lcm
+        self.utime += 10_000
+        self.publish(ch.status_channel, m.encode_robot_status(self.utime, [0.8, 0.95, 0.0]))
+        self.publish(ch.wrench_channel, m.encode_wrist_wrench(self.utime, [0, 1.5, 0, 0, 0, -10]))
+        if self.utime % 250_000 == 0:
+            self.publish(ch.ball_channel, m.encode_ball_measurement(self.utime, [0.4, 0.0, 1.0]))
+
+    def step(self, dt: float) -> None:
+        self.simulator.AdvanceTo(self.t + dt)
+        self.lcm.HandleSubscriptions(0)  # the commands published in that step
+
+    def run_normally(self, seconds: float) -> None:
+        """Good status every 10 ms for `seconds`."""
+        end = self.t + seconds
+        while self.t < end - 1e-9:
+            self.good()
+            self.step(min(0.01, end - self.t))
+
+    def receiver_state(self):
+        return self.collector.receiver_state()
+
+    def command_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        utimes = np.array([u for u, _ in self.commands], dtype=np.int64)
+        return utimes, np.array([c for _, c in self.commands]).reshape(-1, 3)

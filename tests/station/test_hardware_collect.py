@@ -6,7 +6,7 @@ from hardware_rig import ScriptedRobot, scenario_file
 
 from drake_phri.learning.policy import ExplorationPolicy
 from drake_phri.learning.station import Station
-from drake_phri.station.decision_log import load_hardware_log
+from drake_phri.station.decision_log import load_hardware_log, off_period
 from drake_phri.station.hardware_collect import HardwareDataStation, RobotUnavailableError
 
 
@@ -20,9 +20,17 @@ def test_collect_returns_the_logged_transitions_of_the_policy_on_the_robot(tmp_p
         data = station.collect(ExplorationPolicy(seed=11), 8, seed=5, episode=2)
     finally:
         robot.stop()
-    assert len(data) == 8
+    # 8 transitions, less those whose wall-clock period was off by more than 20 % (none
+    # on a quiet machine; the count does not depend on how loaded this one is).
+    arrays, meta = load_hardware_log(station.log_paths[-1])
+    summary = station.summaries[-1]
+    assert summary.episode == 2 and summary.decisions == len(arrays["t"]) >= 9
+    off = off_period(arrays, scenario.control_period)[1:]  # 0 -> 1: no state at t = 0
+    assert len(arrays["t"]) == 10 and summary.off_period == int(off.sum())
+    assert len(data) == summary.transitions == 8 - summary.off_period
+    assert np.all(np.diff(arrays["wall_time"]) > 0)
     assert np.all(data.episode == 2)
-    np.testing.assert_array_equal(data.next_states[:-1], data.states[1:])  # one trajectory
+    np.testing.assert_array_equal(data.states, arrays["states"][1:9][~off])
     # The robot's pose in the states is what the scripted robot reported (float32).
     assert np.all(np.abs(data.states[:, :3] - [0.6, 0.9, 0.0]) < 0.5)
     # The actions are the policy's decisions for those states, replayed offline
@@ -31,7 +39,6 @@ def test_collect_returns_the_logged_transitions_of_the_policy_on_the_robot(tmp_p
     offline.reset(5)
     expected = [offline.decide(s).action for s in data.states]
     np.testing.assert_allclose(data.actions, expected, atol=1e-12)
-    arrays, meta = load_hardware_log(station.log_paths[-1])
     assert meta["episode"] == 2 and meta["exit"] == "done"
     assert np.all(np.isnan(arrays["states"][0]))  # t = 0: before the first status
 
