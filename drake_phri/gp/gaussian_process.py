@@ -8,6 +8,7 @@ All predictive variances are of the latent function f unless `include_noise=True
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from scipy.linalg import solve_triangular
@@ -30,9 +31,26 @@ from .uncertain import expected_mean_and_gradient, predict_uncertain_multi
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
+#: Default hyperparameter bounds, in units of the data's order of magnitude (GaussianProcess).
+DEFAULT_LENGTHSCALE_BOUNDS = (1e-2, 1e3)
+DEFAULT_SIGNAL_STD_BOUNDS = (1e-3, 1e3)
+DEFAULT_NOISE_STD_BOUNDS = (1e-4, 1e2)
+#: A fitted log hyperparameter this close to a log bound counts as on it.
+AT_BOUND_TOL = 1e-5
+
 
 class NotFittedError(RuntimeError):
     """The GP has no training data yet (call fit or set_data first)."""
+
+
+class HyperparameterBoundWarning(UserWarning):
+    """GaussianProcess.fit found an optimum with a hyperparameter on a bound of its range."""
+
+
+def order_of_magnitude(s) -> np.ndarray:
+    """10^round(log10 s) per entry (1 where s <= 0): the data unit of the default bounds."""
+    s = np.asarray(s, dtype=float)
+    return 10.0 ** np.round(np.log10(np.where(s > 0, s, 1.0)))
 
 
 class GaussianProcess:
@@ -42,19 +60,30 @@ class GaussianProcess:
     random points in addition to the first run (like scikit-learn's n_restarts_optimizer), and
     the run with the highest log marginal likelihood is kept. The first run starts from the
     hyperparameters given to `set_hyperparameters` if any, else from data-scaled values
-    (lengthscales = per-column std of X, sf = RMS of y, sn = sf / 10). The lower noise bound
-    is the noise floor.
+    (lengthscales = per-column std of X, sf = RMS of y, sn = sf / 10), clipped to the bounds.
+    The lower noise bound is the noise floor.
+
+    Bounds left at None scale with the data: the DEFAULT_*_BOUNDS times the order of
+    magnitude (order_of_magnitude, a power of ten) of each input column's std for the
+    lengthscales, of the RMS of y for sf and sn. Data already O(1) (std and RMS within
+    0.32..3.2) get the default numbers themselves; X x 1e6 or y x 1e-6 get them shifted by
+    the same factor, so the fit is the same in the data's units. Bounds given are absolute
+    (`lengthscale_bounds_` etc. hold the ones of the last fit). With `warn_at_bounds` fit
+    warns (HyperparameterBoundWarning, naming each hyperparameter and the bound) when the
+    optimum has a hyperparameter on a bound; None warns only about the bounds left to the
+    data-scaled defaults, given bounds being constraints the caller chose.
     """
 
     def __init__(
         self,
         n_restarts: int = 3,
         seed: int | None = 0,
-        lengthscale_bounds: tuple[float, float] = (1e-2, 1e3),
-        signal_std_bounds: tuple[float, float] = (1e-3, 1e3),
-        noise_std_bounds: tuple[float, float] = (1e-4, 1e2),
+        lengthscale_bounds: tuple[float, float] | None = None,
+        signal_std_bounds: tuple[float, float] | None = None,
+        noise_std_bounds: tuple[float, float] | None = None,
         optimize: bool = True,
         max_iter: int = 500,
+        warn_at_bounds: bool | None = None,
     ) -> None:
         if int(n_restarts) != n_restarts or n_restarts < 0:
             raise ValueError(f"n_restarts must be a non-negative integer, got {n_restarts!r}")
@@ -62,11 +91,12 @@ class GaussianProcess:
             raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
         self.n_restarts = int(n_restarts)
         self.seed = seed
-        self.lengthscale_bounds = check_bounds("lengthscale_bounds", lengthscale_bounds)
-        self.signal_std_bounds = check_bounds("signal_std_bounds", signal_std_bounds)
-        self.noise_std_bounds = check_bounds("noise_std_bounds", noise_std_bounds)
+        self.lengthscale_bounds = _optional_bounds("lengthscale_bounds", lengthscale_bounds)
+        self.signal_std_bounds = _optional_bounds("signal_std_bounds", signal_std_bounds)
+        self.noise_std_bounds = _optional_bounds("noise_std_bounds", noise_std_bounds)
         self.optimize = bool(optimize)
         self.max_iter = int(max_iter)
+        self.warn_at_bounds = None if warn_at_bounds is None else bool(warn_at_bounds)
         self._hyper_set = False
         self._Kinv = None
 
@@ -88,12 +118,43 @@ class GaussianProcess:
         """Current log([ell..., sf, sn])."""
         return np.log(np.concatenate([self.lengthscales_, [self.signal_std_, self.noise_std_]]))
 
-    def _log_bounds(self, d: int) -> list[tuple[float, float]]:
-        lb = self.lengthscale_bounds
-        return [(math.log(lb[0]), math.log(lb[1]))] * d + [
-            tuple(math.log(b) for b in self.signal_std_bounds),
-            tuple(math.log(b) for b in self.noise_std_bounds),
-        ]
+    def _log_bounds(self, X: np.ndarray, y: np.ndarray) -> list[tuple[float, float]]:
+        """The optimiser's bounds on log_theta (D + 2 pairs) for data X, y; stores them as
+        lengthscale_bounds_ (D, 2), signal_std_bounds_ and noise_std_bounds_."""
+        if self.lengthscale_bounds is None:
+            unit = order_of_magnitude(X.std(axis=0))
+            ell = [(DEFAULT_LENGTHSCALE_BOUNDS[0] * u, DEFAULT_LENGTHSCALE_BOUNDS[1] * u)
+                   for u in unit.tolist()]
+        else:
+            ell = [self.lengthscale_bounds] * X.shape[1]
+        y_unit = float(order_of_magnitude(math.sqrt(float(np.mean(y * y)))))
+        sf = self.signal_std_bounds or tuple(b * y_unit for b in DEFAULT_SIGNAL_STD_BOUNDS)
+        sn = self.noise_std_bounds or tuple(b * y_unit for b in DEFAULT_NOISE_STD_BOUNDS)
+        self.lengthscale_bounds_ = np.array(ell)
+        self.signal_std_bounds_, self.noise_std_bounds_ = sf, sn
+        return [(math.log(lo), math.log(hi)) for lo, hi in [*ell, sf, sn]]
+
+    def _warn_at_bounds(self, log_theta: np.ndarray, bounds: list[tuple[float, float]]) -> None:
+        """HyperparameterBoundWarning naming the hyperparameters of log_theta on a bound
+        (of those warn_at_bounds asks about)."""
+        d = log_theta.shape[0] - 2
+        names = [f"lengthscales[{j}]" for j in range(d)] + ["signal_std", "noise_std"]
+        given = [self.lengthscale_bounds] * d + [self.signal_std_bounds, self.noise_std_bounds]
+        found = []
+        for name, g, value, (lo, hi) in zip(names, given, log_theta, bounds, strict=True):
+            if not (self.warn_at_bounds or (self.warn_at_bounds is None and g is None)):
+                continue
+            for side, bound in (("lower", lo), ("upper", hi)):
+                if abs(value - bound) <= AT_BOUND_TOL:
+                    found.append(f"{name} = {math.exp(value):.3g} at its {side} bound")
+        if found:
+            warnings.warn(
+                "GaussianProcess.fit: the optimum has " + ", ".join(found) + " (the data do "
+                "not determine it inside the range, e.g. an irrelevant input or noiseless "
+                "targets, or the bounds do not suit the data's scale)",
+                HyperparameterBoundWarning,
+                stacklevel=4,  # the caller of fit
+            )
 
     def relevance(self) -> np.ndarray:
         """ARD relevance 1 / lengthscales_ (D,)."""
@@ -184,7 +245,7 @@ class GaussianProcess:
 
     def _optimize(self, X: np.ndarray, y: np.ndarray) -> None:
         n, d = X.shape
-        bounds = self._log_bounds(d)
+        bounds = self._log_bounds(X, y)
         lo = np.array([b[0] for b in bounds])
         hi = np.array([b[1] for b in bounds])
         base = self._initial_log_theta(X, y)
@@ -236,6 +297,7 @@ class GaussianProcess:
         self.signal_std_ = float(theta[d])
         self.noise_std_ = float(theta[d + 1])
         self._hyper_set = True
+        self._warn_at_bounds(best["log_theta"], bounds)
 
     def log_marginal_likelihood(self, log_theta=None, eval_gradient: bool = False):
         """log p(y | X, theta) on the training data; log_theta = log([ell..., sf, sn]).
@@ -422,6 +484,10 @@ class GaussianProcess:
         self._set_factor(L)
         self._update_alpha()
         return self
+
+
+def _optional_bounds(name: str, bounds) -> tuple[float, float] | None:
+    return None if bounds is None else check_bounds(name, bounds)
 
 
 class _NegLogMarginalLikelihood:

@@ -10,7 +10,7 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 
-from drake_phri.gp import GaussianProcess
+from drake_phri.gp import GaussianProcess, HyperparameterBoundWarning
 
 
 def two_mode_data():
@@ -43,7 +43,8 @@ def test_restarts_keep_the_best_run():
 
     stuck = GaussianProcess(n_restarts=0, seed=0)
     stuck.set_hyperparameters([50.0], 0.3, 0.5)
-    stuck.fit(X, y)
+    with pytest.warns(HyperparameterBoundWarning, match=r"lengthscales\[0\] = 1e\+03 at its upper"):
+        stuck.fit(X, y)  # "everything is noise": an infinitely long lengthscale
     assert stuck.log_marginal_likelihood_ < gp.log_marginal_likelihood_ - 5
 
 
@@ -76,7 +77,7 @@ def test_bounds_hold_and_ard_relevance():
     rel = gp.relevance()
     np.testing.assert_allclose(rel, 1.0 / gp.lengthscales_)
     assert rel[0] > rel[1] > rel[2]
-    lo, hi = gp.noise_std_bounds
+    lo, hi = gp.noise_std_bounds_
     assert lo <= gp.noise_std_ <= hi
 
 

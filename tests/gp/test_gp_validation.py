@@ -122,6 +122,7 @@ def test_jitter_ladder_and_clear_cholesky_error():
         jittered_cholesky(np.full((2, 2), np.nan))
 
 
+@pytest.mark.filterwarnings("ignore::drake_phri.gp.HyperparameterBoundWarning")  # degenerate data
 def test_duplicate_and_nearly_identical_points_give_finite_results():
     X, y = smooth_data(20, 3, seed=5)
     Xd = np.vstack([X, X[:5], X[:5] + 1e-12])  # exact duplicates and 1e-12-close points
@@ -140,6 +141,7 @@ def test_duplicate_and_nearly_identical_points_give_finite_results():
     assert np.all(np.isfinite(fitted.predict(Xs)))
 
 
+@pytest.mark.filterwarnings("ignore::drake_phri.gp.HyperparameterBoundWarning")  # degenerate data
 def test_constant_targets_and_single_point_fit():
     X, _ = smooth_data(15, 2, seed=7)
     for c in (0.0, 2.5):
