@@ -2,6 +2,7 @@
 
 import io
 import json
+import re
 import zipfile
 
 import numpy as np
@@ -140,3 +141,208 @@ def test_transitions_round_trip_and_validation(tmp_path):
         Transitions(states[:2], actions[:3], states[:2])
     with pytest.raises(ValueError, match="'states' has non-finite values in row 3"):
         Transitions(states, rng.normal(size=(6, 3)), states)
+
+
+# ------------------------------------------------------------------ policy content
+def _policy_file(path):
+    """A small policy with a quadratic mean over three inputs (so every array is used)."""
+    from drake_phri.learning.policy import UCBPolicy, UCBSettings
+    from drake_phri.learning.q_mean import QuadraticMean
+
+    rng = np.random.default_rng(0)
+    Z = rng.normal(size=(30, 10))
+    mean = QuadraticMean([3, 5, 9], [0.0, 0.1, 0.0], [0.3, 0.3, 0.1], 0.5,
+                         np.diag([1.0, 0.2, 0.5]))
+    UCBPolicy(Z, rng.normal(size=30), np.full(10, 2.0), 1.0, 0.05, np.full(10, 0.5), 0.1,
+              UCBSettings(), mean).save(path, {"seed": 3, "cost_weights": [1.0, 0.2, 0.0]})
+    return path
+
+
+def _array(name, edit):
+    def apply(arrays, meta):
+        arrays[name] = edit(arrays[name].copy())
+    return apply
+
+
+def _setting(key, value):
+    def apply(arrays, meta):
+        *sections, name = key.split(".")
+        d = meta["settings"]
+        for section in sections:
+            d = d[section]
+        d[name] = value
+    return apply
+
+
+def _nan_first(a):
+    a.flat[0] = np.nan
+    return a
+
+
+POLICY_EDITS = [
+    # (what, edit, the message after "<file>: ")
+    ("NaN input_scale", _array("input_scale", _nan_first),
+     r"array 'input_scale' must be finite, entry \[0\] is nan"),
+    ("zero input_scale", _array("input_scale", lambda a: a * 0.0),
+     r"array 'input_scale' must be in \[1e-09, 1e\+06\] \(> 0\), entry \[0\] is 0.0"),
+    ("input_scale of 9", _array("input_scale", lambda a: a[:9]),
+     r"array 'input_scale' must have shape \(10,\), got \[9\]"),
+    ("NaN Z", _array("Z", _nan_first), r"array 'Z' must be finite, entry \[0, 0\] is nan"),
+    ("bool Z", _array("Z", lambda a: a > 0), r"array 'Z' must hold floats, got dtype bool"),
+    ("huge y", _array("y", lambda a: a * 1e300), r"array 'y' must be within \+-1e\+06"),
+    ("y of another N", _array("y", lambda a: a[:-1]),
+     r"array 'y' must have shape \(N,\) with N = 30, got \[29\]"),
+    ("inf lengthscales", _array("lengthscales", lambda a: a * np.inf),
+     r"array 'lengthscales' must be finite"),
+    ("negative noise_std", _array("noise_std", lambda a: -a),
+     r"array 'noise_std' must be in \[1e-09"),
+    ("NaN mean_mu", _array("mean_mu", _nan_first), r"array 'mean_mu' must be finite"),
+    ("huge mean_sd", _array("mean_sd", lambda a: a * 1e300), r"array 'mean_sd' must be in"),
+    ("repeated mean_cols", _array("mean_cols", lambda a: a * 0 + 3),
+     r"array 'mean_cols' must be increasing input columns in \[0, 10\), got \[3, 3, 3\]"),
+    ("float mean_cols", _array("mean_cols", lambda a: a.astype(float)),
+     r"array 'mean_cols' must hold integers, got dtype float64"),
+    ("asymmetric mean_H", _array("mean_H", lambda a: a + np.triu(np.ones_like(a), 1)),
+     r"array 'mean_H' must be symmetric"),
+    ("indefinite mean_H", _array("mean_H", lambda a: -a),
+     r"array 'mean_H' must be positive semi-definite, has eigenvalue -1"),
+    ("mean_H of another k", _array("mean_H", lambda a: a[:2, :2]),
+     r"array 'mean_H' must have shape \(k, k\) with N = 30, k = 3, got \[2, 2\]"),
+    ("an extra array", lambda arrays, meta: arrays.update(extra=np.zeros(2)),
+     r"array 'extra' is not part of a policy"),
+    ("xi of length 2", _setting("xi", [0.1, 0.1]),
+     r"setting 'xi' must be a list of 3 numbers, got \[0.1, 0.1\]"),
+    ("negative xi", _setting("xi", [0.1, -0.1, 0.2]),
+     r"setting 'xi' must be in \(0, 1\], got \[0.1, -0.1, 0.2\]"),
+    ("xi as text", _setting("xi", "fast"), r"setting 'xi' must be a list of 3 numbers"),
+    ("delta true", _setting("delta", True), r"setting 'delta' must hold finite numbers"),
+    ("fractional max_iter", _setting("search.rprop.max_iter", 1.5),
+     r"setting 'search.rprop.max_iter' must be an integer, got 1.5"),
+    ("eta_minus 0", _setting("search.rprop.eta_minus", 0.0),
+     r"setting 'search.rprop.eta_minus' must be in \(0, 1\), got 0.0"),
+    ("step_min above step_max", _setting("search.rprop.step_min", 100.0),
+     r"setting 'search.rprop.step_min' must be <= step_max"),
+    ("huge n_grid_starts", _setting("search.n_grid_starts", 10**9),
+     r"setting 'search.n_grid_starts' must be in \[0, 1000\]"),
+    ("unknown setting", _setting("foo", 1), r"setting 'foo' is not a setting of UCBSettings"),
+    ("missing setting", lambda arrays, meta: meta["settings"].pop("prune"),
+     r"setting 'prune' is missing"),
+    ("negative cost weight", lambda arrays, meta: meta.update(cost_weights=[1.0, -1.0, 0.0]),
+     r"meta 'cost_weights' must be 3 numbers in \[0, 1e\+06\]"),
+]
+
+
+@pytest.mark.parametrize("what,edit,message", POLICY_EDITS, ids=[e[0] for e in POLICY_EDITS])
+def test_every_policy_field_is_checked_at_load(tmp_path, what, edit, message):
+    """An edit with the checksums recomputed (the checksum cannot catch it): one
+    ArtifactError naming the file and the field, whichever loader reads the file."""
+    from drake_phri.learning.policy import UCBPolicy
+
+    good = _policy_file(tmp_path / "good.npz")
+    UCBPolicy.load(good)  # the base is a good file: each case fails for its one edit
+    arrays, meta = artifacts.load_npz(good, "policy")
+    edit(arrays, meta)
+    bad = tmp_path / "bad.npz"
+    artifacts.save_npz(bad, "policy", arrays, meta)
+    for load in (lambda: artifacts.load_npz(bad, "policy"), lambda: UCBPolicy.load(bad)):
+        with pytest.raises(ArtifactError) as err:
+            load()
+        text = str(err.value)
+        assert text.startswith(f"{bad}: ") and "\n" not in text, text
+        assert re.match(message, text[len(f"{bad}: "):]), text
+
+
+def test_every_setting_range_names_a_real_setting():
+    """POLICY_SETTING_RANGES cannot drift from UCBSettings unnoticed."""
+    from dataclasses import asdict
+
+    from drake_phri.learning.policy import UCBSettings
+
+    def keys(d, prefix=""):
+        for k, v in d.items():
+            yield from keys(v, f"{prefix}{k}.") if isinstance(v, dict) else [prefix + k]
+
+    assert set(artifacts.POLICY_SETTING_RANGES) <= set(keys(asdict(UCBSettings())))
+
+
+def test_an_array_of_a_non_numeric_dtype_is_refused_at_load(tmp_path, monkeypatch):
+    """A file written by something else with a complex or text array (checksums right)."""
+    monkeypatch.setattr(artifacts, "_ALLOWED_KINDS", "biufcU")
+    artifacts.save_npz(tmp_path / "c.npz", "thing", {"w": np.ones(3) * 1j})
+    artifacts.save_npz(tmp_path / "u.npz", "thing", {"w": np.array(["1.0"])})
+    monkeypatch.undo()
+    with pytest.raises(ArtifactError, match=r"c.npz: array 'w' has non-numeric dtype complex"):
+        artifacts.load_npz(tmp_path / "c.npz", "thing")
+    with pytest.raises(ArtifactError, match=r"u.npz: array 'w' has non-numeric dtype <U3"):
+        artifacts.load_npz(tmp_path / "u.npz", "thing")
+
+
+def _npy_declaring(raw: bytes, shape: tuple) -> bytes:
+    """The .npy member `raw` with its header rewritten to declare `shape` (data kept)."""
+    f = io.BytesIO(raw)
+    version = np.lib.format.read_magic(f)
+    _, fortran, dtype = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                         else np.lib.format.read_array_header_2_0)(f)
+    data = raw[f.tell():]
+    out = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        out, {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": fortran,
+              "shape": shape})
+    return out.getvalue() + data
+
+
+BAD_POLICY_FILES = {
+    "NaN input_scale": (_array("input_scale", _nan_first), "array 'input_scale' must be finite"),
+    "xi of length 2": (_setting("xi", [0.1, 0.1]), "setting 'xi' must be a list of 3 numbers"),
+    "negative xi": (_setting("xi", [0.1, 0.1, -0.2]), "setting 'xi' must be in (0, 1]"),
+    "a member declaring 2^43": (None, "array 'Z' declares shape [8796093022208]"),
+}
+
+
+def _bad_policy(tmp_path, what):
+    good = _policy_file(tmp_path / "good.npz")
+    bad = tmp_path / "bad.npz"
+    edit = BAD_POLICY_FILES[what][0]
+    if edit is None:
+        with zipfile.ZipFile(good) as z:
+            members = {n: z.read(n) for n in z.namelist()}
+        members["Z.npy"] = _npy_declaring(members["Z.npy"], (2**43,))
+        with zipfile.ZipFile(bad, "w") as z:
+            for n, b in members.items():
+                z.writestr(n, b)
+        return bad
+    arrays, meta = artifacts.load_npz(good, "policy")
+    edit(arrays, meta)
+    artifacts.save_npz(bad, "policy", arrays, meta)
+    return bad
+
+
+@pytest.mark.parametrize("what", sorted(BAD_POLICY_FILES))
+@pytest.mark.parametrize("command", ["run-hardware", "evaluate"])
+def test_a_bad_policy_file_exits_2_with_one_line_before_any_lcm_traffic(
+    tmp_path, capsys, monkeypatch, command, what
+):
+    """Through the CLI entry point: exit 2, one line naming the file and the field, and for
+    run-hardware no LCM bus opened (the issue: xi of length 2 crashed at the first decision
+    after commands were sent; a 2^43 member was a MemoryError)."""
+    from drake_phri import cli
+    from drake_phri.station import runner
+
+    def no_bus(*args):
+        raise AssertionError("an LCM bus was opened for a bad policy file")
+
+    monkeypatch.setattr(runner, "DrakeLcm", no_bus)
+    bad = _bad_policy(tmp_path, what)
+    if command == "run-hardware":
+        argv = [command, "--policy", str(bad), "--scenario", "hardware_pr2", "--duration", "1",
+                "--log", str(tmp_path / "hw.npz")]
+    else:
+        argv = [command, "--policy", str(bad), "--trials", "1", "--no-progress"]
+    capsys.readouterr()
+    assert cli.main(argv) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith(f"drake-phri {command}: {bad}: "), lines[0]
+    assert BAD_POLICY_FILES[what][1] in lines[0], lines[0]
+    assert not (tmp_path / "hw.npz").exists()
