@@ -106,3 +106,36 @@ def test_status_sender_messages_decode_to_the_inputs():
     sender.GetInputPort("ball_measurement").FixValue(context, [0.42, -0.1, 0.0])
     ball = sender.GetOutputPort("ball_measurement").Eval(context)
     assert list(ball.joint_position) == [0.0, 0.0, 0.0]
+
+
+def test_emulate_robot_exits_2_with_one_line_when_lcm_cannot_open_the_bus(capsys, monkeypatch):
+    """A valid URL the host cannot serve (e.g. no multicast route: DrakeLcm raises): exit 2
+    and one line naming lcm.url, not a traceback."""
+    from drake_phri import cli
+    from drake_phri.station import emulator
+
+    def unopenable(url):
+        raise RuntimeError("LCM self test failed!!\nCheck your routing tables and firewall")
+
+    monkeypatch.setattr(emulator, "DrakeLcm", unopenable)
+    assert cli.main(["emulate-robot", "--scenario", "hardware_pr2", "--duration", "1"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [
+        "drake-phri emulate-robot: lcm.url 'udpm://239.241.129.92:20185?ttl=0': LCM cannot "
+        "open the bus (LCM self test failed!!)"
+    ]
+
+
+def test_emulate_robot_refuses_a_nan_duration_or_an_infinite_realtime_rate(capsys, monkeypatch):
+    from drake_phri import cli
+    from drake_phri.station import emulator
+
+    def no_bus(url):
+        raise AssertionError("the bus was opened for a bad option")
+
+    monkeypatch.setattr(emulator, "DrakeLcm", no_bus)
+    base = ["emulate-robot", "--scenario", "hardware_pr2"]
+    assert cli.main(base + ["--duration", "nan"]) == 2
+    assert "--duration must be > 0 s" in capsys.readouterr().err
+    assert cli.main(base + ["--realtime-rate", "inf"]) == 2
+    assert "--realtime-rate a finite number > 0" in capsys.readouterr().err
