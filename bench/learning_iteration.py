@@ -13,7 +13,8 @@ novelty rule admits a point: Cholesky extension in place), against the peer "ful
 update": set_data on the updated targets (Cholesky from scratch, O(N^3)). The slope of
 log(time) over log(N) shows the order (2 vs 3). "first join" is the first of the joins
 after the factorisation, which also grows the factor's buffer (GrowingCholesky: one O(N^2)
-copy per 1.5x growth); the other columns are medians.
+copy per 1.5x growth); the other columns are medians (refit: of every fourth repeat). The
+sizes are measured round robin, one repeat of each size in turn.
 Target: a join costs at most 4.5x more per doubling of N from 1000 to 4000 points (O(N^2)
 is 4x), both sizes measured in the same run (from the smallest to the largest size when
 1000 or 4000 is not among --sizes).
@@ -73,11 +74,50 @@ def part_iterations() -> None:
         )
 
 
+def _novel_point(q: GPQFunction, rng: np.random.Generator, k: int) -> np.ndarray:
+    """A point the novelty rule lets join: a Q point moved 4 + 0.7 k input scales along x,
+    far from every other point."""
+    x = q.inputs[rng.integers(q.size)].copy()
+    x[0] += (4.0 + 0.7 * k) * q.input_scale[0]
+    return x
+
+
 def part_updates(sizes: list[int], repeats: int) -> None:
     runs = sim_transitions(int(np.ceil(max(sizes) / 150)) + 1)
     data = Transitions.concatenate(runs)
     cost = QuadraticCost()
     targets = cost(data.next_states)
+    qs, peers, rngs = {}, {}, {}
+    for n in sizes:
+        q = GPQFunction(QConfig(budget=n + repeats + 5, n_restarts=0, max_fit_points=300))
+        q.initialise(data.inputs[:n], targets[:n])
+        qs[n], rngs[n] = q, np.random.default_rng(n)
+        g = q.gp
+        peers[n] = GaussianProcess(optimize=False)
+        peers[n].set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
+    # Round robin over the sizes, so that a change of the machine's load (other jobs on the
+    # cores and the memory bus) falls on every size alike.
+    t_re = {n: [] for n in sizes}
+    t_join = {n: [] for n in sizes}
+    t_full = {n: [] for n in sizes}
+    for k in range(repeats):
+        for n in sizes:
+            q, rng = qs[n], rngs[n]
+            y = q.targets * rng.uniform(0.9, 1.1, q.size)
+            t0 = time.perf_counter()
+            q.set_targets(y)
+            t_re[n].append(time.perf_counter() - t0)
+            x = _novel_point(q, rng, k)
+            t0 = time.perf_counter()
+            assert q.propose(x) == "joined"
+            t_join[n].append(time.perf_counter() - t0)
+            if k % 4 == 0:
+                g = q.gp
+                y = g.y_train_.copy()
+                y[rng.integers(len(y))] = 0.1
+                t0 = time.perf_counter()
+                peers[n].set_data(g.X_train_, y)
+                t_full[n].append(time.perf_counter() - t0)
     print(
         "\n| Q points | set targets ms | join ms | first join ms | full refit per update ms "
         "| refit / set targets | local slope set targets / join / refit |"
@@ -85,36 +125,7 @@ def part_updates(sizes: list[int], repeats: int) -> None:
     print("|---|---|---|---|---|---|---|")
     rows = []
     for n in sizes:
-        q = GPQFunction(QConfig(budget=n + repeats + 5, n_restarts=0, max_fit_points=300))
-        q.initialise(data.inputs[:n], targets[:n])
-        rng = np.random.default_rng(n)
-        t_re = []
-        for _ in range(repeats):
-            y = q.targets * rng.uniform(0.9, 1.1, q.size)
-            t0 = time.perf_counter()
-            q.set_targets(y)
-            t_re.append(time.perf_counter() - t0)
-        t_join = []
-        for k in range(repeats):
-            # a novel point (as the novelty rule lets join): a Q point moved 4 + 0.7 k
-            # input scales along x, far from every other point
-            x = q.inputs[rng.integers(n)].copy()
-            x[0] += (4.0 + 0.7 * k) * q.input_scale[0]
-            t0 = time.perf_counter()
-            assert q.propose(x) == "joined"
-            t_join.append(time.perf_counter() - t0)
-        g = q.gp
-        peer = GaussianProcess(optimize=False)
-        peer.set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
-        t_full = []
-        for _ in range(max(1, repeats // 4)):
-            y = g.y_train_.copy()
-            y[rng.integers(len(y))] = 0.1
-            t0 = time.perf_counter()
-            peer.set_data(g.X_train_, y)
-            t_full.append(time.perf_counter() - t0)
-        re, jo, fu = (np.median(v) * 1e3 for v in (t_re, t_join, t_full))
-        first = t_join[0] * 1e3
+        re, jo, fu = (np.median(v[n]) * 1e3 for v in (t_re, t_join, t_full))
         rows.append((n, re, jo, fu))
         if len(rows) > 1:
             (n0, *a), (n1, *b) = rows[-2], rows[-1]
@@ -122,6 +133,7 @@ def part_updates(sizes: list[int], repeats: int) -> None:
             local = " / ".join(f"{v:.2f}" for v in sl)
         else:
             local = "-"
+        first = t_join[n][0] * 1e3
         print(
             f"| {n} | {re:.2f} | {jo:.2f} | {first:.2f} | {fu:.2f} | {fu / re:.1f} | {local} |",
             flush=True,
