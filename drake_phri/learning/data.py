@@ -61,6 +61,18 @@ class Transitions:
         """The forward model's inputs [s, a], (N, 10)."""
         return np.hstack([self.states, self.actions])
 
+    def previous_states(self) -> np.ndarray:
+        """(N, 7): row k's previous state, the state of row k - 1 where that row led into
+        row k (same episode, its next state is row k's state); nan where row k has no such
+        predecessor (an episode's first row, or a row after a dropped sample)."""
+        prev = np.full_like(self.states, np.nan)
+        if len(self) > 1:
+            joined = (self.episode[1:] == self.episode[:-1]) & np.all(
+                self.states[1:] == self.next_states[:-1], axis=1
+            )
+            prev[1:][joined] = self.states[:-1][joined]
+        return prev
+
     @staticmethod
     def empty() -> Transitions:
         return Transitions(

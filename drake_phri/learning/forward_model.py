@@ -113,14 +113,27 @@ def _safe_std(a: np.ndarray) -> np.ndarray:
     return np.where(s > 1e-9, s, 1.0)
 
 
-def fit_physics_mean(X: np.ndarray, dY: np.ndarray, period: float) -> np.ndarray:
+def fit_physics_mean(
+    X: np.ndarray, dY: np.ndarray, period: float, previous_theta: np.ndarray | None = None
+) -> np.ndarray:
     """W (6, 11): the physics mean's weights over [1, s, a] (module docstring), by least
     squares of the changes dY (N, 6) on the inputs X (N, 10), on the transitions whose
     ball rolls freely at both ends of the period (vectors.rolling_freely; all of them if
-    fewer than 10 do)."""
+    fewer than 10 do).
+
+    previous_theta (N,): each row's pitch one period earlier (nan where unknown,
+    Transitions.previous_states). Given, the roll gain c is an instrumental-variable fit
+    with it as the instrument, on the rows that have one (at least 10, else least squares).
+    Why: in closed loop the pitch is the policy's answer to the measured ball, so theta_k
+    carries the vision noise e_{k-1} that the target (the second difference of the
+    measured d) also carries, with the opposite sign: least squares on the trained
+    policy's data fits c 20-40 % low (docs/learning.md), and each iteration's model was
+    further off than the last. theta_{k-1} was set before e_{k-1} was drawn."""
     free = rolling_freely(X[:, D]) & rolling_freely(X[:, D] + dY[:, _ROW[D]])
-    if free.sum() >= 10:
-        X, dY = X[free], dY[free]
+    if free.sum() < 10:
+        free = np.ones(X.shape[0], dtype=bool)
+    instrument = None if previous_theta is None else np.asarray(previous_theta, dtype=float)
+    X, dY = X[free], dY[free]
     n = X.shape[0]
     F = np.hstack([np.ones((n, 1)), X])
     W = np.zeros((len(MODELLED), 1 + INPUT_DIM))
@@ -131,6 +144,14 @@ def fit_physics_mean(X: np.ndarray, dY: np.ndarray, period: float) -> np.ndarray
         scale[0] = 1.0
         w, *_ = np.linalg.lstsq(A / scale, dY[:, _ROW[entry]], rcond=None)
         W[_ROW[entry], cols] = w / scale
+    if instrument is not None:
+        z = instrument[free]
+        has = np.isfinite(z)
+        if has.sum() >= 10:
+            Zi = np.column_stack([np.ones(has.sum()), z[has]])
+            Xi = np.column_stack([np.ones(has.sum()), X[has, THETA]])
+            w = np.linalg.lstsq(Zi.T @ Xi, Zi.T @ dY[has, _ROW[D_DOT]], rcond=None)[0]
+            W[_ROW[D_DOT], [0, 1 + THETA]] = w
     # d: change = T d_dot + T * (d_dot's mean change)
     W[_ROW[D]] = period * W[_ROW[D_DOT]]
     W[_ROW[D], 1 + D_DOT] += period
@@ -174,7 +195,9 @@ class ForwardModel:
         X = data.inputs
         dY = data.next_states[:, MODELLED] - data.states[:, MODELLED]
         if self.config.mean == "physics":
-            self.mean_weights = fit_physics_mean(X, dY, self.config.control_period)
+            self.mean_weights = fit_physics_mean(
+                X, dY, self.config.control_period, data.previous_states()[:, THETA]
+            )
         R = dY - self.physics_mean(X)
         self.x_mean, self.x_std = X.mean(axis=0), _safe_std(X)
         self.y_mean, self.y_std = R.mean(axis=0), _safe_std(R)

@@ -119,3 +119,63 @@ def test_rejects_bad_shapes(fitted):
         fm.predict(np.zeros(6), np.zeros(3))
     with pytest.raises(RuntimeError, match="not fitted"):
         ForwardModel().predict(np.zeros(7), np.zeros(3))
+
+
+def _closed_loop_ball(c: float, n: int, seed: int) -> Transitions:
+    """A ball on a plank under the measured-state feedback of a trained policy: d_ddot = c
+    theta integrated finely, d measured with noise 0.01 every T, d_dot their finite
+    difference, theta_dot = -K [delta_d, d_dot, theta] (measured) plus the excitation of
+    the later collections (ExcitedPolicy: +-0.1 rad/s, held 2 periods)."""
+    rng = np.random.default_rng(seed)
+    T, sub, K, goal = 0.25, 50, (0.4, 0.6, 3.0), 0.5
+    d, v, theta, d_prev, kick = 0.3, 0.0, 0.0, None, 0.0
+    states, actions = [], []
+    for k in range(n + 1):
+        measured = d + rng.normal(0.0, 0.01)
+        d_dot = 0.0 if d_prev is None else (measured - d_prev) / T
+        d_prev = measured
+        states.append([0.0, 0.0, theta, measured - goal, measured, d_dot, 0.0])
+        if k % 40 == 0:
+            goal = rng.uniform(0.3, 0.7)
+        rate = -(K[0] * (measured - goal) + K[1] * d_dot + K[2] * theta)
+        if k % 2 == 0:
+            kick = rng.uniform(-0.1, 0.1)
+        rate = float(np.clip(rate + kick, -0.2, 0.2))
+        actions.append([0.0, 0.0, rate])
+        for _ in range(sub):
+            v += c * theta * T / sub
+            d += v * T / sub
+            theta += rate * T / sub
+    return Transitions.from_trajectory(np.array(states), np.array(actions[:-1]))
+
+
+def test_roll_gain_from_closed_loop_data_is_not_biased_by_the_feedback():
+    """On the trained policy's own data the pitch answers the measured ball, whose noise
+    the target carries too: least squares fits c far low; the instrumental-variable fit
+    (the previous pitch as the instrument, forward_model.fit_physics_mean) gets it within
+    10 % at each of 3 seeds."""
+    from drake_phri.learning.forward_model import fit_physics_mean
+    from drake_phri.learning.vectors import THETA
+
+    c = 7.0
+    for seed in range(3):
+        data = _closed_loop_ball(c, 480, seed)
+        dY = data.next_states[:, MODELLED] - data.states[:, MODELLED]
+        row = MODELLED.index(5)
+        ols = fit_physics_mean(data.inputs, dY, 0.25)[row, 1 + THETA] / 0.25
+        iv = fit_physics_mean(data.inputs, dY, 0.25, data.previous_states()[:, THETA])
+        assert ols < 0.85 * c, (seed, ols)
+        assert iv[row, 1 + THETA] / 0.25 == pytest.approx(c, rel=0.10), seed
+
+
+def test_previous_states_follow_the_episode_and_skip_gaps():
+    s = np.arange(7 * 6, dtype=float).reshape(6, 7)
+    a = np.zeros((5, 3))
+    s[3, 0] = np.nan  # a dropout removes the transitions into and out of row 3
+    data = Transitions.concatenate(
+        [Transitions.from_trajectory(s, a, episode=0), Transitions.from_trajectory(s, a, episode=1)]
+    )
+    prev = data.previous_states()
+    # rows per episode: 0 -> 1, 1 -> 2, 4 -> 5; only the first two are joined
+    assert len(data) == 6 and np.isnan(prev[[0, 2, 3, 5]]).all()
+    np.testing.assert_array_equal(prev[[1, 4]], s[[0, 0]])
