@@ -4,8 +4,8 @@ Like Drake's examples/hardware_sim, the same Scenario builds either station; the
 policy side connects by port name only. Protocol: docs/hardware_protocol.md.
 
     ee_velocity_command -> PhriCommandSender -> LcmPublisherSystem (command_rate Hz)
-    LcmSubscriberSystem x3 (raw bytes) -> PhriStatusReceiver -> ee_pose, wrist_wrench,
-                                                                ball_measurement, status_age
+    LCM (RawMessageQueue x3, raw bytes) -> PhriStatusReceiver -> ee_pose, wrist_wrench,
+                                                                 ball_measurement, status_age
 """
 
 from __future__ import annotations
@@ -19,12 +19,10 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.lcm import (
     LcmInterfaceSystem,
     LcmPublisherSystem,
-    LcmSubscriberSystem,
     PySerializer,
 )
 
 from drake_phri.station.command_sender import PhriCommandSender
-from drake_phri.station.lcm_raw import RawLcmHistorySerializer
 from drake_phri.station.scenario import (
     LcmConfig,
     Scenario,
@@ -32,7 +30,7 @@ from drake_phri.station.scenario import (
     check_lcm_url,
     load_scenario,
 )
-from drake_phri.station.status_receiver import PhriStatusReceiver
+from drake_phri.station.status_receiver import PhriStatusReceiver, RawMessageQueue
 
 # Ports a hardware station exports (DESIGN.md's station ports + status_age).
 INPUT_PORTS = ("ee_velocity_command",)
@@ -111,20 +109,16 @@ def make_hardware_station(scenario: Scenario, lcm: DrakeLcmInterface | None = No
     builder = DiagramBuilder()
     interface = builder.AddNamedSystem("lcm", LcmInterfaceSystem(lcm))
 
+    # Every message the bus delivers is read: a RawMessageQueue per channel, drained by
+    # the receiver at each update (an LcmSubscriberSystem keeps the last of each step).
+    queues = [
+        RawMessageQueue(lcm, channel)
+        for channel in (config.status_channel, config.wrench_channel, config.ball_channel)
+    ]
     receiver = builder.AddNamedSystem(
         RECEIVER_NAME,
-        PhriStatusReceiver(period, config.status_timeout, config.ball_timeout),
+        PhriStatusReceiver(period, config.status_timeout, config.ball_timeout, queues),
     )
-    for name, channel in (
-        ("robot_status", config.status_channel),
-        ("wrist_wrench", config.wrench_channel),
-        ("ball_measurement", config.ball_channel),
-    ):
-        subscriber = builder.AddNamedSystem(
-            f"{name}_subscriber",
-            LcmSubscriberSystem(channel, RawLcmHistorySerializer(), interface),
-        )
-        builder.Connect(subscriber.get_output_port(), receiver.GetInputPort(f"{name}_bytes"))
 
     sender = builder.AddNamedSystem(
         COMMAND_SENDER_NAME,

@@ -37,6 +37,7 @@ from pydrake.systems.framework import (
     EventStatus,
     LeafSystem,
 )
+from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
 from drake_phri.learning.artifacts import ArtifactError
 from drake_phri.outputs import check_output_file
@@ -60,6 +61,13 @@ EXIT_FORCE_STOP = 5  # the SafetyFilter latched a FORCE_STOP (wrist force over t
 EXIT_ERROR = 6  # an unexpected error inside the loop (zero twists sent, log closed)
 EXIT_INTERRUPTED = 130  # Ctrl-C (SIGINT)
 EXIT_TERMINATED = 143  # SIGTERM
+
+# s: the loop steps, and so handles the bus, at least this often (a C++ no-op update).
+# A DrakeLcm subscription holds one message between two handles, so in a flood every
+# message but the last of each step is lost on the way in; at the 2.5 ms the loop's own
+# events leave, a 5,000/s status flood drowned the robot's good statuses and the run
+# exited "robot_silent". 0.5 ms lets ~2,000 messages/s per channel through.
+LCM_POLL_PERIOD = 0.0005
 
 CONTROLLERS = ("pd", "ball_pd", "passive")  # ball_pd = pd (the BallPDController)
 
@@ -97,10 +105,11 @@ def build_hardware_loop(
     controller: LeafSystem,
     lcm: DrakeLcmInterface,
     collector: RunLogCollector,
+    poll_period: float = LCM_POLL_PERIOD,
 ) -> HardwareLoop:
     """The closed loop around the hardware station; `collector` gets one row per
     decision (DecisionRecorder, wall_time from its log) and a tick per command period
-    (LogTap)."""
+    (LogTap). The loop steps at least every poll_period s (0: no extra steps)."""
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("hardware_station", make_hardware_station(scenario, lcm))
     side = add_policy_side(builder, station, controller, scenario)
@@ -118,6 +127,10 @@ def build_hardware_loop(
     builder.Connect(station.GetOutputPort("status_age"), recorder.GetInputPort("status_age"))
     tap = builder.AddNamedSystem("log_tap", LogTap(1.0 / scenario.lcm.command_rate, collector.tick))
     builder.Connect(safety.GetOutputPort("safety_status"), tap.GetInputPort("safety_status"))
+    if poll_period > 0:
+        poll = builder.AddNamedSystem("lcm_poll", ZeroOrderHold(poll_period, 1))
+        source = builder.AddNamedSystem("lcm_poll_source", ConstantVectorSource([0.0]))
+        builder.Connect(source.get_output_port(), poll.get_input_port())
     diagram = builder.Build()
     diagram.set_name("run_hardware")
     collector.receiver_system = station.GetSubsystemByName(RECEIVER_NAME)
@@ -339,12 +352,16 @@ def run_on_robot(
     lcm: DrakeLcmInterface,
     log: DecisionLog,
     duration: float,
+    folder: EventFolder | None = None,
+    poll_period: float = LCM_POLL_PERIOD,
 ) -> RunResult:
     """Waits (bounded) for the robot, runs `controller` in real time for `duration` s
     or until the robot is silent for lcm.silence_timeout s, sends zero twists, closes
-    `log`. Never raises for a robot problem: the RunResult says what happened."""
-    collector = RunLogCollector(log)
-    loop = build_hardware_loop(scenario, controller, lcm, collector)
+    `log`. Never raises for a robot problem: the RunResult says what happened.
+    folder: the events' rate limit (None: EventFolder's defaults); poll_period: see
+    build_hardware_loop."""
+    collector = RunLogCollector(log, folder)
+    loop = build_hardware_loop(scenario, controller, lcm, collector, poll_period)
     if not wait_for_status(scenario, lcm, scenario.lcm.first_status_timeout):
         log.close(exit="no_robot")
         return RunResult("no_robot", 0.0, 0, log.path)

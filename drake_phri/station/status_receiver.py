@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -51,13 +52,45 @@ MAX_CLOCK_LEAD = 1.0
 REANCHOR_COUNT = 3
 
 
+# Messages per channel a RawMessageQueue holds until the receiver's next update (the
+# receiver takes all every 1/command_rate s: 1024 cover 0.2 s of a 5,000/s flood).
+QUEUE_CAPACITY = 1024
+
+
+class RawMessageQueue:
+    """Every message of one LCM channel, as (seq, bytes) with seq = 1, 2, ..., until the
+    receiver takes them: the queue the receiver drains at each update.
+
+    Its handler runs inside lcm.HandleSubscriptions (LcmInterfaceSystem calls it at
+    every simulator step, until the bus has nothing left): it appends and returns, no
+    decoding. Unlike an LcmSubscriberSystem (which keeps the latest message of each
+    step), no message is overwritten; beyond `capacity` waiting ones the oldest are
+    dropped, and the gap in seq tells the receiver how many ("unread").
+    """
+
+    def __init__(self, lcm, channel: str, capacity: int = QUEUE_CAPACITY):
+        self.received = 0  # messages handed in since start
+        self._messages: collections.deque = collections.deque(maxlen=capacity)
+        self._subscription = lcm.Subscribe(channel, self._on_message)
+
+    def _on_message(self, data: bytes) -> None:
+        self.received += 1
+        self._messages.append((self.received, bytes(data)))
+
+    def take(self) -> tuple[tuple[int, bytes], ...]:
+        """The waiting messages, oldest first; the queue is empty afterwards."""
+        messages = tuple(self._messages)
+        self._messages.clear()
+        return messages
+
+
 class StatusEvent(NamedTuple):
     """Something the receiver rejected or noticed, for the log."""
 
     time: float  # s, receiver clock (context time)
     channel: str  # one of CHANNELS
     # lcm_messages.REASONS, or old_utime | bad_utime | reanchored | stale | recovered
-    # | unread (messages that left the subscriber's history before an update read them)
+    # | unread (messages dropped from a full queue before an update read them)
     reason: str
     detail: str
     age: float = math.nan  # s since the channel's latest valid message (stale events)
@@ -100,9 +133,11 @@ class ReceiverState:
 class PhriStatusReceiver(LeafSystem):
     """Decodes and validates the status channels every `period` s, at (k + 1/2) period.
 
-    Input ports (abstract: the (seq, bytes) history of an LcmSubscriberSystem with
-    RawLcmHistorySerializer): robot_status_bytes, wrist_wrench_bytes,
-    ball_measurement_bytes.
+    Messages come from `queues` (one RawMessageQueue per channel in CHANNELS order; the
+    hardware station's way: every message is read, none overwritten), or else from
+    the input ports (abstract: the (seq, bytes) history of an LcmSubscriberSystem with
+    RawLcmHistorySerializer, which keeps one message per channel per simulator step):
+    robot_status_bytes, wrist_wrench_bytes, ball_measurement_bytes.
     Output ports:
       ee_pose (3): [x, z, theta] (m, m, rad), base frame; the latest valid status
         (NaN before the first: no measurement is not a zero pose, and a controller
@@ -117,9 +152,9 @@ class PhriStatusReceiver(LeafSystem):
         message is invalid.
       status_events (abstract ReceiverState): events (rejections, staleness), for logs:
         the latest MAX_EVENTS_KEPT, and `counts` of every kind since start.
-    Every message in the subscriber's history is processed once, in order of arrival
-    (work per message: one decode and at most one event; messages that left the
-    history unread are counted as one "unread" event); one with the same bytes as
+    Every message taken is processed once, in order of arrival (work per message: one
+    decode and at most one event; messages that left a full queue or history unread
+    are counted in one "unread" event); one with the same bytes as
     the previous is a repeat and ignored; a message is accepted when it decodes,
     validates, and its utime is later than the last accepted one but not further ahead
     of it than the local time elapsed since + MAX_CLOCK_LEAD, or when it is the
@@ -127,10 +162,19 @@ class PhriStatusReceiver(LeafSystem):
     ones before it (the module's REANCHOR_COUNT comment says why).
     """
 
-    def __init__(self, period: float, status_timeout: float, ball_timeout: float):
+    def __init__(
+        self,
+        period: float,
+        status_timeout: float,
+        ball_timeout: float,
+        queues: Sequence[RawMessageQueue] | None = None,
+    ):
         super().__init__()
         if period <= 0 or status_timeout <= 0 or ball_timeout <= 0:
             raise ValueError("period, status_timeout and ball_timeout must be > 0")
+        if queues is not None and len(queues) != len(CHANNELS):
+            raise ValueError(f"queues: needs one per channel {CHANNELS}")
+        self._queues = tuple(queues) if queues is not None else None
         self._timeouts = (status_timeout, status_timeout, ball_timeout)
         self._period = period
         self._log_windows: dict[tuple[str, str], tuple[float, int]] = {}
@@ -166,13 +210,16 @@ class PhriStatusReceiver(LeafSystem):
         repeats: dict[str, int] = {}  # counted, no event each
         for i, name in enumerate(CHANNELS):
             channel = channels[i]
-            history = self._inputs[i].Eval(context)
+            if self._queues is not None:
+                history = self._queues[i].take()
+            else:
+                history = self._inputs[i].Eval(context)
             if history and history[0][0] > channel.seq + 1:
                 # more messages arrived between two updates than the history holds
                 missed = history[0][0] - channel.seq - 1
                 detail = (
-                    f"{missed} messages left the subscriber's history before an update read "
-                    f"them (more than {len(history)} in {self._period:g} s)"
+                    f"{missed} messages were dropped unread (more than {len(history)} "
+                    f"arrived in {self._period:g} s)"
                 )
                 events.append(StatusEvent(t, name, "unread", detail, count=missed))
             for seq, raw in history:

@@ -248,7 +248,7 @@ def test_the_close_path_collects_the_receivers_last_events(tmp_path):
     rig.run_normally(0.5)
     t_tick = rig.t  # a LogTap tick (every command period, from t = 0)
     rig.publish(ch.status_channel, m.encode_robot_status(rig.utime + 1, [0.8, 0.9, 9.0]))
-    rig.step(0.001)  # the message is in the subscriber's history
+    rig.step(0.001)  # the message is in the receiver's queue
     rig.step(0.002)  # the receiver's update at t_tick + 2.5 ms rejected it; no tick since
     assert rig.receiver_state().events[-1].reason == "out_of_range"
     assert rig.t < t_tick + 1.0 / ch.command_rate
@@ -261,3 +261,25 @@ def test_the_close_path_collects_the_receivers_last_events(tmp_path):
         ("robot_status", "out_of_range"),
         ("safety_filter", "STALE"),
     ], last
+
+
+def test_the_receiver_drains_every_queued_message_in_one_update(tmp_path):
+    """Issue 12 item 7: with one message per channel per step (LcmSubscriberSystem),
+    a flood overwrote the robot's good statuses and the run went 'stale'."""
+    rig = LoopRig(tmp_path / "hw.npz")
+    ch = rig.scenario.lcm
+    rig.run_normally(0.5)
+    for _ in range(40):  # back to back, within one receiver period: 40 bad, then a good
+        rig.utime += 1
+        rig.publish(ch.status_channel, m.encode_robot_status(rig.utime, [0.8, 7.0, 0.0]))
+    rig.good()
+    rig.step(1.0 / ch.command_rate)  # exactly one receiver update
+    receiver = rig.receiver_state()
+    assert receiver.counts[("robot_status", "out_of_range")] == 40
+    assert receiver.events[-1].reason == "recovered"  # the good one was read too
+    assert (
+        rig.loop.station.GetOutputPort("status_age").Eval(
+            rig.loop.station.GetMyContextFromRoot(rig.context)
+        )[0]
+        < ch.status_timeout
+    )
