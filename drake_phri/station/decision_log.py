@@ -192,28 +192,25 @@ class DecisionLog:
                     except queue.Empty:
                         break
                 stop = any(item is None for item in batch)
-                lines = [_line({kind: record}) for kind, record in filter(None, batch)]
-                dropped = dict(self.dropped)
-                if dropped != reported:
-                    lines.append(_line({"dropped": dropped}))
-                    reported = dropped
-                if lines and not self.write_error:
-                    try:
+                try:
+                    lines = [_line({kind: record}) for kind, record in filter(None, batch)]
+                    dropped = dict(self.dropped)
+                    if dropped != reported:
+                        lines.append(_line({"dropped": dropped}))
+                        reported = dropped
+                    if lines and not self.write_error:
                         self._file.write("".join(lines))
                         self._file.flush()
                         unsynced = True
-                        now = time.monotonic()
-                        if stop or now - last_sync >= self._fsync_interval:
-                            os.fsync(self._file.fileno())
-                            last_sync, unsynced = now, False
-                    except OSError as err:  # e.g. disk full: the .npz still gets everything
-                        self.write_error = f"{type(err).__name__}: {err}"
-                if unsynced and time.monotonic() - last_sync >= self._fsync_interval:
-                    with contextlib.suppress(OSError):
+                    if unsynced and (stop or time.monotonic() - last_sync >= self._fsync_interval):
                         os.fsync(self._file.fileno())
-                    last_sync, unsynced = time.monotonic(), False
-                for _ in batch:
-                    self._queue.task_done()
+                        last_sync, unsynced = time.monotonic(), False
+                except Exception as err:  # noqa: BLE001 (disk full, a value JSON refuses, ...)
+                    # The .jsonl stops here; the .npz still gets everything (from memory).
+                    self.write_error = self.write_error or f"{type(err).__name__}: {err}"
+                finally:
+                    for _ in batch:
+                        self._queue.task_done()
             if stop:
                 return
 

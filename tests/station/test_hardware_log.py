@@ -283,3 +283,18 @@ def test_the_receiver_drains_every_queued_message_in_one_update(tmp_path):
         )[0]
         < ch.status_timeout
     )
+
+
+def test_a_jsonl_that_cannot_be_written_stops_the_jsonl_not_the_run(tmp_path):
+    log = DecisionLog(tmp_path / "hw.npz")
+    log.add_row(_row(0))
+    log.flush()
+    with log.paused():
+        log._file.close()  # the .jsonl's file fails under the writer (as a full disk would)
+        log.add_row(_row(1))
+    log.flush()  # returns: the writer is alive and has handled every record
+    assert log.write_error
+    log.close(exit="done")
+    arrays, meta = load_hardware_log(tmp_path / "hw.npz")
+    np.testing.assert_array_equal(arrays["t"], [0.0, 0.25])  # the .npz has both rows
+    assert meta["log_write_error"] == log.write_error
