@@ -79,6 +79,9 @@ def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_
     arrays, meta = load_hardware_log(log)
     assert meta["exit"] == "force_stop"
     events = meta["events"]
+    # Every row and event carries its wall-clock time (s since the log opened).
+    assert np.all(np.diff(arrays["wall_time"]) > 0) and arrays["wall_time"][0] >= 0
+    assert all(e["wall_time"] >= 0 for e in events)
     status_events = [e["reason"] for e in events if e["source"] == "robot_status"]
     assert status_events == [
         "non_finite", "recovered", "truncated", "recovered", "out_of_range", "recovered"
