@@ -9,7 +9,9 @@ with the goal d0, the goal steps to d1 at --step-time and the trial runs for --d
 Every controller runs every trial with the same draws. Printed per controller: mean and
 std over trials of the overshoot (%), the settling time to the 5 % band (s; the number of
 trials that never settled is shown), the steady-state error, the human's mean force on
-the plank (N) and the return (sum of c(s_k) after the step, lower is better).
+the plank (N) and the return (sum of c(s_k) after the step, lower is better); then per
+controller the arm joints that reached their effort limit, with the fraction of time at
+it (mean and largest over the trials; also in --out's "arm_saturation").
 """
 
 from __future__ import annotations
@@ -72,8 +74,13 @@ def run_step_trial(
     duration: float = 20.0,
     step_time: float = 1.0,
 ) -> tuple[StepMetrics, dict]:
-    """Runs one trial with a baseline name ('pd', 'passive') or a learning Policy."""
-    from drake_phri.experiments.closed_loop import build_closed_loop, simulate_closed_loop
+    """Runs one trial with a baseline name ('pd', 'passive') or a learning Policy.
+
+    The log is ClosedLoop.log's, plus on a simulated station the arm's torques per plant
+    step and "arm_saturation", the per-joint fraction of time at the effort limit
+    (simulate.ArmEffortRecorder)."""
+    from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator
+    from drake_phri.experiments.simulate import ArmEffortRecorder
     from drake_phri.systems.q_policy_system import QPolicySystem
 
     sc = trial_scenario(base, trial, step_time)
@@ -81,7 +88,19 @@ def run_step_trial(
         controller.reset(trial.index)
         controller = QPolicySystem(controller, sc.control_period)
     loop = build_closed_loop(sc, controller)
-    _, log = simulate_closed_loop(loop, duration)
+    if not duration > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    # closed_loop.simulate_closed_loop's steps, with the effort recorder as monitor.
+    simulator = make_simulator(loop)
+    effort = None if sc.hardware else ArmEffortRecorder(loop, sc.time_step)
+    if effort is not None:
+        effort.attach(simulator)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    simulator.AdvancePendingEvents()
+    log = loop.log(simulator.get_context(), events_done=True)
+    if effort is not None:
+        log.update(effort.arrays())
     return step_metrics(log, trial.goal, step_time, cost), log
 
 
@@ -93,15 +112,48 @@ def evaluate_controllers(
     duration: float = 20.0,
     step_time: float = 1.0,
     progress=None,
+    saturation: dict[str, list[np.ndarray]] | None = None,
 ) -> dict[str, list[StepMetrics]]:
-    """Every controller on every trial; {name: [StepMetrics per trial]}."""
+    """Every controller on every trial; {name: [StepMetrics per trial]}. saturation, when
+    given, gets {name: [per-joint fraction of time at the effort limit, per trial]}."""
     results: dict[str, list[StepMetrics]] = {name: [] for name in controllers}
     jobs = [(name, t) for name in controllers for t in trials]
     it = progress(jobs, desc="trials") if progress else jobs
     for name, t in it:
-        m, _ = run_step_trial(base, controllers[name], t, cost, duration, step_time)
+        m, log = run_step_trial(base, controllers[name], t, cost, duration, step_time)
         results[name].append(m)
+        if saturation is not None and "arm_saturation" in log:
+            saturation.setdefault(name, []).append(np.asarray(log["arm_saturation"]))
     return results
+
+
+def summarize_saturation(saturation: dict[str, list[np.ndarray]]) -> dict[str, dict]:
+    """Per controller and arm joint (models.ARM_JOINTS): the mean and the largest over
+    trials of the fraction of time at the effort limit."""
+    from drake_phri.station import models
+
+    out = {}
+    for name, fractions in saturation.items():
+        f = np.array(fractions, dtype=float).reshape(-1, len(models.ARM_JOINTS))
+        out[name] = {
+            joint: {"mean": float(f[:, j].mean()), "max": float(f[:, j].max())}
+            for j, joint in enumerate(models.ARM_JOINTS)
+        }
+    return out
+
+
+def format_saturation_table(summary: dict[str, dict]) -> str:
+    """One line per controller: the joints that reached their effort limit, with the mean
+    (and the largest) fraction of time at it over the trials."""
+    lines = ["arm effort at limit, fraction of time, mean (max) over trials:"]
+    for name, joints in summary.items():
+        parts = [
+            f"{joint.removesuffix('_joint')} {v['mean']:.3f} ({v['max']:.3f})"
+            for joint, v in joints.items()
+            if v["max"] > 0
+        ]
+        lines.append(f"  {name:12s}" + (", ".join(parts) or "none"))
+    return "\n".join(lines)
 
 
 def summarize(results: dict[str, list[StepMetrics]]) -> dict[str, dict[str, float]]:
@@ -209,12 +261,17 @@ def main(args: argparse.Namespace) -> int:
 
         progress = tqdm
     trials = make_trials(args.trials, args.seed)
+    saturation: dict[str, list[np.ndarray]] = {}
     results = evaluate_controllers(
-        scenario, controllers, trials, cost, args.duration, args.step_time, progress
+        scenario, controllers, trials, cost, args.duration, args.step_time, progress,
+        saturation,
     )
     summary = summarize(results)
+    saturation_summary = summarize_saturation(saturation)
     print(f"scenario {scenario_path}, {args.trials} trials, seed {args.seed}")
     print(format_table(summary))
+    if saturation_summary:
+        print(format_saturation_table(saturation_summary))
     if args.out:
         save_json(
             args.out,
@@ -226,6 +283,7 @@ def main(args: argparse.Namespace) -> int:
                     "seed": args.seed,
                     "trials": [t.__dict__ for t in trials],
                     "summary": summary,
+                    "arm_saturation": saturation_summary,
                     "per_trial": {k: [m.as_dict() for m in v] for k, v in results.items()},
                 }
             ),

@@ -44,6 +44,87 @@ class SimulationResult:
         return self.duration / self.wall_time if self.wall_time > 0 else float("inf")
 
 
+class ArmEffortRecorder:
+    """A Simulator monitor that records the arm's motor torques at every plant step.
+
+    Row j is the plant step from t_j = j time_step: "arm_effort_requested" (7, N m) the
+    joint controller's output it used, "arm_effort" (7, N m) the actuation the plant
+    applied (its net actuation, clamped at the URDF effort limits). arrays() adds
+    "arm_effort_limit" (7) and "arm_saturation" (7): per joint the fraction of the steps,
+    i.e. of the simulated time, with the applied torque at its limit
+    (arm_load.saturation_fraction). Joint order: models.ARM_JOINTS. Recording reads
+    outputs only; the simulation is the same with or without it.
+    """
+
+    def __init__(self, loop, time_step: float) -> None:
+        from drake_phri.station import models
+        from drake_phri.station.arm_load import arm_effort_limits
+
+        self._station = loop.station
+        self._plant = loop.station.GetSubsystemByName("plant")
+        self._controller = loop.station.GetSubsystemByName("joint_controller")
+        arm = self._plant.GetModelInstanceByName(models.ARM_MODEL)
+        self._applied = self._plant.get_net_actuation_output_port(arm)
+        self._requested = self._controller.get_output_port_control()
+        self.limits = arm_effort_limits(self._plant, arm)
+        self._h = float(time_step)
+        self._last_step = -1
+        self.t: list[float] = []
+        self.requested: list[np.ndarray] = []
+        self.applied: list[np.ndarray] = []
+
+    def attach(self, simulator) -> None:
+        """Installs the recorder as `simulator`'s monitor (before Initialize)."""
+        simulator.set_monitor(self)
+
+    def __call__(self, root_context):
+        from pydrake.systems.framework import EventStatus
+
+        t = root_context.get_time()
+        k = int(round(t / self._h))
+        # At t = k h the plant's step from k h is still to come (events at t are handled
+        # at the start of the next Simulator step): what its actuation input reads now is
+        # what that step uses, and its sampled net actuation is what step k - 1 applied.
+        if k > self._last_step and abs(t - k * self._h) <= 1e-6 * self._h:
+            controller_context = self._controller.GetMyContextFromRoot(root_context)
+            plant_context = self._plant.GetMyContextFromRoot(root_context)
+            if k >= 1:
+                self.applied.append(np.array(self._applied.Eval(plant_context)))
+            self.t.append(k * self._h)
+            self.requested.append(np.array(self._requested.Eval(controller_context)))
+            self._last_step = k
+        return EventStatus.Succeeded()
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The recorded steps (those the plant took) and the per-joint saturation."""
+        from drake_phri.station.arm_load import saturation_fraction
+
+        n = len(self.applied)
+        applied = np.array(self.applied).reshape(n, len(self.limits))
+        return {
+            "arm_effort_t": np.array(self.t[:n]),
+            "arm_effort_requested": np.array(self.requested[:n]).reshape(n, len(self.limits)),
+            "arm_effort": applied,
+            "arm_effort_limit": self.limits.copy(),
+            "arm_saturation": saturation_fraction(applied, self.limits),
+        }
+
+
+def format_saturation(saturation: np.ndarray, requested: np.ndarray | None = None) -> str:
+    """'arm effort at limit (fraction of time): l_wrist_flex 0.360 (asked up to 22.5 N m),
+    ...' for the joints that reached their limit, or 'none'."""
+    from drake_phri.station import models
+
+    parts = []
+    for j, name in enumerate(models.ARM_JOINTS):
+        if saturation[j] > 0:
+            part = f"{name.removesuffix('_joint')} {saturation[j]:.3f}"
+            if requested is not None and len(requested):
+                part += f" (asked up to {np.abs(requested[:, j]).max():.1f} N m)"
+            parts.append(part)
+    return "arm effort at limit (fraction of time): " + (", ".join(parts) or "none")
+
+
 def parse_command(text: str) -> np.ndarray:
     """'x_dot,z_dot,theta_dot' -> array of 3 floats (error names the text)."""
     try:
@@ -86,7 +167,11 @@ def run_simulation(
     record: path of a standalone HTML replay (Meshcat recording), written atomically.
     log: path of an .npz (np.savez, no pickles, written atomically) of the closed-loop
       log: "t", "s", "a", "true_ball_state", "human_force", "safety_status" and
-      LOG_PORTS[:3], one row per control period (see ClosedLoop.log).
+      LOG_PORTS[:3], one row per control period (see ClosedLoop.log), and the arm's
+      torques, one row per plant step, with the per-joint fraction of time at the
+      effort limit (ArmEffortRecorder: "arm_effort_t", "arm_effort",
+      "arm_effort_requested", "arm_effort_limit", "arm_saturation"). The result's log
+      holds the same arrays.
     goal_steps: [[t, d*], ...], overrides scenario.goal_steps.
     realtime_rate: Simulator target rate (0 = as fast as possible).
     progress: called with the simulated seconds of each step of at most PROGRESS_STEP s
@@ -116,6 +201,8 @@ def run_simulation(
 
     loop = build_closed_loop(scenario, system, goal_steps=goal_steps, meshcat=meshcat)
     simulator = make_simulator(loop, realtime_rate)
+    effort = ArmEffortRecorder(loop, scenario.time_step)
+    effort.attach(simulator)
     visualizer = None
     if record is not None:
         visualizer = loop.station.GetSubsystemByName("meshcat_visualizer")
@@ -142,6 +229,7 @@ def run_simulation(
     }
     result = SimulationResult(duration=duration, wall_time=wall, final=final)
     result.log = loop.log(context, events_done=True)
+    result.log.update(effort.arrays())
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
@@ -256,6 +344,7 @@ def main(args: argparse.Namespace) -> int:
         f"[{pose[0]:.3f}, {pose[1]:.3f}, {pose[2]:.3f}], ball d = {ball[0]:.3f}, "
         f"goal d* = {goal:.3f}"
     )
+    print(format_saturation(result.log["arm_saturation"], result.log["arm_effort_requested"]))
     if args.record:
         print(f"wrote {args.record}")
     if args.log:

@@ -465,7 +465,33 @@ def validate_scenario(scenario: Scenario, source: str = "scenario") -> None:
         if i and not step[0] > scenario.goal_steps[i - 1][0]:
             fail(f"goal_steps[{i}]",
                  f"times must increase, got {step[0]} after {scenario.goal_steps[i - 1][0]}")
+    check_static_load(scenario, source)
 
+
+
+class StaticLoadWarning(UserWarning):
+    """The arm must hold more than a joint's effort limit at rest (check_static_load)."""
+
+
+def check_static_load(scenario: Scenario, source: str = "scenario") -> None:
+    """A simulated scenario's plank must leave the ball room to roll (ScenarioError naming
+    plank.length), and a StaticLoadWarning per arm joint whose static load (the plank and
+    the ball held at rest at the start pose, station/arm_load.py) exceeds its effort
+    limit: that joint would run at its limit from the start. Builds the plant (pydrake),
+    once per plank, ball, arm and partner setting."""
+    if scenario.hardware:
+        return
+    import warnings
+
+    from drake_phri.station.arm_load import static_load_warnings
+    from drake_phri.station.models import ball_travel_limits
+
+    try:
+        ball_travel_limits(scenario.plank, scenario.ball)
+    except ValueError as err:
+        raise ScenarioError(f"{source}: key 'plank.length': {err}") from None
+    for line in static_load_warnings(scenario, source):
+        warnings.warn(line, StaticLoadWarning, stacklevel=3)
 
 # Keys (section.key) whose value must be > 0, and >= 0.
 _POSITIVE = (
