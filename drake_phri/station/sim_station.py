@@ -79,6 +79,7 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
+    JacobianWrtVariable,
     ModelInstanceIndex,
     PdControllerGains,
     PrismaticJoint,
@@ -88,7 +89,7 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
+from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
 from drake_phri.station import models
 from drake_phri.station.cartesian_velocity_controller import CartesianVelocityController
@@ -258,7 +259,9 @@ def add_arm_controller(
     one, the arm's gravity torques (InverseDynamics in gravity compensation mode on
     the arm model) into the plant's applied_generalized_force input. The motors
     (InverseDynamicsController on the arm-plus-payload model with the arm's gravity
-    off) then only carry the plank and the dynamics, within the URDF effort limits.
+    off) then only carry the plank and the dynamics, within the URDF effort limits,
+    less the share human.weight_support that a partner's hands carry
+    (add_partner_support_offset).
     """
     plant = sim.plant
     control_plant = make_arm_plant(scenario, with_payload=True)
@@ -293,10 +296,10 @@ def add_arm_controller(
         diff_ik.GetOutputPort("desired_state"),
         joint_controller.get_input_port_desired_state(),
     )
-    builder.Connect(
-        joint_controller.get_output_port_control(),
-        plant.get_actuation_input_port(sim.arm),
-    )
+    control = joint_controller.get_output_port_control()
+    if human_active(scenario) and scenario.human.weight_support > 0:
+        control = add_partner_support_offset(builder, scenario, control_plant, sim.q0, control)
+    builder.Connect(control, plant.get_actuation_input_port(sim.arm))
 
     counterbalance = builder.AddNamedSystem(
         "counterbalance",
@@ -316,6 +319,41 @@ def add_arm_controller(
     # Python system owned by the diagram) keeps the Python object alive.
     diff_ik.counterbalance_plant = counterbalance_plant
     return diff_ik
+
+
+def add_partner_support_offset(
+    builder: DiagramBuilder,
+    scenario: Scenario,
+    control_plant: MultibodyPlant,
+    q0: np.ndarray,
+    control: OutputPort,
+) -> OutputPort:
+    """The joint controller's torques less the share of the plank that the partner's hands
+    carry: -J^T [0, 0, human.weight_support * (plank + ball weight)] (N m), J the
+    translational Jacobian of the far end (d = 1) in world at the start pose q0. The
+    controller's model carries the whole plank; without this, the partner's
+    feed-forward support would lift the plank instead of taking its share off the arm.
+    Named "partner_support_offset" (the constant) and "arm_torque_with_support" (sum)."""
+    context = control_plant.CreateDefaultContext()
+    control_plant.SetPositions(context, q0)
+    far_end = control_plant.GetBodyByName("payload").body_frame()
+    J = control_plant.CalcJacobianTranslationalVelocity(
+        context,
+        JacobianWrtVariable.kV,
+        far_end,
+        [scenario.plank.length, 0.0, 0.0],
+        control_plant.world_frame(),
+        control_plant.world_frame(),
+    )
+    g = -control_plant.gravity_field().gravity_vector()[2]
+    support = scenario.human.weight_support * (scenario.plank.mass + scenario.ball.mass) * g
+    offset = builder.AddNamedSystem(
+        "partner_support_offset", ConstantVectorSource(-J.T @ np.array([0.0, 0.0, support]))
+    )
+    total = builder.AddNamedSystem("arm_torque_with_support", Adder(2, control.size()))
+    builder.Connect(control, total.get_input_port(0))
+    builder.Connect(offset.get_output_port(), total.get_input_port(1))
+    return total.get_output_port()
 
 
 def add_ee_pose(builder: DiagramBuilder, sim: SimModels) -> OutputPort:
