@@ -10,6 +10,79 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 LOGGER = logging.getLogger("drake_phri.safety")
+# The status-change lines (logger drake_phri.safety): at most this many per kind (the
+# new status: "changes to STALE") per LOG_WINDOW s of the filter's own clock (context
+# time); the rest are counted, and one line per window says how many were not printed.
+# Unlimited, a status flapping between OK and STALE at every update printed ~200 lines/s.
+LOG_PER_WINDOW = 5
+LOG_WINDOW = 1.0  # s, context time
+
+
+class LogRateLimiter:
+    """Rate-limits log lines per kind on a clock the caller passes (simulation time, so
+    the printed lines do not depend on the wall clock).
+
+    `log(t, kind, level, message, *args)` prints through `logger` the first `per_window`
+    lines of `kind` in a window of `window` s opened by the first of them; the next
+    one of the window prints a line saying that more are counted until the window
+    ends, and the rest are only counted. `flush(t)` prints, for every kind whose window
+    is over at t (all kinds with `final=True`), one line with how many were suppressed
+    (at the highest level among them). `printed` and `suppressed` count per kind.
+    """
+
+    def __init__(
+        self,
+        logger: logging.Logger,
+        per_window: int = LOG_PER_WINDOW,
+        window: float = LOG_WINDOW,
+    ):
+        if per_window < 1 or not window > 0:
+            raise ValueError("LogRateLimiter: per_window must be >= 1 and window > 0")
+        self._logger = logger
+        self._per_window = per_window
+        self._window = float(window)
+        # kind -> [window start, lines of the window, suppressed in it, their max level]
+        self._windows: dict[str, list] = {}
+        self.printed: dict[str, int] = {}
+        self.suppressed: dict[str, int] = {}
+
+    def log(self, t: float, kind: str, level: int, message: str, *args) -> None:
+        self.flush(t)
+        window = self._windows.get(kind)
+        if window is None or t >= window[0] + self._window or t < window[0]:
+            window = [t, 0, 0, logging.NOTSET]  # (time going back: a new simulation)
+            self._windows[kind] = window
+        window[1] += 1
+        if window[1] <= self._per_window:
+            self._logger.log(level, message, *args)
+            self.printed[kind] = self.printed.get(kind, 0) + 1
+            return
+        window[2] += 1
+        window[3] = max(window[3], level)
+        self.suppressed[kind] = self.suppressed.get(kind, 0) + 1
+        if window[2] == 1:
+            self._logger.log(
+                level,
+                "t=%.3f safety: more %s until t=%.3f are counted, not printed",
+                t,
+                kind,
+                window[0] + self._window,
+            )
+
+    def flush(self, t: float, final: bool = False) -> None:
+        for kind, window in list(self._windows.items()):
+            if final or t >= window[0] + self._window or t < window[0]:
+                if window[2]:
+                    self._logger.log(
+                        window[3],
+                        "t=%.3f safety: %d more %s in [%.3f, %.3f) s were not printed",
+                        t,
+                        window[2],
+                        kind,
+                        window[0],
+                        window[0] + self._window,
+                    )
+                del self._windows[kind]
 
 
 class SafetyStatus(enum.IntEnum):
@@ -37,7 +110,9 @@ class SafetyFilter(LeafSystem):
     State: a latch, set by a periodic update (every update_period s) when
     |[fx, fy, fz]| > max_wrist_force, cleared only by reset_latch(). Every change of
     the status is logged (logger "drake_phri.safety") from that update: a change to a
-    stop (NON_FINITE, STALE, FORCE_STOP) as a warning, others as info.
+    stop (NON_FINITE, STALE, FORCE_STOP) as a warning, others as info; at most
+    `log_per_window` lines per new status per LOG_WINDOW s of context time, the rest
+    counted and reported in one line per window (LogRateLimiter, `log_limiter`).
     """
 
     def __init__(
@@ -46,6 +121,7 @@ class SafetyFilter(LeafSystem):
         control_period: float,
         max_wrist_force: float,
         update_period: float = 0.005,
+        log_per_window: int = LOG_PER_WINDOW,
     ):
         super().__init__()
         self._xi = np.asarray(max_velocity, dtype=float)
@@ -55,6 +131,7 @@ class SafetyFilter(LeafSystem):
             raise ValueError("control_period, max_wrist_force and update_period must be > 0")
         self.stale_after = 2.0 * float(control_period)  # s
         self.max_wrist_force = float(max_wrist_force)  # N
+        self.log_limiter = LogRateLimiter(LOGGER, log_per_window, LOG_WINDOW)
         self._action = self.DeclareVectorInputPort("action", 3)
         self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
         self._age = self.DeclareVectorInputPort("status_age", 1)
@@ -103,17 +180,22 @@ class SafetyFilter(LeafSystem):
             latched = 1.0
         discrete_state.get_mutable_vector(self._state).SetAtIndex(0, latched)
         _, status = self.evaluate(context)
+        t = context.get_time()
         if last < 0:
-            LOGGER.info("t=%.3f safety: starts %s", context.get_time(), status.name)
+            LOGGER.info("t=%.3f safety: starts %s", t, status.name)
         elif status != int(last):
             stop = status in (SafetyStatus.NON_FINITE, SafetyStatus.STALE, SafetyStatus.FORCE_STOP)
-            LOGGER.log(
+            self.log_limiter.log(
+                t,
+                f"changes to {status.name}",
                 logging.WARNING if stop else logging.INFO,
                 "t=%.3f safety: %s -> %s",
-                context.get_time(),
+                t,
                 SafetyStatus(int(last)).name,
                 status.name,
             )
+        else:
+            self.log_limiter.flush(t)
         discrete_state.get_mutable_vector(self._state).SetAtIndex(1, float(status))
 
     def _calc_command(self, context: Context, output: BasicVector) -> None:
