@@ -307,6 +307,22 @@ def _entry(a: np.ndarray, flat: int) -> str:
     return str([int(i) for i in np.unravel_index(flat, a.shape)]) if a.ndim else "()"
 
 
+def check_policy_xi(path: str | Path, xi, max_velocity, key: str = "command_limits.max_velocity"
+                    ) -> None:
+    """ArtifactError naming the file and setting 'xi' when the policy's action bounds xi
+    exceed the scenario's (`key`) in any entry: such a policy would choose actions
+    that the SafetyFilter clamps at run time, so it is refused at load instead."""
+    xi = np.asarray(xi, dtype=float).reshape(-1)
+    limit = np.asarray(max_velocity, dtype=float).reshape(-1)
+    names = ("x_dot", "z_dot", "theta_dot")
+    for i, (value, bound) in enumerate(zip(xi, limit, strict=True)):
+        if value > bound:
+            raise ArtifactError(
+                f"{path}: setting 'xi' entry {i} ({names[i]}) is {value:g}, above the "
+                f"scenario's {key} {bound:g} (xi {xi.tolist()} against {limit.tolist()})"
+            )
+
+
 def check_policy_content(path: str | Path, arrays: Mapping[str, np.ndarray], meta: dict) -> None:
     """ArtifactError naming the file and the field unless a policy file holds exactly the
     Q-model arrays, each valid (check_q_model_content), and settings of UCBSettings' types

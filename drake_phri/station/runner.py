@@ -39,7 +39,7 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
-from drake_phri.learning.artifacts import ArtifactError
+from drake_phri.learning.artifacts import ArtifactError, check_policy_xi
 from drake_phri.outputs import check_output_file
 from drake_phri.station import lcm_messages
 from drake_phri.station.decision_log import DecisionLog, DecisionRecorder, EventFolder
@@ -78,17 +78,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--controller", choices=CONTROLLERS, help="a baseline controller instead of a policy"
     )
-    parser.add_argument("--scenario", type=Path, required=True, help="scenario YAML")
-    parser.add_argument("--duration", type=float, default=60.0, help="seconds to run")
-    parser.add_argument("--log", type=Path, default=Path("runs/hardware/hw.npz"), help="log")
-    parser.add_argument("--lcm-url", default=None, help="override the scenario's lcm.url")
+    parser.add_argument(
+        "--scenario",
+        type=Path,
+        required=True,
+        help="scenario YAML: a path, or a name in the package's diagrams/ (hardware_pr2)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=60.0,
+        help="seconds to run (finite, > 0; controller clock, from the first command)",
+    )
+    parser.add_argument(
+        "--log",
+        type=Path,
+        default=Path("runs/hardware/hw.npz"),
+        help=(
+            "the run log: every decision and every event, the checked .npz written at the "
+            "end, and <log>.jsonl appended while the run goes (what a crash leaves); "
+            "checked writable before anything is sent (docs/hardware_protocol.md, "
+            "'The run-hardware log')"
+        ),
+    )
+    parser.add_argument(
+        "--lcm-url",
+        default=None,
+        help="override the scenario's lcm.url (udpm://GROUP:PORT?ttl=N or memq://)",
+    )
 
 
 def load_policy_controller(path: Path, scenario: Scenario) -> LeafSystem:
-    """The exported policy as a LeafSystem (state -> action); raises ArtifactError."""
+    """The exported policy as a LeafSystem (state -> action); raises ArtifactError, also
+    when the policy's xi exceeds the scenario's command_limits.max_velocity."""
     from drake_phri.systems.q_policy_system import QPolicySystem
 
-    return QPolicySystem.from_artifact(path, scenario.control_period)
+    controller = QPolicySystem.from_artifact(path, scenario.control_period)
+    check_policy_xi(path, controller.policy.xi, scenario.command_limits.max_velocity)
+    return controller
 
 
 @dataclass
@@ -432,6 +459,7 @@ def _collect_last_events(loop: HardwareLoop, collector: RunLogCollector, context
         )
     except Exception:  # noqa: BLE001 (the run's error is already recorded)
         status = None
+    loop.safety.log_limiter.flush(t, final=True)  # how many change lines were not printed
     try:
         collector.finish(t, status)
     except Exception as err:  # noqa: BLE001 (the log must still close)
@@ -484,7 +512,14 @@ def main(args: argparse.Namespace) -> int:
     except (ArtifactError, ValueError, OSError) as err:
         return _fail(f"{err}; the policy was not used, nothing was sent", EXIT_BAD_INPUT)
 
-    lcm = DrakeLcm(scenario.lcm.url)
+    try:
+        lcm = DrakeLcm(scenario.lcm.url)
+    except RuntimeError as err:  # e.g. no multicast route (docs/hardware_protocol.md, Bus)
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        return _fail(
+            f"lcm.url '{scenario.lcm.url}': LCM cannot open the bus ({first}); nothing was sent",
+            EXIT_BAD_INPUT,
+        )
     meta = {
         "scenario": scenario.name,
         "source": source,

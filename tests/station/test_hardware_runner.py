@@ -6,6 +6,7 @@ import time
 import zipfile
 
 import numpy as np
+import pytest
 from hardware_rig import (
     CommandListener,
     ScriptedRobot,
@@ -273,3 +274,71 @@ def test_bad_duration_or_log_path_exits_2_before_any_traffic(tmp_path, capsys):
     finally:
         listener.stop()
     assert listener.commands == []
+
+
+def test_run_hardware_exits_2_with_one_line_when_lcm_cannot_open_the_bus(
+    tmp_path, capsys, monkeypatch
+):
+    """A valid URL the host cannot serve (no multicast route: DrakeLcm raises "LCM self
+    test failed"): exit 2 and one line naming lcm.url, no traceback, no log opened."""
+    from drake_phri import cli
+    from drake_phri.station import runner
+
+    def unopenable(url):
+        raise RuntimeError("LCM self test failed!!\nCheck your routing tables and firewall")
+
+    monkeypatch.setattr(runner, "DrakeLcm", unopenable)
+    log = tmp_path / "hw.npz"
+    argv = ["run-hardware", "--controller", "pd", "--scenario", "hardware_pr2",
+            "--duration", "1", "--log", str(log)]  # fmt: skip
+    assert cli.main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [
+        "drake-phri run-hardware: lcm.url 'udpm://239.241.129.92:20185?ttl=0': LCM cannot "
+        "open the bus (LCM self test failed!!); nothing was sent"
+    ]
+    assert not log.exists() and not log.with_name("hw.npz.jsonl").exists()
+
+
+def test_a_policy_whose_xi_exceeds_the_scenario_max_velocity_is_refused_at_load(
+    tmp_path, capsys, monkeypatch
+):
+    """The policy's xi [0.2, 0.1, 0.2] against the scenario's command_limits.max_velocity
+    [0.1, 0.1, 0.2]: it was accepted (only (0, 1] checked) and the SafetyFilter clamped
+    every such action; now exit 2 with one line naming the file and 'xi', before any bus."""
+    from drake_phri import cli
+    from drake_phri.learning import artifacts
+    from drake_phri.station import runner
+
+    def no_bus(*args):
+        raise AssertionError("an LCM bus was opened for a policy the scenario cannot run")
+
+    monkeypatch.setattr(runner, "DrakeLcm", no_bus)
+    arrays, meta = artifacts.load_npz(make_test_policy(tmp_path / "good.npz"), "policy")
+    meta["settings"]["xi"] = [0.2, 0.1, 0.2]  # inside (0, 1], above the scenario's 0.1
+    fast = tmp_path / "fast.npz"
+    artifacts.save_npz(fast, "policy", arrays, meta)
+    log = tmp_path / "hw.npz"
+    base = ["run-hardware", "--scenario", "hardware_pr2", "--duration", "1", "--log", str(log)]
+    capsys.readouterr()
+    assert cli.main(base + ["--policy", str(fast)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"drake-phri run-hardware: {fast}: setting 'xi' entry 0 (x_dot) "
+                               "is 0.2, above the scenario's command_limits.max_velocity 0.1")
+    assert not log.exists()
+    # The same policy with xi inside the scenario's passes the check (and reaches the bus).
+    with pytest.raises(AssertionError, match="LCM bus was opened"):
+        cli.main(base + ["--policy", str(tmp_path / "good.npz")])
+
+
+def test_every_run_hardware_option_has_real_help():
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    from drake_phri.station.runner import add_arguments
+
+    add_arguments(parser)
+    helps = {a.dest: a.help or "" for a in parser._actions if a.dest != "help"}
+    assert "every decision and every event" in helps["log"] and ".jsonl" in helps["log"]
+    assert all(len(text.split()) >= 3 for text in helps.values()), helps
