@@ -36,8 +36,11 @@ class PhriCommandReceiver(LeafSystem):
       ee_velocity_command (3): [x_dot, z_dot, theta_dot] (m/s, m/s, rad/s), base frame:
         the latest valid command, or zero when none arrived for `command_timeout` s.
     Every `period` s each new message is decoded and validated (type, entry names,
-    finite, |value| <= max_velocity, utime later than the last); an invalid one is
-    dropped and logged (logger "drake_phri.robot").
+    finite, |value| <= max_velocity, utime later than the last valid one while the
+    stream is live); an invalid one is dropped and logged (logger "drake_phri.robot").
+    Once the watchdog has fired (no valid command for `command_timeout` s) the utime
+    order starts afresh: the next valid command is accepted whatever its utime, so a
+    restarted controller (utime from 0 again) is followed.
     """
 
     def __init__(self, max_velocity: Sequence[float], command_timeout: float, period: float):
@@ -71,7 +74,17 @@ class PhriCommandReceiver(LeafSystem):
             try:
                 decoded = decode_twist_command(raw, self._xi)
                 if decoded.utime <= current.utime:
-                    raise MessageError("bad_utime", f"utime {decoded.utime} us not increasing")
+                    if t - current.receipt_time <= self._timeout:
+                        raise MessageError(
+                            "bad_utime", f"utime {decoded.utime} us not increasing"
+                        )
+                    # The watchdog has fired: a controller that restarted (its utime
+                    # counts from 0 at every run) starts a new stream.
+                    LOGGER.info(
+                        "t=%.3f new command stream: utime %d us after %d us, %.3f s after "
+                        "the last valid command",
+                        t, decoded.utime, current.utime, t - current.receipt_time,
+                    )  # fmt: skip
             except MessageError as err:
                 current = replace(current, num_rejected=current.num_rejected + 1)
                 LOGGER.warning("t=%.3f command rejected: %s", t, err)
