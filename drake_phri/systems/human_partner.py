@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -108,6 +109,9 @@ class HumanPartner(LeafSystem):
         self._body = int(self.body_index)
         self._p_BG = np.array(self.X_BG.translation())
         self._R_BG = self.X_BG.rotation().matrix()
+        self._p0 = np.array(self.X_WG_start.translation())
+        self._R0 = self.X_WG_start.rotation()
+        self._look_away = [(float(t0), float(t1)) for t0, t1 in config.look_away]
 
         # Reaching filter h'' = w^2 (h* - h) - 2 w h', exact zero-order-hold discretisation.
         w = 4.744 / config.reach_time  # critically damped: 95 % of a step after reach_time
@@ -135,20 +139,28 @@ class HumanPartner(LeafSystem):
         self._count = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(config.update_period, 0.0, self._update)
 
+        # The plant reads spatial_force once per plant step: the force is computed there
+        # (one Python call per step) and the wrench output is read from its cache.
         force_tickets = {
             self.input_port_ticket(self._body_poses.get_index()),
             self.input_port_ticket(self._body_velocities.get_index()),
             self.xd_ticket(),
         }
-        self._wrench_port = self.DeclareVectorOutputPort(
-            "wrench", 6, self._calc_wrench, prerequisites_of_calc=force_tickets
-        )
-        self.DeclareAbstractOutputPort(
+        self._force_port = self.DeclareAbstractOutputPort(
             "spatial_force",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_spatial_force,
-            prerequisites_of_calc={self._wrench_port.cache_entry().ticket()},
+            prerequisites_of_calc=force_tickets,
         )
+        self._wrench_port = self.DeclareVectorOutputPort(
+            "wrench",
+            6,
+            self._calc_wrench,
+            prerequisites_of_calc={self._force_port.cache_entry().ticket()},
+        )
+        self._force = ExternallyAppliedSpatialForce()  # the output's template
+        self._force.body_index = self.body_index
+        self._force.p_BoBq_B = self._p_BG
         self.DeclareVectorOutputPort(
             "reference", 3, self._calc_reference, prerequisites_of_calc={self.xd_ticket()}
         )
@@ -156,40 +168,37 @@ class HumanPartner(LeafSystem):
     # --- the human's own loop -------------------------------------------------------
     def looking_away(self, t: float) -> bool:
         """True while t is inside one of the config's look_away intervals."""
-        return any(t0 <= t < t1 for t0, t1 in self.config.look_away)
+        return any(t0 <= t < t1 for t0, t1 in self._look_away)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        # Runs every plant step: plain floats and views into the state where that
+        # gives the same numbers; NumPy's sin, arcsin and matrix products are kept.
         cfg = self.config
         t = context.get_time()
-        count = context.get_discrete_state(self._count).GetAtIndex(0) + 1.0
-        discrete_state.get_mutable_vector(self._count).SetAtIndex(0, count)
-        rng = np.random.default_rng([cfg.seed, int(count)])
-        noise = rng.standard_normal(2)
+        state = context.get_discrete_state()
+        count = state.get_value(self._count)[0] + 1.0
+        discrete_state.get_mutable_value(self._count)[0] = count
+        noise = np.random.default_rng([cfg.seed, int(count)]).standard_normal(2)
 
-        ball = np.asarray(self._ball.Eval(context), dtype=float)
+        d, d_dot = self._ball.Eval(context)
         goal = self._goal_now(context, t)
-        seen = bool(np.all(np.isfinite(ball)) and not self.looking_away(t))
-        observation = np.array(
-            [
-                ball[0] + cfg.noise_std * noise[0],
-                ball[1] + cfg.velocity_noise_std * noise[1],
-                1.0,
-            ]
-            if seen
-            else [0.0, 0.0, 0.0]
-        )
-        line = context.get_discrete_state(self._seen).CopyToVector()
-        line = np.concatenate([observation, line[:-3]])
-        discrete_state.get_mutable_vector(self._seen).SetFromVector(line)
-
+        line = discrete_state.get_mutable_value(self._seen)  # [newest, ..., oldest]
+        line[3:] = state.get_value(self._seen)[:-3]
+        if math.isfinite(d) and math.isfinite(d_dot) and not self.looking_away(t):
+            line[0] = d + cfg.noise_std * noise[0]
+            line[1] = d_dot + cfg.velocity_noise_std * noise[1]
+            line[2] = 1.0
+        else:
+            line[:3] = 0.0
         d_seen, d_dot_seen, was_seen = line[-3:]
+
         phi = 0.0
-        if was_seen == 1.0 and np.isfinite(goal):
+        if was_seen == 1.0 and math.isfinite(goal):
             phi = self.kp * (d_seen - goal) + self.kd * d_dot_seen
-            phi = float(np.clip(phi, -cfg.max_tilt, cfg.max_tilt))
+            phi = float(min(max(phi, -cfg.max_tilt), cfg.max_tilt))  # = np.clip's
         target = self.plank_travel * np.sin(phi)
 
-        h, h_dot, x_ref, _ = context.get_discrete_state(self._hand).CopyToVector()
+        h, h_dot, x_ref, _ = state.get_value(self._hand)
         h, h_dot = self._reach_a @ np.array([h, h_dot]) + self._reach_b * target
         x_ref_dot = 0.0
         if cfg.role == "follower":
@@ -197,9 +206,10 @@ class HumanPartner(LeafSystem):
             if np.isfinite(x_grip):
                 x_ref_dot = (x_grip - x_ref) / cfg.follow_time_constant
                 x_ref += cfg.update_period * x_ref_dot
-        discrete_state.get_mutable_vector(self._hand).SetFromVector([h, h_dot, x_ref, x_ref_dot])
-        discrete_state.get_mutable_vector(self._target).SetFromVector(
-            self._reference(h, h_dot, x_ref, x_ref_dot)
+        hand = discrete_state.get_mutable_value(self._hand)
+        hand[0], hand[1], hand[2], hand[3] = h, h_dot, x_ref, x_ref_dot
+        self._write_reference(
+            h, h_dot, x_ref, x_ref_dot, discrete_state.get_mutable_value(self._target)
         )
 
     def _goal_now(self, context: Context, t: float) -> float:
@@ -218,14 +228,28 @@ class HumanPartner(LeafSystem):
     # --- the hand's impedance -------------------------------------------------------
     def _reference(self, h: float, h_dot: float, x_ref: float, x_ref_dot: float) -> np.ndarray:
         """[p_ref (3), R_ref (9, row-major), v_ref (3)] of the hand, world frame."""
-        p0 = self.X_WG_start.translation()
-        p_ref = np.array([x_ref, p0[1], p0[2] + h])
-        alpha = float(np.arcsin(np.clip(h / self.plank_travel, -1.0, 1.0)))
-        R_ref = RotationMatrix.MakeYRotation(-alpha) @ self.X_WG_start.rotation()
-        return np.concatenate([p_ref, R_ref.matrix().reshape(-1), [x_ref_dot, 0.0, h_dot]])
+        out = np.empty(15)
+        self._write_reference(h, h_dot, x_ref, x_ref_dot, out)
+        return out
 
-    def _calc_wrench(self, context: Context, output: BasicVector) -> None:
-        """[tau, f] at G, world frame; zeros when the plant's pose or velocity is not finite."""
+    def _write_reference(
+        self, h: float, h_dot: float, x_ref: float, x_ref_dot: float, out: np.ndarray
+    ) -> None:
+        """_reference's vector written into `out` (15)."""
+        p0 = self._p0
+        alpha = float(np.arcsin(min(max(h / self.plank_travel, -1.0), 1.0)))  # = np.clip's
+        R_ref = RotationMatrix.MakeYRotation(-alpha) @ self._R0
+        out[0], out[1], out[2] = x_ref, p0[1], p0[2] + h
+        out[3:12] = R_ref.matrix().reshape(-1)
+        out[12], out[13], out[14] = x_ref_dot, 0.0, h_dot
+
+    def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
+        """The hand's force on the plank at G, world frame (zero when the plant's pose
+        or velocity is not finite); read by the plant once per step.
+
+        K (p_ref - p_WG) + B (v_ref - v_WG) + [0, 0, support] and K_r log(R_ref R_WG^T)
+        - B_r w: the matrix products in NumPy (BLAS), the rest in plain floats, which
+        round the same as NumPy's elementwise operations."""
         cfg = self.config
         X_WB = self._body_poses.Eval(context)[self._body]
         V_WB = self._body_velocities.Eval(context)[self._body]
@@ -233,27 +257,34 @@ class HumanPartner(LeafSystem):
         p_WB = X_WB.translation()
         w = V_WB.rotational()
         v = V_WB.translational()
-        if not (np.isfinite(R_WB.sum() + p_WB.sum() + w.sum() + v.sum())):
-            output.SetZero()
+        if not math.isfinite(R_WB.sum() + p_WB.sum() + w.sum() + v.sum()):
+            self._force.F_Bq_W = SpatialForce.Zero()
+            output.set_value([self._force])
             return
         target = context.get_discrete_state(self._target).get_value()
-        p_ref, R_ref, v_ref = target[:3], target[3:12].reshape(3, 3), target[12:]
         r = R_WB @ self._p_BG
-        p_WG = p_WB + r
-        v_WG = v + _cross(w, r)
-        force = cfg.stiffness * (p_ref - p_WG) + cfg.damping * (v_ref - v_WG)
-        force[2] += self.support_force
-        torque = cfg.rotational_stiffness * _rotation_vector(R_ref @ (R_WB @ self._R_BG).T)
-        torque -= cfg.rotational_damping * w
-        output.SetFromVector(np.concatenate([torque, force]))
+        R_err = target[3:12].reshape(3, 3) @ (R_WB @ self._R_BG).T  # R_ref R_WG^T
+        p0, p1, p2 = p_WB.tolist()
+        r0, r1, r2 = r.tolist()
+        w0, w1, w2 = w.tolist()
+        v0, v1, v2 = v.tolist()
+        t = target.tolist()  # [p_ref (3), R_ref (9), v_ref (3)]
+        k, b = cfg.stiffness, cfg.damping
+        # p_WG = p_WB + r, v_WG = v + w x r
+        f0 = k * (t[0] - (p0 + r0)) + b * (t[12] - (v0 + (w1 * r2 - w2 * r1)))
+        f1 = k * (t[1] - (p1 + r1)) + b * (t[13] - (v1 + (w2 * r0 - w0 * r2)))
+        f2 = k * (t[2] - (p2 + r2)) + b * (t[14] - (v2 + (w0 * r1 - w1 * r0)))
+        f2 += self.support_force
+        e0, e1, e2 = _rotation_vector_of(R_err)
+        kr, br = cfg.rotational_stiffness, cfg.rotational_damping
+        torque = [kr * e0 - br * w0, kr * e1 - br * w1, kr * e2 - br * w2]
+        self._force.F_Bq_W = SpatialForce(tau=torque, f=[f0, f1, f2])
+        output.set_value([self._force])
 
-    def _calc_spatial_force(self, context: Context, output: AbstractValue) -> None:
-        wrench = self._wrench_port.Eval(context)  # cached by the wrench output port
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self.body_index
-        force.p_BoBq_B = self._p_BG
-        force.F_Bq_W = SpatialForce(tau=wrench[:3], f=wrench[3:])
-        output.set_value([force])
+    def _calc_wrench(self, context: Context, output: BasicVector) -> None:
+        """[tau, f] at G, world frame: the spatial_force output's, from its cache."""
+        (force,) = self._force_port.Eval(context)
+        output.SetFromVector(force.F_Bq_W.get_coeffs())
 
     def _calc_reference(self, context: Context, output: BasicVector) -> None:
         target = context.get_discrete_state(self._target).get_value()
@@ -270,12 +301,19 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _rotation_vector(R: np.ndarray) -> np.ndarray:
     """angle * axis of the rotation matrix R (the log map), angle in [0, pi]."""
-    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    cos_angle = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    return np.array(_rotation_vector_of(np.asarray(R, dtype=float)))
+
+
+def _rotation_vector_of(R: np.ndarray) -> tuple[float, float, float]:
+    """_rotation_vector's entries as floats."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    vee = (r21 - r12, r02 - r20, r10 - r01)
+    cos_angle = min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0)))
     angle = float(np.arccos(cos_angle))
     if angle < 1e-6:
-        return 0.5 * vee
+        return (0.5 * vee[0], 0.5 * vee[1], 0.5 * vee[2])
     if angle > np.pi - 1e-3:  # near a half turn the vee part vanishes: use Drake's
         aa = RotationMatrix(R).ToAngleAxis()
-        return aa.angle() * np.asarray(aa.axis())
-    return angle / (2.0 * np.sin(angle)) * vee
+        return tuple(float(x) for x in aa.angle() * np.asarray(aa.axis()))
+    scale = angle / (2.0 * float(np.sin(angle)))
+    return (scale * vee[0], scale * vee[1], scale * vee[2])
