@@ -70,8 +70,13 @@ class CartesianVelocityController(LeafSystem):
         self._max = np.asarray(max_velocity, dtype=float)
         if self._max.shape != (3,) or np.any(self._max <= 0):
             raise ValueError(f"max_velocity needs 3 positive values, got {max_velocity}")
+        self._max_floats = [float(m) for m in self._max]
 
         control_plant.SetPositions(self._context, q0)
+        # The positions self._context holds (set by the last update): the next update
+        # starts from them, so it need not set them (and recompute the kinematics) again.
+        self._q_in_context = q0.copy()
+        self._world = control_plant.world_frame()
         X0 = tool_frame.CalcPoseInWorld(self._context)
         self._pose0 = _pose_vector(X0)  # y, roll, yaw are held at these values
 
@@ -87,7 +92,7 @@ class CartesianVelocityController(LeafSystem):
         )
         self._params = p
 
-        self.DeclareVectorInputPort("ee_velocity_command", 3)
+        self._command = self.DeclareVectorInputPort("ee_velocity_command", 3)
         self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(n)]))
         self._pose = self.DeclareDiscreteState(self._pose0.copy())
         self._cmd = self.DeclareDiscreteState(np.zeros(3))
@@ -105,7 +110,10 @@ class CartesianVelocityController(LeafSystem):
         u = np.asarray(command, dtype=float).reshape(-1)
         if u.shape != (3,) or not math.isfinite(u[0] + u[1] + u[2]):
             return np.zeros(3)
-        return np.minimum(np.maximum(u, -self._max), self._max)
+        m0, m1, m2 = self._max_floats  # min(max()) of finite floats = np.clip's
+        return np.array(
+            [min(max(u[0], -m0), m0), min(max(u[1], -m1), m1), min(max(u[2], -m2), m2)]
+        )
 
     def _desired_velocity(self, pose: np.ndarray, u: np.ndarray) -> np.ndarray:
         """V_WE = [w; v] (world) that moves `pose` by the command in one period and
@@ -126,16 +134,17 @@ class CartesianVelocityController(LeafSystem):
         return np.array([*w, u[0], (y0 - pose[1]) / h, u[1]])
 
     def _update(self, context, discrete_state) -> None:
-        u = self.clamp(self.get_input_port(0).Eval(context))
+        # Runs every period (100 Hz): one pass of Python around Drake's IK solve.
+        u = self.clamp(self._command.Eval(context))
         n, h = self._n, self._h
-        q = context.get_discrete_state(self._xd).get_value()[:n]
-        pose = context.get_discrete_state(self._pose).get_value()  # tool pose at q
+        state = context.get_discrete_state()
+        q = state.get_value(self._xd)[:n]
+        pose = state.get_value(self._pose)  # tool pose at q
         V = self._desired_velocity(pose, u)
-        plant, ctx, frame = self._plant, self._context, self._frame
-        plant.SetPositions(ctx, q)
-        J = plant.CalcJacobianSpatialVelocity(
-            ctx, _KV, frame, _ORIGIN, plant.world_frame(), plant.world_frame()
-        )
+        plant, ctx, frame, world = self._plant, self._context, self._frame, self._world
+        if not np.array_equal(q, self._q_in_context):
+            plant.SetPositions(ctx, q)
+        J = plant.CalcJacobianSpatialVelocity(ctx, _KV, frame, _ORIGIN, world, world)
         result = DoDifferentialInverseKinematics(q, self._zeros, V, J, self._params)
         if result.status == _SOLVED and result.joint_velocities is not None:
             v = np.asarray(result.joint_velocities).reshape(-1)
@@ -143,8 +152,11 @@ class CartesianVelocityController(LeafSystem):
             v = self._zeros
         q_next = q + h * v
         plant.SetPositions(ctx, q_next)
-        discrete_state.get_mutable_vector(self._xd).SetFromVector(np.concatenate([q_next, v]))
-        discrete_state.get_mutable_vector(self._pose).SetFromVector(
-            _pose_vector(frame.CalcPoseInWorld(ctx))
+        self._q_in_context = q_next
+        xd = discrete_state.get_mutable_value(self._xd)
+        xd[:n] = q_next
+        xd[n:] = v
+        discrete_state.get_mutable_value(self._pose)[:] = _pose_vector(
+            frame.CalcPoseInWorld(ctx)
         )
-        discrete_state.get_mutable_vector(self._cmd).SetFromVector(u)
+        discrete_state.get_mutable_value(self._cmd)[:] = u
