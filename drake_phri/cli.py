@@ -27,6 +27,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reproduce": ("drake_phri.experiments.reproduce", "reproduce the paper's experiments"),
     "emulate-robot": ("drake_phri.station.emulator", "simulated PR2 behind the LCM protocol"),
     "run-hardware": ("drake_phri.station.runner", "run a policy against the LCM robot"),
+    "validate-scenario": (
+        "drake_phri.station.scenario_check",
+        "check scenario files; the arm's static load against its effort limits",
+    ),
 }
 
 

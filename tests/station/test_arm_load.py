@@ -128,3 +128,21 @@ def test_hardware_scenarios_are_not_checked():
     assert static_load_warnings(sc)
     sc.hardware = True
     assert static_load_warnings(sc) == []
+
+
+def test_validate_scenario_command_prints_the_load_and_warns(tmp_path, capsys):
+    from drake_phri import cli
+
+    long_plank = write(tmp_path, "long.yaml", "plank:\n  length: 1.5\n  mass: 1.5\n")
+    assert cli.main(["validate-scenario", "sim_equal_partner"]) == 0
+    out, err = capsys.readouterr()
+    expected = wrist_flex_closed_form(1.0, 1.0, 0.1, 1.0 - 0.01 - 0.03)  # ball at the far rim
+    (row,) = [line.split() for line in out.splitlines() if "l_wrist_flex_joint" in line]
+    assert float(row[1]) == pytest.approx(expected, abs=0.005)  # static N m
+    assert float(row[2]) == 10.0 and row[3] == f"{expected / 10:.0%}"
+    assert "warning" not in err
+    assert cli.main(["validate-scenario", str(long_plank)]) == 0
+    out, err = capsys.readouterr()
+    assert "warning:" in err and "l_wrist_flex_joint" in err
+    assert cli.main(["validate-scenario", "--strict", str(long_plank)]) == 1
+    assert cli.main(["validate-scenario", str(tmp_path / "missing.yaml")]) == 2
