@@ -338,10 +338,17 @@ class RunResult:
     silent_at: float = float("nan")  # s, when the silence was noticed
     silence: float = float("nan")  # s without a valid status at that time
     error: str = ""  # outcome "error": what was raised
+    waiting: bool = False  # it ended while waiting for the first status: nothing was sent
 
     def describe(self, scenario: Scenario) -> str:
         lcm = scenario.lcm
         logged = f"{self.decisions} decisions logged to {self.log_path}"
+        if self.waiting and self.outcome in ("interrupted", "terminated"):
+            signal_name = "Ctrl-C" if self.outcome == "interrupted" else "SIGTERM"
+            return (
+                f"{self.outcome} ({signal_name}) while waiting for the first robot status; "
+                f"nothing was sent; log {self.log_path}"
+            )
         if self.outcome == "no_robot":
             return (
                 f"no valid robot status on {lcm.status_channel} and {lcm.wrench_channel} "
@@ -389,9 +396,23 @@ def run_on_robot(
     build_hardware_loop."""
     collector = RunLogCollector(log, folder)
     loop = build_hardware_loop(scenario, controller, lcm, collector, poll_period)
-    if not wait_for_status(scenario, lcm, scenario.lcm.first_status_timeout):
-        log.close(exit="no_robot")
-        return RunResult("no_robot", 0.0, 0, log.path)
+
+    def on_sigterm(signum, frame):
+        raise _Terminated()
+
+    previous = _install_sigterm(on_sigterm)  # from the wait on: SIGTERM closes the log too
+    outcome = ""
+    try:
+        if not wait_for_status(scenario, lcm, scenario.lcm.first_status_timeout):
+            outcome = "no_robot"
+    except KeyboardInterrupt:
+        outcome = "interrupted"
+    except _Terminated:
+        outcome = "terminated"
+    if outcome:  # nothing was sent
+        _install_sigterm(previous)
+        log.close(exit=outcome, t_end=0.0)
+        return RunResult(outcome, 0.0, 0, log.path, waiting=True)
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
     collector.root_context = context
@@ -407,11 +428,6 @@ def run_on_robot(
     simulator.set_monitor(monitor)
     simulator.set_target_realtime_rate(1.0)
     outcome, error = "done", ""
-
-    def on_sigterm(signum, frame):
-        raise _Terminated()
-
-    previous = _install_sigterm(on_sigterm)
     try:
         simulator.Initialize()
         simulator.AdvanceTo(duration)

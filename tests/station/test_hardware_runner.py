@@ -342,3 +342,41 @@ def test_every_run_hardware_option_has_real_help():
     helps = {a.dest: a.help or "" for a in parser._actions if a.dest != "help"}
     assert "every decision and every event" in helps["log"] and ".jsonl" in helps["log"]
     assert all(len(text.split()) >= 3 for text in helps.values()), helps
+
+
+@pytest.mark.parametrize("how", ["interrupted", "terminated"])
+def test_ctrl_c_or_sigterm_while_waiting_for_the_robot_closes_the_log_and_sends_nothing(
+    tmp_path, monkeypatch, how
+):
+    """The wait for the first status is inside the exit paths too: the log closes with
+    its reason (it was left open, and SIGTERM's handler came only after the wait)."""
+    import signal
+
+    from hardware_rig import REPO, ConstantAction
+
+    from drake_phri.station import runner
+    from drake_phri.station.decision_log import DecisionLog
+    from drake_phri.station.scenario import load_scenario
+
+    def signalled_wait(scenario, lcm, timeout):
+        if how == "interrupted":
+            raise KeyboardInterrupt
+        signal.raise_signal(signal.SIGTERM)  # the handler raises inside the wait
+        raise AssertionError("SIGTERM did not stop the wait")
+
+    monkeypatch.setattr(runner, "wait_for_status", signalled_wait)
+    scenario = load_scenario(REPO / "diagrams" / "hardware_pr2.yaml")
+    scenario.lcm.url = "memq://"
+    lcm = runner.DrakeLcm("memq://")
+    sent = []
+    lcm.Subscribe(scenario.lcm.command_channel, sent.append)
+    before = signal.getsignal(signal.SIGTERM)
+    log = DecisionLog(tmp_path / "hw.npz", {"source": "test"})
+    result = runner.run_on_robot(scenario, ConstantAction([0.05, 0, 0]), lcm, log, 1.0)
+    lcm.HandleSubscriptions(0)
+    assert result.outcome == how and result.decisions == 0
+    assert "nothing was sent" in result.describe(scenario)
+    assert sent == []
+    _, meta = load_hardware_log(tmp_path / "hw.npz")
+    assert meta["exit"] == how
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored
