@@ -12,15 +12,20 @@ Rows (each the median wall time of --repeats runs; diagram build time not counte
                         goal step 0.3 -> 0.7 (the diagram that training and trials run)
 Prints the real-time factor (simulated s / wall s), the wall-time ratio to the bare
 plant, and the same from this process's CPU time (less sensitive to other processes
-sharing the cores). Targets: the default station and the full closed loop >= 10x real time.
+sharing the cores). Targets: the default station >= 10x real time; the full closed loop
+>= 20x real time and its wall time within 3x of the bare plant's in the same run.
+--breakdown adds one more closed-loop run with a timer around each Python callback
+(the time inside them, so the wall time of that run is not comparable).
 
-Usage: .venv/bin/python bench/sim_speed.py [--duration 20] [--repeats 3]
+Usage: .venv/bin/python bench/sim_speed.py [--duration 20] [--repeats 3] [--breakdown]
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import copy
+import functools
 import os
 import statistics
 import time
@@ -38,7 +43,9 @@ from drake_phri.station.sim_station import add_plant_and_models, make_sim_statio
 
 # x +0.08 m, z -0.04 m, theta +0.2 rad over 20 s: stays in the arm's workspace.
 COMMAND = np.array([0.004, -0.002, 0.01])
-TARGET_RTF = 10.0
+TARGET_RTF = 10.0  # the default station
+LOOP_TARGET_RTF = 20.0  # the full closed loop
+LOOP_TARGET_PEER_RATIO = 3.0  # the full closed loop's wall time / the bare plant's
 
 
 def bare_plant(scenario: Scenario):
@@ -85,12 +92,78 @@ def time_run(build, scenario: Scenario, duration: float) -> tuple[float, float]:
     return time.perf_counter() - wall, time.process_time() - cpu
 
 
+def breakdown(scenario: Scenario, duration: float) -> None:
+    """One closed-loop run with a timer around every Python callback that runs per
+    plant step (and Drake's IK solve inside the arm controller); prints each one's
+    total and per call. Calls nest: the arm controller's update includes the safety
+    filter's command, which it reads."""
+    from drake_phri.station import cartesian_velocity_controller as cvc
+    from drake_phri.station import wrist_wrench_sensor as wws
+    from drake_phri.systems import human_partner as hp
+    from drake_phri.systems import safety_filter as sf
+
+    total: collections.Counter = collections.Counter()
+    calls: collections.Counter = collections.Counter()
+    patched = []
+
+    def timed(owner, name: str, label: str) -> None:
+        original = getattr(owner, name)
+        patched.append((owner, name, original))
+
+        @functools.wraps(original)
+        def wrapper(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                total[label] += time.perf_counter() - start
+                calls[label] += 1
+
+        setattr(owner, name, wrapper)
+
+    # (owner, method, label, nested inside another row)
+    rows = [
+        (cvc.CartesianVelocityController, "_update", "arm controller: update (diff IK)", False),
+        (cvc, "DoDifferentialInverseKinematics", "  in it: Drake's IK solve", True),
+        (sf.SafetyFilter, "_calc_command", "  in it: safety filter command", True),
+        (hp.HumanPartner, "_update", "human partner: update", False),
+        (hp.HumanPartner, "_calc_spatial_force", "human partner: force", False),
+        (sf.SafetyFilter, "_update", "safety filter: update", False),
+        (wws.WristWrenchSensor, "_calc", "  in the safety filter: F/T sensor", True),
+    ]
+    for owner, name, label, _ in rows:
+        timed(owner, name, label)
+    try:
+        loop = build_closed_loop(scenario, "pd", goal_steps=[[0.0, 0.3], [5.0, 0.7]])
+        simulator = make_simulator(loop)
+        simulator.Initialize()
+        wall = time.perf_counter()
+        simulator.AdvanceTo(duration)
+        wall = time.perf_counter() - wall
+    finally:
+        for owner, name, original in reversed(patched):
+            setattr(owner, name, original)
+    print(f"\nbreakdown of one full closed-loop run ({wall:.2f} wall s with the timers):")
+    print(f"{'callback':38s}{'s':>8s}{'calls':>8s}{'us/call':>10s}{'share':>8s}")
+    outer = 0.0
+    for _, _, label, nested in rows:
+        outer += 0.0 if nested else total[label]
+        print(
+            f"{label:38s}{total[label]:8.3f}{calls[label]:8d}"
+            f"{total[label] / max(calls[label], 1) * 1e6:10.1f}{total[label] / wall:8.0%}"
+        )
+    rest = wall - outer
+    label = "the rest (C++, Python call overhead)"
+    print(f"{label:38s}{rest:8.3f}{'':18s}{rest / wall:8.0%}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="diagrams/sim_default.yaml")
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--loop-scenario", default="diagrams/sim_equal_partner.yaml")
+    parser.add_argument("--breakdown", action="store_true", help="time each Python callback")
     args = parser.parse_args()
 
     default = load_scenario(args.scenario)
@@ -122,11 +195,24 @@ def main() -> None:
         results[name] = wall
         cells = [wall, args.duration / wall, wall / peer, cpu, args.duration / cpu]
         print(f"{name:22s}" + "".join(f"{c:12.2f}" for c in cells))
-    for name in ("station (default)", "full closed loop"):
-        rtf = args.duration / results[name]
-        verdict = "met" if rtf >= TARGET_RTF else "NOT met"
-        print(f"target: {name} >= {TARGET_RTF:g}x real time (wall): {verdict} ({rtf:.1f}x)")
+    rtf = args.duration / results["station (default)"]
+    verdict = "met" if rtf >= TARGET_RTF else "NOT met"
+    print(f"target: station (default) >= {TARGET_RTF:g}x real time (wall): {verdict} ({rtf:.1f}x)")
+    rtf = args.duration / results["full closed loop"]
+    verdict = "met" if rtf >= LOOP_TARGET_RTF else "NOT met"
+    print(
+        f"target: full closed loop >= {LOOP_TARGET_RTF:g}x real time (wall): {verdict} "
+        f"({rtf:.1f}x)"
+    )
+    ratio = results["full closed loop"] / peer
+    verdict = "met" if ratio <= LOOP_TARGET_PEER_RATIO else "NOT met"
+    print(
+        f"target: full closed loop wall <= {LOOP_TARGET_PEER_RATIO:g}x the bare plant's "
+        f"(same run): {verdict} ({ratio:.2f}x)"
+    )
     print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    if args.breakdown:
+        breakdown(load_scenario(args.loop_scenario), args.duration)
 
 
 if __name__ == "__main__":
