@@ -4,17 +4,21 @@
                   ^                                                   |
                   +------ ee_pose, wrist_wrench, ball_measurement ----+
 
-Runs in real time (Simulator target realtime rate 1.0). Before anything is sent the
-policy file is checked (a truncated, edited or foreign file is an error) and the
-run waits, at most lcm.first_status_timeout s, for the robot's first valid status.
-Every decision, every rejected message and every SafetyFilter change is logged
-(RunLogCollector -> drake_phri/station/decision_log.py, written by the log's own
-thread; a flood of one kind is folded into counted records). The run ends after
+Runs paced to real time (Simulator target realtime rate 1.0; it does not catch up when
+it falls behind). Before anything is sent the scenario, the options and the policy file
+are checked (a truncated, edited or foreign file, or an xi above the scenario's
+command_limits.max_velocity, is an error) and the run waits, at most
+lcm.first_status_timeout s, for the robot's first valid status and wrench. Every
+decision, every rejected message the status receiver reads (on udpm LCM itself drops
+messages before that: docs/hardware_protocol.md) and every SafetyFilter change is
+logged (RunLogCollector -> drake_phri/station/decision_log.py, written by the log's
+own thread; a flood of one kind is folded into counted records). The run ends after
 --duration s, or when the robot has been silent for lcm.silence_timeout s.
 
-Exit status: 0 done; 2 bad input (scenario, policy file); 3 the robot went silent
-during the run; 4 no robot status before the run; 5 FORCE_STOP latched; 6 an error
-inside the loop; 130 interrupted (Ctrl-C); 143 SIGTERM.
+Exit status: 0 done; 2 bad input (scenario, policy file, option, --log, a bus LCM
+cannot open); 3 the robot went silent during the run; 4 no robot status before the
+run; 5 FORCE_STOP latched; 6 an error inside the loop; 130 interrupted (Ctrl-C);
+143 SIGTERM.
 """
 
 from __future__ import annotations
