@@ -24,8 +24,10 @@ q:
 search:
   pivot_arm: 0.0
   deviation_fraction: 1.0
+  hold_gain: 0.0
 ucb:
   search:
     pivot_arm: 0.0
     deviation_fraction: 1.0
+    hold_gain: 0.0
 episodes: 30

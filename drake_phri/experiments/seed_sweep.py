@@ -154,7 +154,7 @@ def model_lqr_policy(state, config):
     if fm is None or q is None or fm.config.mean != "physics":
         return None
     return ModelLQRPolicy.from_model(fm, q.cost, q.gamma, q.action_weights, config.ucb.xi,
-                                     config.search.pivot_arm)
+                                     config.ucb.search.pivot_arm, config.ucb.search.hold_gain)
 
 
 def baseline_job(scenario_path: str, name: str, n_trials: int, duration: float, path: str,

@@ -21,7 +21,7 @@ import numpy as np
 
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.forward_model import ForwardModel
-from drake_phri.learning.search import search_coordinates
+from drake_phri.learning.search import PivotLineHold, search_coordinates
 from drake_phri.learning.station import Decision, Policy
 from drake_phri.learning.vectors import (
     D_DOT,
@@ -80,23 +80,29 @@ class ModelLQRPolicy(Policy):
     v]; zero with valid = False on a non-finite state."""
 
     def __init__(self, gains: np.ndarray, theta_ref: float, pivot_arm: float,
-                 bound: float) -> None:
+                 bound: float, hold_gain: float = 0.0, xi=None) -> None:
         self.gains = np.asarray(gains, dtype=float).reshape(3)
         self.theta_ref = float(theta_ref)
         self.pivot_arm = float(pivot_arm)
         self.bound = float(bound)
+        self.hold = PivotLineHold(pivot_arm, hold_gain)
+        self.xi = np.full(3, np.inf) if xi is None else np.asarray(xi, dtype=float)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.hold.reset()
 
     @staticmethod
     def from_model(fm: ForwardModel, cost: QuadraticCost, gamma: float, action_weights,
-                   xi, pivot_arm: float) -> ModelLQRPolicy:
-        """The discounted LQR of fm's physics mean on the pivot line with Q's cost."""
+                   xi, pivot_arm: float, hold_gain: float = 0.0) -> ModelLQRPolicy:
+        """The discounted LQR of fm's physics mean on the pivot line with Q's cost, with
+        the learned policy's pivot-line hold (search.PivotLineHold)."""
         A, B = pivot_line_model(fm, pivot_arm)
         W = np.diag([cost.pose_weights[2], cost.weights[0], cost.weights[1]])
         aw = np.asarray(action_weights, dtype=float)
         r = float(aw[1] * pivot_arm**2 + aw[2])
         K, _ = discounted_lqr(A, B, W, r, gamma)
         _, xi_v = search_coordinates(np.asarray(xi, dtype=float), pivot_arm, 0.0)
-        return ModelLQRPolicy(K, cost.pose_reference[2], pivot_arm, float(xi_v[2]))
+        return ModelLQRPolicy(K, cost.pose_reference[2], pivot_arm, float(xi_v[2]), hold_gain, xi)
 
     def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
         state = np.asarray(state, dtype=float)
@@ -104,4 +110,5 @@ class ModelLQRPolicy(Policy):
             return Decision.invalid()
         x = np.array([state[THETA] - self.theta_ref, state[DELTA_D], state[D_DOT]])
         v = float(np.clip(-self.gains @ x, -self.bound, self.bound))
-        return Decision(np.array([0.0, self.pivot_arm * v, v]))
+        a = np.array([0.0, self.pivot_arm * v, v]) + self.hold(state)
+        return Decision(np.clip(a, -self.xi, self.xi))

@@ -26,7 +26,12 @@ from drake_phri.learning.action_slice import ActionSlice, SEARDModel
 from drake_phri.learning.q_function import check_q_model_arrays, q_model_arrays
 from drake_phri.learning.q_mean import QuadraticMean
 from drake_phri.learning.rprop import RpropSettings
-from drake_phri.learning.search import SearchSettings, minimise_over_actions, pivot_search
+from drake_phri.learning.search import (
+    PivotLineHold,
+    SearchSettings,
+    minimise_over_actions,
+    pivot_search,
+)
 from drake_phri.learning.station import Decision, Policy
 from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_XI, STATE_DIM
 
@@ -68,6 +73,10 @@ def validate_ucb_settings(settings: UCBSettings) -> None:
         fail("search.pivot_arm", "must be finite and >= 0 m", s.pivot_arm)
     if not 0.0 <= s.deviation_fraction <= 1.0:
         fail("search.deviation_fraction", "must be in [0, 1]", s.deviation_fraction)
+    if not (np.isfinite(s.hold_gain) and s.hold_gain >= 0):
+        fail("search.hold_gain", "must be finite and >= 0 1/s", s.hold_gain)
+    if s.hold_gain > 0 and not s.pivot_arm > 0:
+        fail("search.hold_gain", "> 0 needs search.pivot_arm > 0", s.hold_gain)
     r = s.rprop
     if r.max_iter < 1:
         fail("search.rprop.max_iter", "must be >= 1", r.max_iter)
@@ -105,6 +114,7 @@ class UCBPolicy(Policy):
         self.model = SEARDModel(gp.X_train_, gp.alpha_, gp.lengthscales_, gp.signal_std_, noise_var)
         self.mean = mean if mean is not None else QuadraticMean()
         self.previous: np.ndarray | None = None
+        self.hold = PivotLineHold(self.settings.search.pivot_arm, self.settings.search.hold_gain)
         self.last_active = 0
 
     def mean_at(self, state: np.ndarray, action: np.ndarray) -> float:
@@ -133,6 +143,7 @@ class UCBPolicy(Policy):
 
     def reset(self, seed: int | None = None) -> None:
         self.previous = None
+        self.hold.reset()
 
     def _action_slice(self, state: np.ndarray) -> ActionSlice:
         """Q's GP as a function of the action at a fixed state (7,), with its variance."""
@@ -170,17 +181,19 @@ class UCBPolicy(Policy):
         return float(m[0] * self.target_scale + m0), float(s[0] * self.target_scale)
 
     def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
-        """argmin Q_UCB at `state`; the search also starts from `previous` (else from the
-        action this object decided last)."""
+        """argmin Q_UCB at `state`, plus the pivot-line hold (search.PivotLineHold) clipped
+        to +-xi; the search also starts from `previous` (else from the action this object
+        searched last, before the hold)."""
         state = np.asarray(state, dtype=float)
         if state.shape != (STATE_DIM,) or not np.all(np.isfinite(state)):
             return Decision.invalid()
         f, sl = self.ucb_over_actions(state)
         self.last_active = sl.n_active
         start = self.previous if previous is None else np.asarray(previous, dtype=float)
-        a, _ = minimise_over_actions(f, self.xi, self.settings.search, start)
+        searched, _ = minimise_over_actions(f, self.xi, self.settings.search, start)
+        self.previous = searched
+        a = np.clip(searched + self.hold(state), -self.xi, self.xi)
         m, s, _, _ = sl.mean_std(a[None] / self.input_scale[STATE_DIM:])
-        self.previous = a
         ts = self.target_scale
         return Decision(a, float(m[0] * ts + self.mean_at(state, a)), float(s[0] * ts), True)
 

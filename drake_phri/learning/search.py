@@ -43,12 +43,52 @@ class SearchSettings:
     )
     pivot_arm: float = 0.0  # m, L of the search coordinates (0 = search over a itself)
     deviation_fraction: float = 1.0  # f: strain-rate bounds as a fraction of xi
+    # 1/s, the pull back onto the pivot line beneath the searched action (PivotLineHold;
+    # 0 = none, the paper's; > 0 needs pivot_arm > 0)
+    hold_gain: float = 0.0
 
 
 def pivot_search() -> SearchSettings:
     """The learning config's default: the pivot family about the partner's grip 1 m away
-    (the plank's length), no strain rates (module docstring)."""
-    return SearchSettings(pivot_arm=1.0, deviation_fraction=0.0)
+    (the plank's length), no strain rates, held on the pivot line (module docstring)."""
+    return SearchSettings(pivot_arm=1.0, deviation_fraction=0.0, hold_gain=1.0)
+
+
+class PivotLineHold:
+    """The pull back onto the pivot line that the policy adds to its searched action:
+    h(s) = [g (x0 - x), g (z0 - L theta0 + L theta - z), 0] (m/s, base frame), with
+    (x0, z0, theta0) the pose of the first state after reset() and L the pivot arm.
+
+    Why: the pivot family z_dot = L theta_dot only keeps the partner's grip where it was
+    if the arm tracks it exactly; without the hold the robot's grip drifts off the line
+    (and x off its start) and strains the partner's grip. Measured on the equal partner's
+    10 trials with the same pitch gains: 0.623 without, 0.591 with g = 1 /s (PD, which
+    holds x and the line at 1 /s, 0.599; docs/learning.md). The searched coordinate and
+    Q's mean (on theta, delta_d, d_dot, theta_dot) are unchanged by it."""
+
+    def __init__(self, pivot_arm: float, gain: float) -> None:
+        if not (np.isfinite(gain) and gain >= 0.0):
+            raise ValueError(f"search 'hold_gain' must be finite and >= 0 1/s, got {gain}")
+        if gain > 0.0 and not pivot_arm > 0.0:
+            raise ValueError("search 'hold_gain' > 0 needs 'pivot_arm' > 0 (the line's arm)")
+        self.pivot_arm = float(pivot_arm)
+        self.gain = float(gain)
+        self.reference: tuple[float, float] | None = None
+
+    def reset(self) -> None:
+        self.reference = None
+
+    def __call__(self, state: np.ndarray) -> np.ndarray:
+        """h(s) (3,) for a finite state (7,); latches the line at the first call."""
+        if self.gain == 0.0:
+            return np.zeros(3)
+        x, z, theta = float(state[0]), float(state[1]), float(state[2])
+        if self.reference is None:
+            self.reference = (x, z - self.pivot_arm * theta)
+        x0, line = self.reference
+        return np.array(
+            [self.gain * (x0 - x), self.gain * (line + self.pivot_arm * theta - z), 0.0]
+        )
 
 
 def search_coordinates(

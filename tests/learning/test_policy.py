@@ -121,6 +121,24 @@ def test_default_decision_turns_the_plank_about_the_partner_and_beats_the_line(p
         assert values[0] <= values[1:].min() + 1e-3 * abs(values[1:].min()) + 1e-9
 
 
+def test_default_policy_adds_the_pivot_line_hold_to_its_searched_action(pose_policy):
+    """After the first decision latches the line, a grip 1 cm forward and 2 cm above it
+    gets the searched pivot-line action plus g [-0.01, -0.02, 0] (g = 1 /s, the default)."""
+    pol, data, _ = pose_policy
+    assert pol.settings.search.hold_gain == 1.0
+    pol.reset()
+    s0 = data.states[0]
+    pol.decide(s0)
+    s = s0.copy()
+    s[0] += 0.01
+    s[1] += 0.02
+    d = pol.decide(s)
+    searched = pol.previous
+    assert searched[0] == 0.0 and searched[1] == pytest.approx(searched[2], rel=1e-12)
+    np.testing.assert_allclose(d.action, np.clip(searched + [-0.01, -0.02, 0.0], -XI, XI),
+                               atol=1e-12)
+
+
 @pytest.mark.parametrize("which", ["policy", "pose_policy"])
 def test_ucb_gradient_matches_finite_differences(which, request):
     pol, data = request.getfixturevalue(which)[:2]

@@ -73,3 +73,27 @@ def test_deviation_search_matches_a_brute_force_box():
     assert val <= best * (1 + 1e-3)
     v = np.linalg.solve(B, a)
     assert np.all(np.abs(v) < xi_v)
+
+
+def test_pivot_line_hold_pulls_back_onto_the_line_it_latched():
+    """h = [g (x0 - x), g (z0 - L theta0 + L theta - z), 0]: zero on the line through the
+    first state (any pitch: z - L theta is the line's invariant), a pull back off it."""
+    from drake_phri.learning.search import PivotLineHold
+
+    hold = PivotLineHold(pivot_arm=1.2, gain=0.8)
+    s0 = np.array([0.8, 0.95, 0.01, 0.0, 0.5, 0.0, 7.0])
+    np.testing.assert_allclose(hold(s0), 0.0, atol=1e-15)
+    on_line = s0.copy()
+    on_line[2], on_line[1] = 0.05, 0.95 + 1.2 * 0.04  # turned about the partner's grip
+    np.testing.assert_allclose(hold(on_line), 0.0, atol=1e-12)
+    off = on_line.copy()
+    off[0] += 0.01  # 1 cm forward, 2 cm above the line
+    off[1] += 0.02
+    np.testing.assert_allclose(hold(off), [-0.008, -0.016, 0.0], atol=1e-12)
+    hold.reset()
+    np.testing.assert_allclose(hold(off), 0.0, atol=1e-15)  # latched anew
+    np.testing.assert_array_equal(PivotLineHold(1.0, 0.0)(off), 0.0)
+    with pytest.raises(ValueError, match="pivot_arm"):
+        PivotLineHold(0.0, 1.0)
+    with pytest.raises(ValueError, match="hold_gain"):
+        PivotLineHold(1.0, float("nan"))
