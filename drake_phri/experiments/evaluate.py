@@ -216,7 +216,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     import math
 
-    from drake_phri.learning.artifacts import ArtifactError, save_json
+    from drake_phri.learning.artifacts import ArtifactError, check_policy_xi, save_json
     from drake_phri.learning.policy import UCBPolicy
     from drake_phri.outputs import check_output_file
     from drake_phri.station.scenario import ScenarioError, load_scenario
@@ -230,7 +230,8 @@ def main(args: argparse.Namespace) -> int:
     scenario_path = args.scenario or meta.get("scenario_path") or "diagrams/sim_default.yaml"
     try:
         scenario = load_scenario(scenario_path)
-    except ScenarioError as err:
+        check_policy_xi(args.policy, policy.xi, scenario.command_limits.max_velocity)
+    except (ScenarioError, ArtifactError) as err:
         print(f"drake-phri evaluate: {err}", file=sys.stderr)
         return 2
     if (args.trials < 1 or args.seed < 0 or not math.isfinite(args.duration)

@@ -380,3 +380,23 @@ def test_ctrl_c_or_sigterm_while_waiting_for_the_robot_closes_the_log_and_sends_
     _, meta = load_hardware_log(tmp_path / "hw.npz")
     assert meta["exit"] == how
     assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored
+
+
+def test_evaluate_refuses_a_policy_whose_xi_exceeds_the_scenario_max_velocity(tmp_path, capsys):
+    """evaluate checks the policy's xi against its scenario as run-hardware does: exit 2,
+    one line naming the file and 'xi', before any trial."""
+    from drake_phri import cli
+    from drake_phri.learning import artifacts
+
+    arrays, meta = artifacts.load_npz(make_test_policy(tmp_path / "good.npz"), "policy")
+    meta["settings"]["xi"] = [0.1, 0.1, 0.3]  # the scenario's theta_dot bound is 0.2
+    fast = tmp_path / "fast.npz"
+    artifacts.save_npz(fast, "policy", arrays, meta)
+    capsys.readouterr()
+    argv = ["evaluate", "--policy", str(fast), "--scenario", "sim_equal_partner",
+            "--trials", "1", "--no-progress", "--out", str(tmp_path / "eval.json")]
+    assert cli.main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"drake-phri evaluate: {fast}: setting 'xi' entry 2 (theta_dot)")
+    assert not (tmp_path / "eval.json").exists()
