@@ -27,6 +27,13 @@ Steps:
      verdicts (report.py) judge the overshoot claim for both configs, the force claim for
      the default one, and compare the two configs' trained returns.
 
+Steps A and B are one schedule of the same jobs (phases 1-3, _train_and_run_trials): with
+fewer workers than Algorithm 1 runs, the trials that need only the runs already trained
+(and the baselines, and the replay) run beside the last runs' training, so no worker waits
+for it; metrics.json's run.timings_s has each phase's wall time, every job's own time and
+that of step C. Each job's inputs are what they would be unscheduled, so the results are
+too.
+
 Trials run through joblib.Parallel without a fixed backend: by default joblib's
 process-based `loky`; `--backend dask|ray` with `--address` (cluster.py, docs/cluster.md),
 or an enclosing `joblib.parallel_config(backend=...)`, sends the same jobs elsewhere.
@@ -579,14 +586,13 @@ def reproduce(options: Options) -> dict:
     train_root = out / "train" / scale.name
     with joblib_backend(options.backend, options.address, options.n_jobs):
         n_workers = effective_n_jobs(options.n_jobs)
-        trained = _train_all(options, scenario, train_root)
-        t_train = time.perf_counter() - t_start
-        b = _run_trials(options, scenario, goal, train_root, out)
-    t_trials = time.perf_counter() - t_start - t_train
+        trained, b, timings = _train_and_run_trials(options, scenario, goal, train_root, out,
+                                                    n_workers)
     if b["replay"] is not None:
         rep._atomic_write_text(out / rep.REPLAY, b["replay"])
 
     _say(options.progress, "C: experiments, figures, report")
+    t_c = time.perf_counter()
     m: dict[str, Any] = {}
     _model_experiments(m, out, train_root / TASK_VARIANT, options, scenario)
     _step_experiment(m, out, b, scale, goal)
@@ -595,34 +601,17 @@ def reproduce(options: Options) -> dict:
     m["claims"] = rep.evaluate_claims(m)
     m["config_comparison"] = rep.compare_configs(m)
     m["replay"] = rep.REPLAY if options.replay else None
+    timings["experiments_and_figures"] = time.perf_counter() - t_c
     wall = time.perf_counter() - t_start
     m["run"] = {
         **_run_summary(options, scenario, trained, b, train_root),
         "preset": preset, "wall_time_s": wall, "n_jobs": n_workers,
-        "timings_s": {"training": t_train, "trials": t_trials},
+        "timings_s": timings,
     }
     rep.write_metrics(out / "metrics.json", m)
     rep.write_report(out, m)
     _say(options.progress, f"done in {wall:.0f} s: {out / 'report.md'}")
     return m
-
-
-def _train_all(options: Options, scenario: Scenario, train_root: Path) -> dict[str, dict]:
-    """Step A: every run of RUNS (joblib, one job each); {run: train_variant's result}."""
-    from joblib import delayed
-
-    scale = options.scale
-    _say(options.progress, f"A: Algorithm 1 x {len(RUNS)} (scale {scale.name}: "
-         f"{scale.iterations} iterations, T = {scale.samples_per_iteration}, "
-         f"E = {scale.episodes}, H = {scale.horizon}) in {train_root}")
-    jobs = [
-        delayed(train_variant)(str(train_root / name), scenario, options.scenario_path, scale,
-                               weights, options.seed,
-                               options.preset_path if name == PRESET_VARIANT else None)
-        for name, weights in RUNS.items()
-    ]
-    return dict(zip(RUNS, _parallel(jobs, options.n_jobs, options.progress, "training"),
-                    strict=True))
 
 
 def trial_plan(train_root: Path, scale: Scale) -> tuple[dict[str, str], dict[str, int]]:
@@ -649,34 +638,113 @@ def trial_plan(train_root: Path, scale: Scale) -> tuple[dict[str, str], dict[str
     return controllers, counts
 
 
-def _run_trials(options: Options, scenario: Scenario, goal: tuple[float, float],
-                train_root: Path, out: Path) -> dict[str, Any]:
-    """Step B: {trials, by_policy: {name: [run_trial result + metrics]}, run, cached,
-    replay (the HTML or None), dir}."""
+def _timed(fn, *args) -> dict:
+    """{result, seconds}: fn(*args) and its wall time in the worker (a joblib job)."""
+    start = time.perf_counter()
+    result = fn(*args)
+    return {"result": result, "seconds": time.perf_counter() - start}
+
+
+def _run_of(controller: str, train_root: Path) -> str | None:
+    """The RUNS entry whose training writes the policy file `controller` (None for the
+    baselines 'pd' and 'passive')."""
+    if controller in ("pd", "passive"):
+        return None
+    return Path(controller).resolve().relative_to(train_root.resolve()).parts[0]
+
+
+def _train_and_run_trials(options: Options, scenario: Scenario, goal: tuple[float, float],
+                          train_root: Path, out: Path, n_workers: int
+                          ) -> tuple[dict[str, dict], dict[str, Any], dict[str, Any]]:
+    """Steps A and B: (trained, trials, timings).
+
+    trained: {run: train_variant's result}; trials: {trials, by_policy: {name: [run_trial
+    result + metrics]}, run, cached, replay (the HTML or None), dir}. The jobs are the
+    same as when all training comes first (same inputs, so the same results), scheduled
+    in up to three joblib.Parallel calls so that the workers do not wait for the last
+    training run: with fewer workers than RUNS, phase 1 trains the first n_workers runs;
+    phase 2 trains the others and, beside them, runs the replay and every trial that
+    does not need them (the baselines and the policies of phase 1); phase 3 the rest.
+    With as many workers as RUNS: all training, then all trials (the baselines beside the
+    training when a worker is left over)."""
     from joblib import delayed
 
     scale = options.scale
+    runs = list(RUNS)
+    first = runs if n_workers >= len(runs) else runs[:max(n_workers, 1)]
+    later = [r for r in runs if r not in first]
+    _say(options.progress, f"A: Algorithm 1 x {len(RUNS)} (scale {scale.name}: "
+         f"{scale.iterations} iterations, T = {scale.samples_per_iteration}, "
+         f"E = {scale.episodes}, H = {scale.horizon}) in {train_root}")
+    train_jobs = {
+        name: delayed(_timed)(train_variant, str(train_root / name), scenario,
+                              options.scenario_path, scale, RUNS[name], options.seed,
+                              options.preset_path if name == PRESET_VARIANT else None)
+        for name in runs
+    }
     controllers, counts = trial_plan(train_root, scale)
     trials = make_step_trials(max(counts.values()), goal[0], goal[1], options.seed)
     keys = [(name, i) for name, c in counts.items() for i in range(c)]
     trial_dir = out / "trials" / scale.name
-    jobs = [delayed(run_trial)(scenario, controllers[name], trials[i], scale,
-                               str(trial_dir / f"{name}_{i:02d}.npz"))
-            for name, i in keys]
-    if options.replay:
-        jobs.append(delayed(record_replay)(scenario, controllers["trained_q"], trials[0],
-                                           scale))
+    trial_jobs = {(name, i): delayed(_timed)(run_trial, scenario, controllers[name], trials[i],
+                                              scale, str(trial_dir / f"{name}_{i:02d}.npz"))
+                  for name, i in keys}
+    needs = {key: _run_of(controllers[key[0]], train_root) for key in keys}
     _say(options.progress, f"B: {len(keys)} goal-step trials ({goal[0]} -> {goal[1]} at "
          f"{scale.step_time} s, {scale.trial_duration} s each)"
          + (" + 1 Meshcat replay" if options.replay else ""))
-    results = _parallel(jobs, options.n_jobs, options.progress, "trials")
+
+    # (label, [(key, job)]) per phase; within a phase the longest jobs first.
+    baselines = [(("trial", k), trial_jobs[k]) for k in keys if needs[k] is None]
+    phases: list[tuple[str, list]] = [
+        ("phase_1", [(("train", r), train_jobs[r]) for r in first])]
+    if len(first) < n_workers:  # a worker is left over: the baselines beside the training
+        phases[0][1].extend(baselines)
+        baselines = []
+    second = [(("train", r), train_jobs[r]) for r in later]
+    if options.replay:
+        second.append((("replay", None), delayed(_timed)(
+            record_replay, scenario, controllers["trained_q"], trials[0], scale)))
+    second += baselines
+    second += [(("trial", k), trial_jobs[k]) for k in keys if needs[k] in first]
+    phases.append(("phase_2", second))
+    phases.append(("phase_3", [(("trial", k), trial_jobs[k]) for k in keys
+                               if needs[k] in later]))
+
+    done: dict[tuple, dict] = {}
+    timings: dict[str, Any] = {}
+    for label, jobs in phases:
+        if not jobs:
+            continue
+        start = time.perf_counter()
+        n_train = sum(key[0] == "train" for key, _ in jobs)
+        desc = f"{label}: {n_train} training, {len(jobs) - n_train} trials"
+        results = _parallel([job for _, job in jobs], options.n_jobs, options.progress, desc)
+        done.update(zip([key for key, _ in jobs], results, strict=True))
+        timings[label] = time.perf_counter() - start
+    timings["job_seconds"] = {
+        "training": {r: done[("train", r)]["seconds"] for r in runs},
+        "trials": {name: sum(done[("trial", (name, i))]["seconds"] for i in range(c))
+                   for name, c in counts.items()},
+        "replay": done[("replay", None)]["seconds"] if options.replay else 0.0,
+    }
+    timings["phase_jobs"] = {
+        label: {"training": [k[1] for k, _ in jobs if k[0] == "train"],
+                "trials": sum(k[0] == "trial" for k, _ in jobs),
+                "replay": any(k[0] == "replay" for k, _ in jobs)}
+        for label, jobs in phases}
+
+    trained = {r: done[("train", r)]["result"] for r in runs}
     by_policy: dict[str, list[dict]] = {name: [] for name in counts}
-    for (name, i), r in zip(keys, results[: len(keys)], strict=True):
+    for name, i in keys:
+        r = done[("trial", (name, i))]["result"]
         r["metrics"] = trial_metrics(r["log"], trials[i], scale)
         by_policy[name].append(r)
-    return {"trials": trials, "by_policy": by_policy, "run": len(keys),
-            "cached": sum(bool(r["cached"]) for r in results[: len(keys)]),
-            "replay": results[-1] if options.replay else None, "dir": trial_dir}
+    b = {"trials": trials, "by_policy": by_policy, "run": len(keys),
+         "cached": sum(bool(done[("trial", k)]["result"]["cached"]) for k in keys),
+         "replay": done[("replay", None)]["result"] if options.replay else None,
+         "dir": trial_dir}
+    return trained, b, timings
 
 
 def _model_experiments(m: dict, out: Path, task_dir: Path, options: Options,
