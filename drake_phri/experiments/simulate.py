@@ -163,7 +163,8 @@ def run_simulation(
     controller: "passive" (PassiveRobot), "pd" (BallPDController) or "constant"
       (`command`, clamped to scenario.command_limits by the SafetyFilter and the
       station).
-    meshcat: a pydrake Meshcat to draw in (None: none, unless `record` needs one).
+    meshcat: a pydrake Meshcat to draw in (None: none, unless `record` needs one); with a
+      human partner it draws the partner's figure too (viewer.attach_partner_figure).
     record: path of a standalone HTML replay (Meshcat recording), written atomically.
     log: path of an .npz (np.savez, no pickles, written atomically) of the closed-loop
       log: "t", "s", "a", "true_ball_state", "human_force", "safety_status" and
@@ -180,7 +181,7 @@ def run_simulation(
     from pydrake.systems.primitives import ConstantVectorSource
 
     from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator, save_log
-    from drake_phri.experiments.viewer import start_meshcat
+    from drake_phri.experiments.viewer import attach_partner_figure, start_meshcat
 
     if scenario.hardware:
         raise ValueError("simulate needs a simulated scenario (scenario.hardware is true)")
@@ -203,6 +204,8 @@ def run_simulation(
     simulator = make_simulator(loop, realtime_rate)
     effort = ArmEffortRecorder(loop, scenario.time_step)
     effort.attach(simulator)
+    if meshcat is not None:  # the partner's figure, drawn beside the visualizer
+        attach_partner_figure(simulator, loop, meshcat, then=effort)
     visualizer = None
     if record is not None:
         visualizer = loop.station.GetSubsystemByName("meshcat_visualizer")
