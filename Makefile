@@ -9,7 +9,7 @@ export MPLBACKEND ?= Agg
 # ~10 ms per call on 2 cores. One thread each keeps the GP math fast and steady.
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test lint bench diagrams notebooks clean
+.PHONY: demo test lint bench diagrams notebooks scene clean
 
 $(STAMP): pyproject.toml
 	command -v dot >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq graphviz; } \
@@ -38,6 +38,13 @@ diagrams: $(STAMP)
 	  --output diagrams/sim_station.svg
 	$(VENV)/bin/drake-phri render-diagram --diagram closed_loop --controller pd \
 	  --scenario diagrams/sim_equal_partner.yaml --output diagrams/closed_loop.svg
+
+# The scene as a user sees it: a recorded simulate run screenshotted in headless Chromium
+# (out/scene/scene.png), failing unless the partner's figure is visible.
+scene: $(STAMP)
+	command -v chromium-headless-shell >/dev/null 2>&1 || command -v chromium >/dev/null 2>&1 \
+	  || { apt-get update -qq && apt-get install -y -qq chromium-headless-shell; }
+	$(PY) -m drake_phri.experiments.scene_check --out out/scene
 
 bench: $(STAMP)
 	# bench/_*.py are helpers of the scripts, not benchmarks.
