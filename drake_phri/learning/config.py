@@ -49,14 +49,14 @@ class LearningConfig:
     pose_reference: tuple[float, float, float] | None = None
     # Ours (zeros = the paper's): the cost Q learns has a^T diag(action_weights) a per
     # period (s^2/m^2, s^2/m^2, s^2/rad^2): a smooth optimum instead of a bang-bang one.
-    action_weights: tuple[float, float, float] = (0.0, 0.0, 1.25)
+    action_weights: tuple[float, float, float] = (0.0, 0.0, 1.5)
     # Ours (0 = the paper's): added to cost_weights' d_dot weight in the cost Q learns
-    # (s^2 per scaled unit^2). With the paper's 0.2 alone the optimum overshoots more (the
-    # LQR of learned models: up to 12 %, docs/learning.md "the cost Q learns"); 10 seeds
-    # with 0.4: median 1.03 x PD's, overshoot up to 13 % (11.7 % with the shifted planning
-    # model); with 0.8: 1.12 x PD's (one seed failed, before that shift), overshoot up to
-    # 43 %.
-    d_dot_weight: float = 0.4
+    # (s^2 per scaled unit^2): it damps the learned policy, whose models see the
+    # partner's late answer to the ball as immediate help. Chosen with action_weights on
+    # the LQR of learned models (docs/learning.md "the cost Q learns"): with the pivot-line
+    # hold, 1.3 and 1.5 overshoot at most 5.8 % at the three models that overshot most,
+    # 0.4 and 1.25 up to 14 %, at the same return.
+    d_dot_weight: float = 1.3
     # Ours (false = the paper's: later iterations run the policy as it is): later
     # iterations collect with the policy's action plus the exploration's excitation
     # (ExcitedPolicy), so that the data keep identifying the model under feedback.
