@@ -25,9 +25,12 @@ class QPolicySystem(LeafSystem):
         the action is then 0 (and q_ucb nan).
 
     Decides at t = 0, T, 2T, ... (periodic discrete update, output held). The held action
-    is passed to the policy as its warm start, so a UCBPolicy keeps no state outside the
-    context. A stateful policy (ExplorationPolicy) keeps its own random state: do not
-    share one between contexts that run at the same time.
+    is passed to the policy as its warm start. A UCBPolicy's one state outside the context
+    is its pivot-line hold's line, latched at its first decision after reset()
+    (search.PivotLineHold): reset the policy before each run, as collection, evaluate,
+    reproduce and hardware_collect do (run-hardware and simulate load a fresh one). A
+    stateful policy (ExplorationPolicy) keeps its own random state: do not share one
+    between contexts that run at the same time.
     """
 
     def __init__(self, policy: Policy, control_period: float = 0.25) -> None:

@@ -107,6 +107,7 @@ def test_from_artifact_decides_like_the_policy(policy, tmp_path):
     pol.save(tmp_path / "p.npz")
     states = data.states[[3, 33, 66]]
     times = np.array([0.0, 0.15, 0.4])
+    pol.reset()  # a fresh run: the loaded copy latches its pivot line anew too
     a = _run(QPolicySystem(pol, 0.25), states, times, 0.7)["action"].data()
     b = _run(QPolicySystem.from_artifact(tmp_path / "p.npz", 0.25), states, times, 0.7)
     np.testing.assert_array_equal(a, b["action"].data())
