@@ -157,7 +157,8 @@ class TrainingRun:
             if meta.get(key) != value:
                 raise TrainingError(
                     f"{self.meta_path}: the run was made with a different '{key}'; "
-                    "resume with the same --scenario and --config"
+                    "resume with the same --scenario and --config (this version's defaults "
+                    f"may differ from the run's), or move {self.out} away to start anew"
                 )
         self.meta = meta
         return self.load_state(int(meta["iterations_done"]))
