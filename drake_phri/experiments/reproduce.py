@@ -330,12 +330,13 @@ def _quiet_safety_log() -> None:
 
 
 def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> str:
-    """A Meshcat recording (standalone HTML text) of one trial of the policy."""
+    """A Meshcat recording (standalone HTML text) of one trial of the policy, with the
+    partner's figure (viewer.attach_partner_figure)."""
     from pydrake.systems.analysis import Simulator
 
     from drake_phri.experiments.closed_loop import build_closed_loop
     from drake_phri.experiments.evaluate import trial_scenario
-    from drake_phri.experiments.viewer import start_meshcat
+    from drake_phri.experiments.viewer import attach_partner_figure, start_meshcat
     from drake_phri.learning.policy import UCBPolicy
     from drake_phri.systems.q_policy_system import QPolicySystem
 
@@ -348,6 +349,7 @@ def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> 
         loop = build_closed_loop(sc, QPolicySystem(policy, sc.control_period), meshcat=meshcat)
         visualizer = loop.station.GetSubsystemByName("meshcat_visualizer")
         simulator = Simulator(loop.diagram)
+        attach_partner_figure(simulator, loop, meshcat)  # the partner, in the recording
         visualizer.StartRecording()
         simulator.Initialize()
         simulator.AdvanceTo(scale.trial_duration)

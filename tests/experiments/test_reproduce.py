@@ -46,6 +46,12 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
     assert f"]({rep.REPLAY})" in text
     html = (out / rep.REPLAY).read_text()
     assert "<html" in html.lower() and "meshcat" in html.lower() and len(html) > 10_000
+    # The replay draws the partner's figure, its hands animated with the simulated grip.
+    from drake_phri.experiments.scene_check import animation_tracks
+    from drake_phri.systems.partner_figure import DEFAULT_PREFIX
+
+    hand = animation_tracks(html)[f"{DEFAULT_PREFIX}/left_hand"][".position"]
+    assert len(hand.times) > 10
 
     # the verdicts in the report are the ones computed from the numbers in metrics.json
     recomputed = rep.evaluate_claims(metrics)
