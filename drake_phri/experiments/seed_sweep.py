@@ -328,6 +328,17 @@ def curve_falls(costs: Sequence[Sequence[float]]) -> bool:
     return True
 
 
+def curve_changes(costs: Sequence[Sequence[float]]) -> list[tuple[float, float]]:
+    """For each k >= 1: (mean, SE) of the paired change costs[k] - costs[k - 1] over the
+    trials, in % of costs[k - 1]'s mean (what curve_falls tests, with its size)."""
+    out = []
+    for k in range(1, len(costs)):
+        mean, se = paired(costs[k], costs[k - 1])
+        ref = float(np.mean(costs[k - 1]))
+        out.append((100.0 * mean / ref, 100.0 * se / ref) if ref else (math.nan, math.nan))
+    return out
+
+
 def _col(records: list[dict], key: str) -> np.ndarray:
     return np.array([r[key] for r in records], dtype=float)
 
@@ -353,6 +364,7 @@ def seed_row(seed: int, res: dict, baselines: dict[str, list[dict]]) -> dict:
         "beats_passive": beats(_col(baselines["passive"], "return"), ret),
         "curve_falls": curve_falls(costs),
         "curve": [float(c.mean()) for c in costs],
+        "curve_changes": curve_changes(costs),
     }
 
 
@@ -427,7 +439,8 @@ def _other_partner_verdicts(learned, base, med, pd_med, pa_med, ratio) -> list[d
 # ---------------------------------------------------------------------- markdown
 TABLE_HEAD = ("| training seed | learned (final) | initialised-only | model LQR | PD | "
               "passive | learned settled | learned max overshoot (%) | force stops | beats init | "
-              "beats passive | curve falls | learned cost per period by iteration |")
+              "beats passive | curve falls | learned cost per period by iteration | "
+              "change by iteration (% of the previous +- paired SE) |")
 
 
 def _yn(b: bool) -> str:
@@ -456,7 +469,9 @@ def scenario_markdown(stem: str, sc: dict, config: str | None) -> str:
             f"{r['pd_median']:.3f} | {r['passive_median']:.3f} | {r['settled']}/{r['n']} | "
             f"{r['max_overshoot']:.1f} | {r['force_stops']} | {_yn(r['beats_init'])} | "
             f"{_yn(r['beats_passive'])} | {_yn(r['curve_falls'])} | "
-            + " → ".join(f"{c:.3f}" for c in r["curve"]) + " |"
+            + " → ".join(f"{c:.4g}" for c in r["curve"]) + " | "
+            + (", ".join(f"{m:+.2f} +- {e:.2f}" for m, e in r["curve_changes"]) or "n/a")
+            + " |"
         )
     lines.append("")
     lines += [f"- {v['text']}" for v in sc["verdicts"]]

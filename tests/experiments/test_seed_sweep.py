@@ -75,6 +75,10 @@ def test_rows_and_verdicts_follow_the_numbers():
     assert r1["settled"] == 2 and r1["max_overshoot"] == 12.0
     assert not r1["beats_init"] and r1["beats_passive"] and not r1["curve_falls"]
     assert r0["curve"] == pytest.approx([0.155, 0.105])
+    # the paired change in % of the previous iteration: -0.05 at every trial of seed 0;
+    # seed 1: +0.05, +0.05, +0.02 (mean 0.04, SE 0.01) on 0.11
+    assert r0["curve_changes"] == [pytest.approx((-0.05 / 0.155 * 100, 0.0), abs=1e-9)]
+    assert r1["curve_changes"] == [pytest.approx((0.04 / 0.11 * 100, 0.01 / 0.11 * 100))]
     assert r0["model_lqr_median"] == 0.95 and r1["model_lqr_median"] is None
     v = {x["key"]: x for x in sc["verdicts"]}
     assert sorted(v) == list("abcde")  # the equal partner: no (f)-(h)
@@ -87,7 +91,7 @@ def test_rows_and_verdicts_follow_the_numbers():
     assert v["e"]["count"] == 1 and v["e"]["text"].endswith("fails")  # 1 < 0.8 x 2
     text = ss.scenario_markdown("x", sc, None)
     assert "| 0 | 1.050 | 2.100 | 0.950 | 1.000 | 3.000 | 3/3 | 1.0 | 0 | yes | yes | yes | " \
-           "0.155 → 0.105 |" in text
+           "0.155 → 0.105 | -32.26 +- 0.00 |" in text
     assert "| 1 | 1.500 | 1.100 | n/a | 1.000 |" in text
     assert "- (a) median learned return 1.250 vs PD's 1.000" in text
 
