@@ -123,7 +123,8 @@ def fit_physics_mean(
 
     previous_theta (N,): each row's pitch one period earlier (nan where unknown,
     Transitions.previous_states). Given, the roll gain c is an instrumental-variable fit
-    with it as the instrument, on the rows that have one (at least 10, else least squares).
+    with it as the instrument, on the rows that have one (at least 10 and correlated with
+    the pitch by at least 0.5, else least squares).
     Why: in closed loop the pitch is the policy's answer to the measured ball, so theta_k
     carries the vision noise e_{k-1} that the target (the second difference of the
     measured d) also carries, with the opposite sign: least squares on the trained
@@ -147,7 +148,8 @@ def fit_physics_mean(
     if instrument is not None:
         z = instrument[free]
         has = np.isfinite(z)
-        if has.sum() >= 10:
+        # a weak instrument (|corr(theta_{k-1}, theta_k)| < 0.5) would only add variance
+        if has.sum() >= 10 and abs(np.corrcoef(z[has], X[has, THETA])[0, 1]) >= 0.5:
             Zi = np.column_stack([np.ones(has.sum()), z[has]])
             Xi = np.column_stack([np.ones(has.sum()), X[has, THETA]])
             w = np.linalg.lstsq(Zi.T @ Xi, Zi.T @ dY[has, _ROW[D_DOT]], rcond=None)[0]

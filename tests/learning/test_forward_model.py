@@ -179,3 +179,18 @@ def test_previous_states_follow_the_episode_and_skip_gaps():
     # rows per episode: 0 -> 1, 1 -> 2, 4 -> 5; only the first two are joined
     assert len(data) == 6 and np.isnan(prev[[0, 2, 3, 5]]).all()
     np.testing.assert_array_equal(prev[[1, 4]], s[[0, 0]])
+
+
+def test_a_weak_instrument_falls_back_to_least_squares():
+    """An instrument uncorrelated with the pitch (noise) leaves the least-squares fit."""
+    from drake_phri.learning.forward_model import fit_physics_mean
+    from drake_phri.learning.vectors import THETA
+
+    data = _closed_loop_ball(7.0, 200, 0)
+    dY = data.next_states[:, MODELLED] - data.states[:, MODELLED]
+    noise = np.random.default_rng(1).normal(0.0, 0.05, len(data))
+    np.testing.assert_array_equal(fit_physics_mean(data.inputs, dY, 0.25, noise),
+                                  fit_physics_mean(data.inputs, dY, 0.25))
+    assert not np.array_equal(fit_physics_mean(data.inputs, dY, 0.25),
+                              fit_physics_mean(data.inputs, dY, 0.25,
+                                               data.previous_states()[:, THETA]))
