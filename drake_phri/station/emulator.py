@@ -35,7 +35,11 @@ from pydrake.systems.lcm import (
 )
 
 from drake_phri.station.command_receiver import PhriCommandReceiver
-from drake_phri.station.hardware_station import load_hardware_scenario, validate_lcm_config
+from drake_phri.station.hardware_station import (
+    bus_open_error,
+    load_hardware_scenario,
+    validate_lcm_config,
+)
 from drake_phri.station.lcm_raw import RawLcmHistorySerializer
 from drake_phri.station.scenario import Scenario, ScenarioError
 from drake_phri.station.status_sender import PhriStatusSender
@@ -161,10 +165,9 @@ def main(args: argparse.Namespace) -> int:
         return 2
     try:
         lcm = DrakeLcm(scenario.lcm.url)
-    except RuntimeError as err:  # e.g. no multicast route (docs/hardware_protocol.md, Bus)
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        print(f"drake-phri emulate-robot: lcm.url '{scenario.lcm.url}': LCM cannot open the "
-              f"bus ({first})", file=sys.stderr)
+    except RuntimeError as err:
+        print(f"drake-phri emulate-robot: {bus_open_error(scenario.lcm.url, err)}",
+              file=sys.stderr)
         return 2
     diagram = make_robot_emulator(scenario, lcm)
     simulator = Simulator(diagram)

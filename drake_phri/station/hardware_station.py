@@ -52,6 +52,14 @@ def load_hardware_scenario(path: str | Path, lcm_url: str | None = None) -> Scen
     return scenario
 
 
+def bus_open_error(url: str, err: Exception) -> str:
+    """The one line that says DrakeLcm(url) could not open the bus (e.g. no multicast
+    route, docs/hardware_protocol.md, Bus): run-hardware and emulate-robot exit 2 with it."""
+    text = str(err).strip()
+    first = text.splitlines()[0] if text else type(err).__name__
+    return f"lcm.url '{url}': LCM cannot open the bus ({first})"
+
+
 def validate_lcm_config(config: LcmConfig, source: str = "scenario") -> None:
     """Checks the `lcm:` keys; raises ScenarioError naming the key."""
 

@@ -49,6 +49,7 @@ from drake_phri.station import lcm_messages
 from drake_phri.station.decision_log import DecisionLog, DecisionRecorder, EventFolder
 from drake_phri.station.hardware_station import (
     RECEIVER_NAME,
+    bus_open_error,
     load_hardware_scenario,
     make_hardware_station,
 )
@@ -534,12 +535,8 @@ def main(args: argparse.Namespace) -> int:
 
     try:
         lcm = DrakeLcm(scenario.lcm.url)
-    except RuntimeError as err:  # e.g. no multicast route (docs/hardware_protocol.md, Bus)
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        return _fail(
-            f"lcm.url '{scenario.lcm.url}': LCM cannot open the bus ({first}); nothing was sent",
-            EXIT_BAD_INPUT,
-        )
+    except RuntimeError as err:
+        return _fail(f"{bus_open_error(scenario.lcm.url, err)}; nothing was sent", EXIT_BAD_INPUT)
     meta = {
         "scenario": scenario.name,
         "source": source,
