@@ -21,7 +21,6 @@ import math
 import signal
 import sys
 from collections.abc import Callable
-from pathlib import Path
 
 from drake import lcmt_force_torque, lcmt_robot_state
 from pydrake.lcm import DrakeLcm, DrakeLcmInterface
@@ -36,6 +35,7 @@ from pydrake.systems.lcm import (
 
 from drake_phri.station.command_receiver import PhriCommandReceiver
 from drake_phri.station.hardware_station import (
+    add_scenario_argument,
     bus_open_error,
     load_hardware_scenario,
     validate_lcm_config,
@@ -124,12 +124,7 @@ def make_robot_emulator(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--scenario",
-        type=Path,
-        required=True,
-        help="scenario YAML: a path, or a name in the package's diagrams/ (hardware_pr2)",
-    )
+    add_scenario_argument(parser)
     parser.add_argument(
         "--duration", type=float, default=float("inf"), help="seconds to run (default: forever)"
     )

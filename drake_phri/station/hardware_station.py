@@ -10,6 +10,7 @@ policy side connects by port name only. Protocol: docs/hardware_protocol.md.
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -50,6 +51,16 @@ def load_hardware_scenario(path: str | Path, lcm_url: str | None = None) -> Scen
         scenario.lcm.url = lcm_url
     validate_lcm_config(scenario.lcm, source=str(path))
     return scenario
+
+
+def add_scenario_argument(parser: argparse.ArgumentParser) -> None:
+    """run-hardware's and emulate-robot's --scenario (both read the same hardware file)."""
+    parser.add_argument(
+        "--scenario",
+        type=Path,
+        required=True,
+        help="scenario YAML: a path, or a name in the package's diagrams/ (hardware_pr2)",
+    )
 
 
 def bus_open_error(url: str, err: Exception) -> str:

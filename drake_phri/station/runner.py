@@ -49,6 +49,7 @@ from drake_phri.station import lcm_messages
 from drake_phri.station.decision_log import DecisionLog, DecisionRecorder, EventFolder
 from drake_phri.station.hardware_station import (
     RECEIVER_NAME,
+    add_scenario_argument,
     bus_open_error,
     load_hardware_scenario,
     make_hardware_station,
@@ -83,12 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--controller", choices=CONTROLLERS, help="a baseline controller instead of a policy"
     )
-    parser.add_argument(
-        "--scenario",
-        type=Path,
-        required=True,
-        help="scenario YAML: a path, or a name in the package's diagrams/ (hardware_pr2)",
-    )
+    add_scenario_argument(parser)
     parser.add_argument(
         "--duration",
         type=float,
