@@ -4,7 +4,8 @@ One iteration:
   1. collect: run the current policy on the station for T control periods (the first
      iteration runs the exploratory initial policy; with `excite_policy` later ones add
      the exploration's excitation to the policy's action, ExcitedPolicy);
-  2. retrain the forward model on all data collected so far;
+  2. retrain the forward model on all data collected so far (the pose rows of its physics
+     mean on the exploration's collection alone, ForwardModel.fit);
   3. Q points: each new data pair [s, a], plus `q.actions_per_state` random actions of the
      search box at the same state, goes through the novelty rule (q_function.py); in the
      first iteration they initialise Q with the immediate expected cost E[c(s')] + the
@@ -153,7 +154,8 @@ class Learner:
         t0 = time.perf_counter()
         fm = state.forward_model or ForwardModel(c.forward_model, c.seed)
         fm.fit(
-            data, seed=iteration_seed(c.seed, it, "forward_model"), progress=self.progress_or_none
+            data, seed=iteration_seed(c.seed, it, "forward_model"), progress=self.progress_or_none,
+            identification=len(state.data[0]),  # iteration 0: the exploration's collection
         )
         state.forward_model = fm
         timings["forward_model"] = time.perf_counter() - t0

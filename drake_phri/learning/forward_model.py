@@ -106,6 +106,8 @@ _MEAN_INPUTS: dict[int, tuple[int, ...]] = {
     TAU: (TAU, D_DOT),  # tau
 }
 _ROW = {j: MODELLED.index(j) for j in MODELLED}
+# The rows of the arm's and the partner's response, fitted on the identification data only.
+_POSE_ENTRIES = (X, Z, THETA)
 
 
 def _safe_std(a: np.ndarray) -> np.ndarray:
@@ -114,7 +116,8 @@ def _safe_std(a: np.ndarray) -> np.ndarray:
 
 
 def fit_physics_mean(
-    X: np.ndarray, dY: np.ndarray, period: float, previous_theta: np.ndarray | None = None
+    X: np.ndarray, dY: np.ndarray, period: float, previous_theta: np.ndarray | None = None,
+    pose_rows: np.ndarray | None = None,
 ) -> np.ndarray:
     """W (6, 11): the physics mean's weights over [1, s, a] (module docstring), by least
     squares of the changes dY (N, 6) on the inputs X (N, 10), on the transitions whose
@@ -129,21 +132,30 @@ def fit_physics_mean(
     carries the vision noise e_{k-1} that the target (the second difference of the
     measured d) also carries, with the opposite sign: least squares on the trained
     policy's data fits c 20-40 % low (docs/learning.md), and each iteration's model was
-    further off than the last. theta_{k-1} was set before e_{k-1} was drawn."""
+    further off than the last. theta_{k-1} was set before e_{k-1} was drawn.
+
+    pose_rows (N,) bool: the rows the pose rows (x, z, theta: the arm's and the partner's
+    response) are fitted on, the identification data (ForwardModel.fit); all rows if None
+    or if fewer than 10 of them roll freely."""
     free = rolling_freely(X[:, D]) & rolling_freely(X[:, D] + dY[:, _ROW[D]])
     if free.sum() < 10:
         free = np.ones(X.shape[0], dtype=bool)
     instrument = None if previous_theta is None else np.asarray(previous_theta, dtype=float)
+    pose = np.ones(X.shape[0], dtype=bool) if pose_rows is None else np.asarray(pose_rows, bool)
+    if pose.shape != (X.shape[0],):
+        raise ValueError(f"pose_rows must have shape ({X.shape[0]},), got {pose.shape}")
+    pose = pose[free] if (pose & free).sum() >= 10 else np.ones(int(free.sum()), dtype=bool)
     X, dY = X[free], dY[free]
     n = X.shape[0]
     F = np.hstack([np.ones((n, 1)), X])
     W = np.zeros((len(MODELLED), 1 + INPUT_DIM))
     for entry, inputs in _MEAN_INPUTS.items():
         cols = [0] + [1 + i for i in inputs]
-        A = F[:, cols]
+        rows = pose if entry in _POSE_ENTRIES else slice(None)
+        A = F[rows][:, cols]
         scale = _safe_std(A)
         scale[0] = 1.0
-        w, *_ = np.linalg.lstsq(A / scale, dY[:, _ROW[entry]], rcond=None)
+        w, *_ = np.linalg.lstsq(A / scale, dY[rows, _ROW[entry]], rcond=None)
         W[_ROW[entry], cols] = w / scale
     if instrument is not None:
         z = instrument[free]
@@ -186,9 +198,18 @@ class ForwardModel:
             max_iter=c.max_iter,
         )
 
-    def fit(self, data: Transitions, seed: int | None = None, progress=None) -> ForwardModel:
+    def fit(self, data: Transitions, seed: int | None = None, progress=None,
+            identification: int | None = None) -> ForwardModel:
         """Fits the physics mean, then learns hyperparameters and conditions the 6 GPs on
         the residuals of all of `data`.
+
+        identification: the physics mean's pose rows are fitted on data's first
+        `identification` rows alone (Algorithm 1: the exploration collection, whose
+        commands are open-loop excitation), the ball's rows and the GPs on all rows; None:
+        every row. Why: under the trained policy the arm's lag and the partner's delayed
+        answer to the ball, neither in the 7-D state, load onto the pose rows' state terms,
+        and each later model made a worse controller, for the paper's cost and for the cost
+        Q learns alike (docs/learning.md).
 
         `progress`: an optional tqdm-like wrapper for the loop over the 6 GPs."""
         if len(data) < 2:
@@ -197,8 +218,11 @@ class ForwardModel:
         X = data.inputs
         dY = data.next_states[:, MODELLED] - data.states[:, MODELLED]
         if self.config.mean == "physics":
+            pose_rows = None
+            if identification is not None:
+                pose_rows = np.arange(len(data)) < int(identification)
             self.mean_weights = fit_physics_mean(
-                X, dY, self.config.control_period, data.previous_states()[:, THETA]
+                X, dY, self.config.control_period, data.previous_states()[:, THETA], pose_rows
             )
         R = dY - self.physics_mean(X)
         self.x_mean, self.x_std = X.mean(axis=0), _safe_std(X)

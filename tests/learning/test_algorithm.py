@@ -134,3 +134,24 @@ def test_pose_reference_is_the_start_pose_and_survives_a_rebuild():
         config_from_dict({"pose_weights": [1.0, -1.0, 0.0]})
     with pytest.raises(ValueError, match="pose_reference"):
         config_from_dict({"pose_reference": [0.5, float("nan"), 0.0]})
+
+
+def test_the_pose_rows_are_identified_on_the_exploration_collection():
+    """After later iterations the forward model's pose rows are those of the exploration's
+    data alone; its ball rows use every collection."""
+    from drake_phri.learning.forward_model import fit_physics_mean
+    from drake_phri.learning.vectors import D_DOT, MODELLED, THETA, D, X, Z
+
+    state, _ = _run(3)
+    first, every = state.data[0], state.all_data
+
+    def fit(t):
+        dY = t.next_states[:, MODELLED] - t.states[:, MODELLED]
+        return fit_physics_mean(t.inputs, dY, 0.25, t.previous_states()[:, THETA])
+
+    W = state.forward_model.mean_weights
+    pose = [MODELLED.index(j) for j in (X, Z, THETA)]
+    ball = [MODELLED.index(j) for j in (D, D_DOT)]
+    np.testing.assert_allclose(W[pose], fit(first)[pose], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(W[ball], fit(every)[ball], rtol=1e-9, atol=1e-12)
+    assert not np.allclose(W[ball], fit(first)[ball])

@@ -121,14 +121,15 @@ def test_rejects_bad_shapes(fitted):
         ForwardModel().predict(np.zeros(7), np.zeros(3))
 
 
-def _closed_loop_ball(c: float, n: int, seed: int) -> Transitions:
+def _closed_loop_ball(c: float, n: int, seed: int, lag: float = 0.0) -> Transitions:
     """A ball on a plank under the measured-state feedback of a trained policy: d_ddot = c
     theta integrated finely, d measured with noise 0.01 every T, d_dot their finite
     difference, theta_dot = -K [delta_d, d_dot, theta] (measured) plus the excitation of
-    the later collections (ExcitedPolicy: +-0.1 rad/s, held 2 periods)."""
+    the later collections (ExcitedPolicy: +-0.1 rad/s, held 2 periods). With `lag` the arm
+    realises that share of each command one period late (the station's arm: about 1/4)."""
     rng = np.random.default_rng(seed)
     T, sub, K, goal = 0.25, 50, (0.4, 0.6, 3.0), 0.5
-    d, v, theta, d_prev, kick = 0.3, 0.0, 0.0, None, 0.0
+    d, v, theta, d_prev, kick, late = 0.3, 0.0, 0.0, None, 0.0, 0.0
     states, actions = [], []
     for k in range(n + 1):
         measured = d + rng.normal(0.0, 0.01)
@@ -142,10 +143,11 @@ def _closed_loop_ball(c: float, n: int, seed: int) -> Transitions:
             kick = rng.uniform(-0.1, 0.1)
         rate = float(np.clip(rate + kick, -0.2, 0.2))
         actions.append([0.0, 0.0, rate])
+        realised, late = (1.0 - lag) * rate + late, lag * rate
         for _ in range(sub):
             v += c * theta * T / sub
             d += v * T / sub
-            theta += rate * T / sub
+            theta += realised * T / sub
     return Transitions.from_trajectory(np.array(states), np.array(actions[:-1]))
 
 
@@ -194,3 +196,30 @@ def test_a_weak_instrument_falls_back_to_least_squares():
     assert not np.array_equal(fit_physics_mean(data.inputs, dY, 0.25),
                               fit_physics_mean(data.inputs, dY, 0.25,
                                                data.previous_states()[:, THETA]))
+
+
+def test_pose_rows_come_from_the_identification_rows_and_the_ball_from_all():
+    """ForwardModel.fit(identification=n): the pose rows of the physics mean are the fit
+    of the first n rows alone (open-loop excitation), the ball's rows that of all rows;
+    a closed-loop batch from a lagging arm (which the 7-D state does not show) then leaves
+    the pitch row as it was."""
+    from drake_phri.learning.forward_model import fit_physics_mean
+    from drake_phri.learning.vectors import D_DOT, THETA, X, Z
+
+    open_loop = toy_data(160, seed=3)
+    closed = _closed_loop_ball(7.0, 320, 0, lag=0.25)
+    data = Transitions.concatenate([open_loop, closed])
+    config = ForwardModelConfig(n_restarts=0, max_iter=20)
+    fm = ForwardModel(config).fit(data, identification=len(open_loop))
+    dY = lambda t: t.next_states[:, MODELLED] - t.states[:, MODELLED]  # noqa: E731
+    alone = fit_physics_mean(open_loop.inputs, dY(open_loop), 0.25,
+                             open_loop.previous_states()[:, THETA])
+    every = fit_physics_mean(data.inputs, dY(data), 0.25, data.previous_states()[:, THETA])
+    pose = [MODELLED.index(j) for j in (X, Z, THETA)]
+    ball = [MODELLED.index(j) for j in (D, D_DOT)]
+    np.testing.assert_allclose(fm.mean_weights[pose], alone[pose], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fm.mean_weights[ball], every[ball], rtol=1e-9, atol=1e-12)
+    # without the split the lagging arm's closed-loop batch moves the pitch row
+    assert not np.allclose(every[pose[2]], alone[pose[2]], rtol=0.05, atol=1e-3)
+    with pytest.raises(ValueError, match="pose_rows"):
+        fit_physics_mean(data.inputs, dY(data), 0.25, pose_rows=np.ones(3, bool))
