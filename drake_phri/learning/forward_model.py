@@ -14,7 +14,8 @@ of d theta / d a at 2 of 4 test states; the ball itself is simple and almost lin
     slope on d_dot would be biased low by the vision noise in it, errors in variables);
   - x, z, theta: the commanded velocity times a fitted gain (the arm's response), plus a
     linear response to the entry itself and to [delta_d, d_dot] (the partner moves the
-    plank in answer to the ball), on [1, a_j, p_j, delta_d, d_dot];
+    plank in answer to the ball), on [1, a_j, p_j, delta_d, d_dot], fitted on the
+    identification data alone (Algorithm 1's open-loop exploration; ForwardModel.fit);
   - tau: [1, tau, d_dot] (the ball's weight moves along the plank);
   fitted on the transitions that stay clear of the plank's end stops (where the ball is
   blocked, d_ddot = 0 whatever the pitch; the GPs see those).
