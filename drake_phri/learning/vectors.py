@@ -1,4 +1,4 @@
-"""Names and indices of the state and action vectors (../shared/DESIGN.md).
+"""Names and indices of the state and action vectors (docs/architecture.md).
 
 s = [x, z, theta, delta_d, d, d_dot, tau] (7): end-effector x, z (m), pitch theta (rad),
 delta_d = d - d*, ball position d and velocity d_dot (scaled plank units, 1/s), and tau

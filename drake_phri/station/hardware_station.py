@@ -33,7 +33,7 @@ from drake_phri.station.scenario import (
 )
 from drake_phri.station.status_receiver import PhriStatusReceiver, RawMessageQueue
 
-# Ports a hardware station exports (DESIGN.md's station ports + status_age).
+# Ports a hardware station exports (docs/architecture.md's station ports + status_age).
 INPUT_PORTS = ("ee_velocity_command",)
 OUTPUT_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "status_age")
 RECEIVER_NAME = "status_receiver"

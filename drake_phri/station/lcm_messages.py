@@ -166,7 +166,7 @@ def encode_wrist_wrench(utime: int, wrench: Sequence[float]) -> bytes:
 
 
 def decode_wrist_wrench(data: bytes) -> Decoded:
-    """Returns values in DESIGN.md order [tx, ty, tz, fx, fy, fz]."""
+    """Returns values in wrist_wrench's order [tx, ty, tz, fx, fy, fz] (docs/architecture.md)."""
     message = _decode_type(data, lcmt_force_torque, "wrist wrench")
     _check_utime(message.timestamp, "wrist wrench")
     names = ("tx", "ty", "tz", "fx", "fy", "fz")

@@ -1,6 +1,6 @@
 """make_station(scenario): the simulated or the hardware station, with the same ports.
 
-Both export the ports of ../shared/DESIGN.md (`ee_velocity_command` in; `ee_pose`,
+Both export the station ports of docs/architecture.md (`ee_velocity_command` in; `ee_pose`,
 `wrist_wrench`, `ball_measurement` out); the simulated one adds sim-only ports with a
 `true_` or `sim_` prefix (see sim_station.py).
 """

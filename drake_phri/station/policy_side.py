@@ -116,7 +116,8 @@ def add_policy_side(
     goal_steps: Sequence[Sequence[float]] | None = None,
 ) -> PolicySide:
     """Adds goal source, SensorimotorState, controller and SafetyFilter to `builder`
-    and connects them to `station` (already added) by the DESIGN.md port names.
+    and connects them to `station` (already added) by the station's port names
+    (docs/architecture.md).
 
     controller is 'passive', 'pd' or any System with an input `state` (7) and an
     output `action` (3); a source with one output (e.g. a ConstantVectorSource of an

@@ -7,7 +7,7 @@ Every field has a default, so a YAML file only lists what it changes. An unknown
 mistyped key is an error that names the file and the key.
 
 Units: SI (m, kg, s, rad, N). Ball positions d are scaled to [0, 1] along the plank
-(0 at the robot's grip, 1 at the human's grip), as in ../shared/DESIGN.md.
+(0 at the robot's grip, 1 at the human's grip), as in docs/architecture.md.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the field types.

@@ -1,6 +1,6 @@
 """The simulated station: PR2-like arm, plank, rolling ball, wrist F/T, Cartesian control.
 
-make_sim_station(scenario) builds a Diagram with the ports of ../shared/DESIGN.md:
+make_sim_station(scenario) builds a Diagram with the station ports of docs/architecture.md:
 
   input   ee_velocity_command (3)   [x_dot, z_dot, theta_dot] (m/s, m/s, rad/s)
   output  ee_pose (3)               [x, z, theta] of the plank's robot grip, world

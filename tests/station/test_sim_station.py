@@ -1,5 +1,6 @@
-"""make_sim_station / make_station: the DESIGN.md ports, scenario-sized models, the
-fixture, and the scenario YAML (defaults load, a bad key names itself)."""
+"""make_sim_station / make_station: the station ports (docs/architecture.md),
+scenario-sized models, the fixture, and the scenario YAML (defaults load, a bad key
+names itself)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""SensorimotorState: s is assembled exactly as DESIGN.md says; NaN never raises."""
+"""SensorimotorState: s is assembled exactly as docs/architecture.md says; NaN never raises."""
 
 import numpy as np
 import pytest
@@ -35,7 +35,7 @@ def test_state_matches_the_definition(seed):
     wrench = rng.normal(scale=5.0, size=6)
     d, d_dot, goal = rng.uniform(0, 1), rng.normal(), rng.uniform(0, 1)
     state, valid = _evaluate(ee_pose, wrench, [d, d_dot, 1.0], goal)
-    # Written out entry by entry from DESIGN.md, not with the module's helper.
+    # Written out entry by entry from docs/architecture.md, not with the module's helper.
     expected = [
         ee_pose[0],
         ee_pose[1],
