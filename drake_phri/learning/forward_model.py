@@ -66,6 +66,7 @@ from drake_phri.learning.vectors import (
     DELTA_D,
     INPUT_DIM,
     MODELLED,
+    POSE_INDICES,
     STATE_DIM,
     TAU,
     THETA,
@@ -107,8 +108,6 @@ _MEAN_INPUTS: dict[int, tuple[int, ...]] = {
     TAU: (TAU, D_DOT),  # tau
 }
 _ROW = {j: MODELLED.index(j) for j in MODELLED}
-# The rows of the arm's and the partner's response, fitted on the identification data only.
-_POSE_ENTRIES = (X, Z, THETA)
 
 
 def _safe_std(a: np.ndarray) -> np.ndarray:
@@ -152,7 +151,7 @@ def fit_physics_mean(
     W = np.zeros((len(MODELLED), 1 + INPUT_DIM))
     for entry, inputs in _MEAN_INPUTS.items():
         cols = [0] + [1 + i for i in inputs]
-        rows = pose if entry in _POSE_ENTRIES else slice(None)
+        rows = pose if entry in POSE_INDICES else slice(None)  # the identification data
         A = F[rows][:, cols]
         scale = _safe_std(A)
         scale[0] = 1.0

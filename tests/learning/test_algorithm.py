@@ -140,7 +140,7 @@ def test_the_pose_rows_are_identified_on_the_exploration_collection():
     """After later iterations the forward model's pose rows are those of the exploration's
     data alone; its ball rows use every collection."""
     from drake_phri.learning.forward_model import fit_physics_mean
-    from drake_phri.learning.vectors import D_DOT, MODELLED, THETA, D, X, Z
+    from drake_phri.learning.vectors import D_DOT, MODELLED, POSE_INDICES, THETA, D
 
     state, _ = _run(3)
     first, every = state.data[0], state.all_data
@@ -150,7 +150,7 @@ def test_the_pose_rows_are_identified_on_the_exploration_collection():
         return fit_physics_mean(t.inputs, dY, 0.25, t.previous_states()[:, THETA])
 
     W = state.forward_model.mean_weights
-    pose = [MODELLED.index(j) for j in (X, Z, THETA)]
+    pose = [MODELLED.index(j) for j in POSE_INDICES]
     ball = [MODELLED.index(j) for j in (D, D_DOT)]
     np.testing.assert_allclose(W[pose], fit(first)[pose], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(W[ball], fit(every)[ball], rtol=1e-9, atol=1e-12)

@@ -204,7 +204,7 @@ def test_pose_rows_come_from_the_identification_rows_and_the_ball_from_all():
     a closed-loop batch from a lagging arm (which the 7-D state does not show) then leaves
     the pitch row as it was."""
     from drake_phri.learning.forward_model import fit_physics_mean
-    from drake_phri.learning.vectors import D_DOT, THETA, X, Z
+    from drake_phri.learning.vectors import D_DOT, POSE_INDICES, THETA
 
     open_loop = toy_data(160, seed=3)
     closed = _closed_loop_ball(7.0, 320, 0, lag=0.25)
@@ -215,7 +215,7 @@ def test_pose_rows_come_from_the_identification_rows_and_the_ball_from_all():
     alone = fit_physics_mean(open_loop.inputs, dY(open_loop), 0.25,
                              open_loop.previous_states()[:, THETA])
     every = fit_physics_mean(data.inputs, dY(data), 0.25, data.previous_states()[:, THETA])
-    pose = [MODELLED.index(j) for j in (X, Z, THETA)]
+    pose = [MODELLED.index(j) for j in POSE_INDICES]
     ball = [MODELLED.index(j) for j in (D, D_DOT)]
     np.testing.assert_allclose(fm.mean_weights[pose], alone[pose], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(fm.mean_weights[ball], every[ball], rtol=1e-9, atol=1e-12)
