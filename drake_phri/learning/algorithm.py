@@ -98,8 +98,7 @@ class Learner:
         self.progress_or_none = progress
 
     def cost(self, state: LearnerState) -> QuadraticCost:
-        """The cost Q learns: the task cost with config.d_dot_weight added to its d_dot
-        weight, plus the pose term (costs.py) about
+        """The cost Q learns: the task cost plus the pose term (costs.py) about
         config.pose_reference, or, when that is None, about the station's start pose
         (Station.start_pose after the first collect, else the pose of the first collected
         state). Once Q exists it is Q's own cost, which its artifact stores, so a resumed
@@ -115,8 +114,7 @@ class Learner:
                 if not state.data:
                     raise RuntimeError("the pose reference comes from the data: collect first")
                 reference = state.data[0].states[0, list(POSE_INDICES)]
-        weights = np.asarray(c.cost_weights, dtype=float) + [0.0, c.d_dot_weight, 0.0]
-        return QuadraticCost(weights, c.pose_weights, reference)
+        return QuadraticCost(c.cost_weights, c.pose_weights, reference)
 
     def exploration_policy(self, iteration: int) -> ExplorationPolicy:
         return ExplorationPolicy(

@@ -74,9 +74,11 @@ def planning_prediction(fm, q_config, pose_reference, states: np.ndarray,
     """The next-state distribution (M, 7), (M, 7, 7) the Q update plans with.
 
     With `plan_on_physics_mean` (the default): the physics model (the physics mean with the
-    GPs' noise variance, forward_model.py), shifted so that the task's equilibrium (the
-    pose at pose_reference, delta_d = d_dot = 0, no action) is a fixed point of the pose,
-    d (with delta_d) and d_dot. The physics mean is linear, so the shift is one constant:
+    GPs' noise variance, forward_model.py) on its planning weights (the pose rows the
+    command's response alone, without the partner's answer to the ball:
+    ForwardModel.planning_weights), shifted so that the task's equilibrium (the pose at
+    pose_reference, delta_d = d_dot = 0, no action) is a fixed point of the pose, d (with
+    delta_d) and d_dot. The physics mean is linear, so the shift is one constant:
     it drops the model's constant terms (its intercepts and the residuals' mean), as
     model_lqr.py does. Why: Q's quadratic mean is centred at the equilibrium without a
     linear term (q_mean.py); with the constants, Q's targets are a quadratic plus a linear
@@ -90,12 +92,13 @@ def planning_prediction(fm, q_config, pose_reference, states: np.ndarray,
     A = np.atleast_2d(np.asarray(actions, dtype=float))
     if not q_config.plan_on_physics_mean:
         return fm.predict_batch(S, A, residual_mean=True)
-    mu, cov = fm.predict_batch(S, A, residual_mean=False)
+    mu, cov = fm.predict_batch(S, A, residual_mean=False, partner=False)
     s_eq = S[0].copy()
     s_eq[list(POSE_INDICES)] = np.asarray(pose_reference, dtype=float)
     s_eq[DELTA_D] = 0.0
     s_eq[D_DOT] = 0.0
-    mu_eq, _ = fm.predict_batch(s_eq[None], np.zeros((1, ACTION_DIM)), residual_mean=False)
+    mu_eq, _ = fm.predict_batch(s_eq[None], np.zeros((1, ACTION_DIM)), residual_mean=False,
+                               partner=False)
     shifted = list(POSE_INDICES) + [DELTA_D, D, D_DOT]
     mu = mu.copy()
     mu[:, shifted] -= (mu_eq[0] - s_eq)[shifted]

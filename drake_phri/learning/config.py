@@ -49,14 +49,8 @@ class LearningConfig:
     pose_reference: tuple[float, float, float] | None = None
     # Ours (zeros = the paper's): the cost Q learns has a^T diag(action_weights) a per
     # period (s^2/m^2, s^2/m^2, s^2/rad^2): a smooth optimum instead of a bang-bang one.
-    action_weights: tuple[float, float, float] = (0.0, 0.0, 1.5)
-    # Ours (0 = the paper's): added to cost_weights' d_dot weight in the cost Q learns
-    # (s^2 per scaled unit^2): it damps the learned policy, whose models see the
-    # partner's late answer to the ball as immediate help. Chosen with action_weights on
-    # the LQR of learned models (docs/learning.md "the cost Q learns"): with the pivot-line
-    # hold, 1.3 and 1.5 overshoot at most 5.8 % at the three models that overshot most,
-    # 0.4 and 1.25 up to 14 %, at the same return.
-    d_dot_weight: float = 1.3
+    # Chosen on the LQR of learned models (docs/learning.md "the cost Q learns").
+    action_weights: tuple[float, float, float] = (0.0, 0.0, 2.0)
     # Ours (false = the paper's: later iterations run the policy as it is): later
     # iterations collect with the policy's action plus the exploration's excitation
     # (ExcitedPolicy), so that the data keep identifying the model under feedback.
@@ -84,8 +78,6 @@ class LearningConfig:
             fail("cost_weights", "needs 3 values >= 0 for [delta_d, d_dot, tau]")
         if len(self.pose_weights) != 3 or any(not w >= 0 for w in self.pose_weights):
             fail("pose_weights", "needs 3 values >= 0 for [x, z, theta]")
-        if not (math.isfinite(self.d_dot_weight) and self.d_dot_weight >= 0.0):
-            fail("d_dot_weight", f"must be a finite number >= 0, got {self.d_dot_weight}")
         if len(self.action_weights) != 3 or any(not w >= 0 for w in self.action_weights):
             fail("action_weights", "needs 3 values >= 0 for [x_dot, z_dot, theta_dot]")
         if self.pose_reference is not None and (

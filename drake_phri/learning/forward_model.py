@@ -21,7 +21,9 @@ of d theta / d a at 2 of 4 test states; the ball itself is simple and almost lin
   blocked, d_ddot = 0 whatever the pitch; the GPs see those).
 
 The Q update plans on the physics model: the physics mean with the GPs' noise variance
-(predict(..., residual_mean=False); q.plan_on_physics_mean). Why the noise variance and not
+(predict(..., residual_mean=False, partner=False); q.plan_on_physics_mean), its pose rows
+the command's response alone (`planning_weights`: the partner's answer to the ball is late,
+not immediate as the 7-D state makes it look). Why the noise variance and not
 the GPs' predictive variance: the latent part grows away from the data, so E[c(s')] grew
 with the distance of s' from the data, and Q's fitted gains fell below those of the LQR of
 the same physics mean and cost (delta_d gain 0.15 against 0.25 at one training seed, 0.09
@@ -254,10 +256,32 @@ class ForwardModel:
     def is_fitted(self) -> bool:
         return len(self.gps) == len(MODELLED)
 
-    def physics_mean(self, X: np.ndarray) -> np.ndarray:
-        """The physics mean of the change (M, 6) at raw [s, a] X (M, 10) (0 for mean: zero)."""
+    def physics_mean(self, X: np.ndarray, partner: bool = True) -> np.ndarray:
+        """The physics mean of the change (M, 6) at raw [s, a] X (M, 10) (0 for mean: zero);
+        without `partner`, the planning weights (planning_weights)."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
-        return self.mean_weights[:, 0] + X @ self.mean_weights[:, 1:].T
+        W = self.mean_weights if partner else self.planning_weights
+        return W[:, 0] + X @ W[:, 1:].T
+
+    @property
+    def planning_weights(self) -> np.ndarray:
+        """The physics mean's weights (6, 11) that the Q update and the model LQR plan with:
+        each pose row (x, z, theta) keeps its constant and its command's gain (the arm's own
+        response) and drops its terms in the pose and the ball's state. Why: the arm is a
+        velocity-commanded servo whose pose holds without a command; what those terms fit
+        is the partner's answer to the ball, 0.2 s (vision) + 0.4 s (reaching) late, and
+        the arm's late share of the previous command, both longer than a control period
+        but immediate in the 7-D state. A plan that counted on them left the damping to the
+        partner and overshot on the equal partner unless its cost weighed d_dot heavily,
+        which cost return where the partner does not help (docs/learning.md). The rows are
+        still fitted with those terms, so that the command's gain is not biased by them."""
+        W = self.mean_weights.copy()
+        for entry in POSE_INDICES:
+            command = 1 + _MEAN_INPUTS[entry][0]
+            keep = W[_ROW[entry], [0, command]]
+            W[_ROW[entry]] = 0.0
+            W[_ROW[entry], [0, command]] = keep
+        return W
 
     @property
     def roll_gain(self) -> float:
@@ -269,14 +293,19 @@ class ForwardModel:
 
     # ------------------------------------------------------------------ prediction
     def predict_change(
-        self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True
+        self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True,
+        partner: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Mean (M, 6) and variance (M, 6) of the change of the modelled entries: the GPs'
         predictive mean and variance on top of the physics mean; without residual_mean the
         physics model alone, the physics mean plus the residuals' average with the GPs'
-        noise variance (the transitions' own scatter about it, the same at every input)."""
+        noise variance (the transitions' own scatter about it, the same at every input);
+        without `partner` also (the planning model) on the planning weights."""
         if not self.is_fitted:
             raise RuntimeError("ForwardModel is not fitted: call fit(transitions) first")
+        if residual_mean and not partner:
+            raise ValueError("forward model: partner=False is the physics model's "
+                             "(residual_mean=False): the GPs' residual holds the partner too")
         S = np.atleast_2d(np.asarray(states, dtype=float))
         A = np.atleast_2d(np.asarray(actions, dtype=float))
         if S.shape[1] != STATE_DIM or A.shape[1] != ACTION_DIM or S.shape[0] != A.shape[0]:
@@ -286,7 +315,7 @@ class ForwardModel:
             )
         X = np.hstack([S, A])
         Z = (X - self.x_mean) / self.x_std
-        mean = self.physics_mean(X)
+        mean = self.physics_mean(X, partner)
         var = np.empty_like(mean)
         for j, gp in enumerate(self.gps):
             if residual_mean:
@@ -299,11 +328,13 @@ class ForwardModel:
         return mean, var
 
     def predict_batch(
-        self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True
+        self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True,
+        partner: bool = True,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Next-state mean (M, 7) and covariance (M, 7, 7) (residual_mean: predict_change)."""
+        """Next-state mean (M, 7) and covariance (M, 7, 7) (residual_mean, partner:
+        predict_change)."""
         S = np.atleast_2d(np.asarray(states, dtype=float))
-        dm, dv = self.predict_change(S, actions, residual_mean)
+        dm, dv = self.predict_change(S, actions, residual_mean, partner)
         mean = S.copy()
         idx = np.array(MODELLED)
         mean[:, idx] += dm

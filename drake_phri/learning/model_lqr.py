@@ -2,7 +2,9 @@
 structured model + LQR" row). It tells how much of the learned policy's gap to PD is the
 model and how much the Q-function: both plan with the same fitted model and the same cost.
 
-The physics mean (forward_model.py) is linear in [1, s, a]. On the pivot line (search.py:
+The physics mean (forward_model.py) is linear in [1, s, a]; like Q, the LQR plans on its
+planning weights (ForwardModel.planning_weights: the pose rows are the command's response
+alone, without the partner's answer to the ball). On the pivot line (search.py:
 a = [0, L v, v]) its rows for theta, delta_d (= d's) and d_dot give, in the deviation
 x = [theta - theta_ref, delta_d, d_dot] from the task's equilibrium, x' = A x + B v (the
 constant terms dropped, as Q's quadratic mean drops its linear term, q_mean.py). The cost
@@ -40,7 +42,7 @@ REDUCED = (THETA, DELTA_D, D_DOT)
 def pivot_line_model(fm: ForwardModel, pivot_arm: float) -> tuple[np.ndarray, np.ndarray]:
     """(A (3, 3), B (3,)) of x' = A x + B v on x = [theta, delta_d, d_dot] from the forward
     model's physics mean, actions a = [0, L v, v] (L = pivot_arm)."""
-    W = np.asarray(fm.mean_weights, dtype=float)[:, 1:]  # (6, 10) over [s, a]
+    W = np.asarray(fm.planning_weights, dtype=float)[:, 1:]  # (6, 10) over [s, a]
     rows = {THETA: W[MODELLED.index(THETA)], DELTA_D: W[MODELLED.index(D)],
             D_DOT: W[MODELLED.index(D_DOT)]}
     A = np.zeros((3, 3))

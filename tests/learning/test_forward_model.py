@@ -223,3 +223,40 @@ def test_pose_rows_come_from_the_identification_rows_and_the_ball_from_all():
     assert not np.allclose(every[pose[2]], alone[pose[2]], rtol=0.05, atol=1e-3)
     with pytest.raises(ValueError, match="pose_rows"):
         fit_physics_mean(data.inputs, dY(data), 0.25, pose_rows=np.ones(3, bool))
+
+
+def test_the_planning_weights_are_the_pose_rows_command_response_alone():
+    """The pose rows are fitted with their terms in the pose and the ball's state (a
+    partner that tilts the plank in answer to the ball, a drift), and the planning weights
+    (the Q update's and the model LQR's model) keep of them the constant and the command's
+    gain, every other row unchanged."""
+    from drake_phri.learning.vectors import D_DOT, POSE_INDICES, THETA
+
+    toy = toy_data(300, seed=5)
+    S1 = toy.next_states.copy()
+    S1[:, THETA] += (-0.05 * toy.states[:, DELTA_D] - 0.02 * toy.states[:, D_DOT]
+                     + 0.04 * toy.states[:, THETA])
+    data = Transitions(toy.states, toy.actions, S1, toy.episode)
+    fm = ForwardModel(ForwardModelConfig(n_restarts=0, max_iter=20)).fit(data)
+    W, P = fm.mean_weights, fm.planning_weights
+    row = MODELLED.index(THETA)
+    assert W[row, 1 + DELTA_D] == pytest.approx(-0.05, abs=0.01)
+    assert W[row, 1 + D_DOT] == pytest.approx(-0.02, abs=0.01)
+    assert W[row, 1 + THETA] == pytest.approx(0.04, abs=0.01)
+    assert W[row, 1 + 9] == pytest.approx(0.25, rel=0.02)  # T theta_dot
+    kept = np.ones_like(W, dtype=bool)
+    for j, command in zip(POSE_INDICES, (7, 8, 9), strict=True):
+        kept[MODELLED.index(j), 1:] = False
+        kept[MODELLED.index(j), 1 + command] = True
+    assert not np.any(P[~kept]) and np.any(W[~kept])
+    np.testing.assert_array_equal(P[kept], W[kept])
+    S, A = data.states[:5], data.actions[:5]
+    full, cov_full = fm.predict_batch(S, A, residual_mean=False)
+    plan, cov_plan = fm.predict_batch(S, A, residual_mean=False, partner=False)
+    state_terms = [1 + i for i in range(7)]
+    np.testing.assert_allclose(full[:, THETA] - plan[:, THETA],
+                               S @ W[row, state_terms], rtol=1e-12)
+    np.testing.assert_array_equal(full[:, [DELTA_D, D, D_DOT]], plan[:, [DELTA_D, D, D_DOT]])
+    np.testing.assert_array_equal(cov_full, cov_plan)
+    with pytest.raises(ValueError, match="partner"):
+        fm.predict_batch(S, A, partner=False)

@@ -215,7 +215,8 @@ def test_min_over_actions_is_the_exact_unbounded_minimum():
 
 
 def test_the_planning_model_is_the_physics_model_with_the_equilibrium_a_fixed_point(setup):
-    """planning_prediction: the physics model (noise variance) shifted by one constant, so
+    """planning_prediction: the physics model (noise variance) on its planning weights
+    (ForwardModel.planning_weights) shifted by one constant, so
     that the equilibrium (pose reference, delta_d = d_dot = 0, no action) maps to itself
     in the pose, d, delta_d and d_dot; tau is not shifted; the paper's planning (the GP)
     is unchanged."""
@@ -224,7 +225,7 @@ def test_the_planning_model_is_the_physics_model_with_the_equilibrium_a_fixed_po
     data, fm, cost, q0 = setup
     S, A = data.states[:20], data.actions[:20]
     mu, cov = planning_prediction(fm, q0.config, cost.pose_reference, S, A)
-    mu0, cov0 = fm.predict_batch(S, A, residual_mean=False)
+    mu0, cov0 = fm.predict_batch(S, A, residual_mean=False, partner=False)
     np.testing.assert_array_equal(cov, cov0)
     shift = mu0 - mu
     np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape), atol=1e-12)
