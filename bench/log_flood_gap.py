@@ -45,7 +45,7 @@ def robot(url: str, channel: str, rate: float, flood_at: float, flood: float, ou
     from flood_at s to flood_at + flood s after its start; runs until SIGTERM."""
     from pydrake.lcm import DrakeLcm
 
-    from drake_phri.station import lcm_messages as m
+    from drake_phri.hardware import lcm_messages as m
 
     lcm = DrakeLcm(url)
     stop = {"now": False}
@@ -99,9 +99,9 @@ def _spawn(*args: str) -> subprocess.Popen:
 def one_run(url: str, channel: str, rate: float, listed: bool, poll: bool, args, tmp: Path) -> dict:
     from pydrake.lcm import DrakeLcm
 
-    from drake_phri.station.decision_log import DecisionLog, EventFolder, load_hardware_log
+    from drake_phri.hardware.decision_log import DecisionLog, EventFolder, load_hardware_log
+    from drake_phri.hardware.runner import LCM_POLL_PERIOD, run_on_robot
     from drake_phri.station.policy_side import make_controller
-    from drake_phri.station.runner import LCM_POLL_PERIOD, run_on_robot
     from drake_phri.station.scenario import load_scenario
 
     scenario = load_scenario(REPO / "diagrams" / "hardware_pr2.yaml")

@@ -25,8 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("drake_phri.experiments.train", "run Algorithm 1 (GP Q-learning)"),
     "evaluate": ("drake_phri.experiments.evaluate", "evaluate a policy against baselines"),
     "reproduce": ("drake_phri.experiments.reproduce", "reproduce the paper's experiments"),
-    "emulate-robot": ("drake_phri.station.emulator", "simulated PR2 behind the LCM protocol"),
-    "run-hardware": ("drake_phri.station.runner", "run a policy against the LCM robot"),
+    "emulate-robot": ("drake_phri.hardware.emulator", "simulated PR2 behind the LCM protocol"),
+    "run-hardware": ("drake_phri.hardware.runner", "run a policy against the LCM robot"),
     "validate-scenario": (
         "drake_phri.station.scenario_check",
         "check scenario files; the arm's static load against its effort limits",

@@ -282,7 +282,7 @@ print(emulator_out[-800:])
 assert runner.returncode == 0
 """),
     ("code", """
-from drake_phri.station.decision_log import load_hardware_log
+from drake_phri.hardware.decision_log import load_hardware_log
 
 arrays, meta = load_hardware_log(log_path)
 print({k: v.shape for k, v in arrays.items()})

@@ -112,7 +112,7 @@ def build_closed_loop(
     LeafSystem with an input `state` (7) and an output `action` (3); a source with
     one output (e.g. a ConstantVectorSource of an action) works too.
     """
-    from drake_phri.station.make_station import make_station
+    from drake_phri.hardware.make_station import make_station
 
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", make_station(scenario, meshcat=meshcat))

@@ -1,1 +1,2 @@
-"""The swappable hardware boundary: make_station(scenario) builds sim or hardware."""
+"""The simulated station and what both stations share: the scenario, the models, the
+policy side; the hardware station and make_station are in drake_phri/hardware/."""

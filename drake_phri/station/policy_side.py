@@ -7,7 +7,7 @@
     goal source --> station `sim_goal` (the goal the simulated human knows, if any)
 
 The simulated closed loop (drake_phri/experiments/closed_loop.py) and the hardware
-runner (drake_phri/station/runner.py) both build their diagrams with add_policy_side,
+runner (drake_phri/hardware/runner.py) both build their diagrams with add_policy_side,
 so an exported policy runs on either station through the very same wiring.
 """
 

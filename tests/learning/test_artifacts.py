@@ -326,7 +326,7 @@ def test_a_bad_policy_file_exits_2_with_one_line_before_any_lcm_traffic(
     run-hardware no LCM bus opened (the issue: xi of length 2 crashed at the first decision
     after commands were sent; a 2^43 member was a MemoryError)."""
     from drake_phri import cli
-    from drake_phri.station import runner
+    from drake_phri.hardware import runner
 
     def no_bus(*args):
         raise AssertionError("an LCM bus was opened for a bad policy file")

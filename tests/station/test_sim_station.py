@@ -7,8 +7,8 @@ import pytest
 from _sim_helpers import run_station, window_velocities
 from pydrake.systems.analysis import Simulator
 
+from drake_phri.hardware.make_station import make_station
 from drake_phri.station import models
-from drake_phri.station.make_station import make_station
 from drake_phri.station.scenario import Scenario, ScenarioError, load_scenario
 from drake_phri.station.sim_station import make_sim_station
 

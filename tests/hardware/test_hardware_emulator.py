@@ -10,10 +10,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
-from drake_phri.station import lcm_messages as m
-from drake_phri.station.command_receiver import PhriCommandReceiver
-from drake_phri.station.lcm_raw import RawLcmHistorySerializer
-from drake_phri.station.status_sender import PhriStatusSender
+from drake_phri.hardware import lcm_messages as m
+from drake_phri.hardware.command_receiver import PhriCommandReceiver
+from drake_phri.hardware.lcm_raw import RawLcmHistorySerializer
+from drake_phri.hardware.status_sender import PhriStatusSender
 
 XI = [0.1, 0.1, 0.2]
 TIMEOUT = 0.1
@@ -112,7 +112,7 @@ def test_emulate_robot_exits_2_with_one_line_when_lcm_cannot_open_the_bus(capsys
     """A valid URL the host cannot serve (e.g. no multicast route: DrakeLcm raises): exit 2
     and one line naming lcm.url, not a traceback."""
     from drake_phri import cli
-    from drake_phri.station import emulator
+    from drake_phri.hardware import emulator
 
     def unopenable(url):
         raise RuntimeError("LCM self test failed!!\nCheck your routing tables and firewall")
@@ -128,7 +128,7 @@ def test_emulate_robot_exits_2_with_one_line_when_lcm_cannot_open_the_bus(capsys
 
 def test_emulate_robot_refuses_a_nan_duration_or_an_infinite_realtime_rate(capsys, monkeypatch):
     from drake_phri import cli
-    from drake_phri.station import emulator
+    from drake_phri.hardware import emulator
 
     def no_bus(url):
         raise AssertionError("the bus was opened for a bad option")

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from drake import lcmt_force_torque, lcmt_robot_state
 
-from drake_phri.station import lcm_messages as m
+from drake_phri.hardware import lcm_messages as m
 from drake_phri.station.scenario import LcmConfig
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "hardware_protocol.md"

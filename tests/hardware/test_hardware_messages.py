@@ -9,7 +9,7 @@ from drake import lcmt_force_torque, lcmt_robot_state, lcmt_scope
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drake_phri.station import lcm_messages as m
+from drake_phri.hardware import lcm_messages as m
 
 XI = [0.1, 0.1, 0.2]
 

@@ -13,8 +13,8 @@ from hardware_rig import (
     wait_for,
 )
 
+from drake_phri.hardware.decision_log import load_hardware_log
 from drake_phri.learning.policy import UCBPolicy
-from drake_phri.station.decision_log import load_hardware_log
 
 
 def test_emulator_and_runner_for_10_s_then_the_emulator_is_killed(tmp_path):

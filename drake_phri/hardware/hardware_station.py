@@ -23,7 +23,8 @@ from pydrake.systems.lcm import (
     PySerializer,
 )
 
-from drake_phri.station.command_sender import PhriCommandSender
+from drake_phri.hardware.command_sender import PhriCommandSender
+from drake_phri.hardware.status_receiver import PhriStatusReceiver, RawMessageQueue
 from drake_phri.station.scenario import (
     LcmConfig,
     Scenario,
@@ -31,7 +32,6 @@ from drake_phri.station.scenario import (
     check_lcm_url,
     load_scenario,
 )
-from drake_phri.station.status_receiver import PhriStatusReceiver, RawMessageQueue
 
 # Ports a hardware station exports (docs/architecture.md's station ports + status_age).
 INPUT_PORTS = ("ee_velocity_command",)

@@ -33,16 +33,16 @@ from pydrake.systems.lcm import (
     PySerializer,
 )
 
-from drake_phri.station.command_receiver import PhriCommandReceiver
-from drake_phri.station.hardware_station import (
+from drake_phri.hardware.command_receiver import PhriCommandReceiver
+from drake_phri.hardware.hardware_station import (
     add_scenario_argument,
     bus_open_error,
     load_hardware_scenario,
     validate_lcm_config,
 )
-from drake_phri.station.lcm_raw import RawLcmHistorySerializer
+from drake_phri.hardware.lcm_raw import RawLcmHistorySerializer
+from drake_phri.hardware.status_sender import PhriStatusSender
 from drake_phri.station.scenario import Scenario, ScenarioError
-from drake_phri.station.status_sender import PhriStatusSender
 
 STATION_NAME = "sim_station"
 COMMAND_RECEIVER_NAME = "command_receiver"

@@ -9,8 +9,8 @@ from drake import lcmt_robot_state
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 
-from drake_phri.station import lcm_messages as m
-from drake_phri.station.hardware_station import (
+from drake_phri.hardware import lcm_messages as m
+from drake_phri.hardware.hardware_station import (
     OUTPUT_PORTS,
     RECEIVER_NAME,
     make_hardware_station,
@@ -265,7 +265,7 @@ def test_one_outlier_inside_the_lead_does_not_lock_out_the_real_stream():
     the channel went stale, the run exited 3). Now REANCHOR_COUNT of them, consistent
     with each other and later than the status before the outlier, re-anchor the channel:
     zero commands for a few messages, never stale."""
-    from drake_phri.station.status_receiver import REANCHOR_COUNT
+    from drake_phri.hardware.status_receiver import REANCHOR_COUNT
 
     rig = Rig()
     rig.advance(0.1)
@@ -289,7 +289,7 @@ def test_one_outlier_inside_the_lead_does_not_lock_out_the_real_stream():
 def test_a_sender_clock_that_really_jumped_is_followed_after_a_few_messages():
     """Every message from some point on runs 5 s ahead: after REANCHOR_COUNT of them the
     channel takes the new clock ('reanchored') and the status is fresh again."""
-    from drake_phri.station.status_receiver import REANCHOR_COUNT
+    from drake_phri.hardware.status_receiver import REANCHOR_COUNT
 
     rig = Rig()
     rig.advance(0.1)

@@ -12,9 +12,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
-from drake_phri.station import lcm_messages as m
-from drake_phri.station.command_receiver import PhriCommandReceiver
-from drake_phri.station.lcm_raw import RawLcmHistorySerializer
+from drake_phri.hardware import lcm_messages as m
+from drake_phri.hardware.command_receiver import PhriCommandReceiver
+from drake_phri.hardware.lcm_raw import RawLcmHistorySerializer
 
 XI = [0.1, 0.1, 0.2]
 TIMEOUT = 0.1  # s, command_timeout

@@ -11,7 +11,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
-from drake_phri.station.lcm_messages import MessageError, decode_twist_command
+from drake_phri.hardware.lcm_messages import MessageError, decode_twist_command
 
 LOGGER = logging.getLogger("drake_phri.robot")
 

@@ -9,7 +9,7 @@ from drake import lcmt_robot_state
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem
 
-from drake_phri.station.lcm_messages import TWIST_NAMES
+from drake_phri.hardware.lcm_messages import TWIST_NAMES
 
 
 class PhriCommandSender(LeafSystem):

@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import LeafSystem
 
-from drake_phri.station import lcm_messages as m
+from drake_phri.hardware import lcm_messages as m
 from drake_phri.station.scenario import Scenario, load_scenario, save_scenario
 
 REPO = Path(__file__).resolve().parents[2]
@@ -238,8 +238,8 @@ class LoopRig:
     def __init__(self, log_path: Path, action=(0.05, 0.0, 0.0), folder=None):
         from pydrake.systems.analysis import Simulator
 
-        from drake_phri.station.decision_log import DecisionLog
-        from drake_phri.station.runner import RunLogCollector, build_hardware_loop
+        from drake_phri.hardware.decision_log import DecisionLog
+        from drake_phri.hardware.runner import RunLogCollector, build_hardware_loop
 
         scenario = load_scenario(REPO / "diagrams" / "hardware_pr2.yaml")
         scenario.lcm.url = "memq://"

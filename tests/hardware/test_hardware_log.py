@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 from hardware_rig import LoopRig
 
-from drake_phri.learning.artifacts import ArtifactError
-from drake_phri.station import lcm_messages as m
-from drake_phri.station.decision_log import (
+from drake_phri.hardware import lcm_messages as m
+from drake_phri.hardware.decision_log import (
     EVENTS_PER_WINDOW,
     DecisionLog,
     EventFolder,
@@ -21,8 +20,9 @@ from drake_phri.station.decision_log import (
     log_to_transitions,
     off_period,
 )
-from drake_phri.station.runner import _collect_last_events
-from drake_phri.station.status_receiver import LOG_PER_WINDOW
+from drake_phri.hardware.runner import _collect_last_events
+from drake_phri.hardware.status_receiver import LOG_PER_WINDOW
+from drake_phri.learning.artifacts import ArtifactError
 
 
 def _row(k):

@@ -6,7 +6,7 @@ from drake import lcmt_force_torque, lcmt_robot_state
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem
 
-from drake_phri.station.lcm_messages import BALL_NAMES, POSE_NAMES
+from drake_phri.hardware.lcm_messages import BALL_NAMES, POSE_NAMES
 
 
 class PhriStatusSender(LeafSystem):

@@ -11,7 +11,7 @@ command_limits.max_velocity, is an error) and the run waits, at most
 lcm.first_status_timeout s, for the robot's first valid status and wrench. Every
 decision, every rejected message the status receiver reads (on udpm LCM itself drops
 messages before that: docs/hardware_protocol.md) and every SafetyFilter change is
-logged (RunLogCollector -> drake_phri/station/decision_log.py, written by the log's
+logged (RunLogCollector -> drake_phri/hardware/decision_log.py, written by the log's
 own thread; a flood of one kind is folded into counted records). The run ends after
 --duration s, or when the robot has been silent for lcm.silence_timeout s.
 
@@ -43,20 +43,20 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
-from drake_phri.learning.artifacts import ArtifactError, check_policy_xi
-from drake_phri.outputs import check_output_file
-from drake_phri.station import lcm_messages
-from drake_phri.station.decision_log import DecisionLog, DecisionRecorder, EventFolder
-from drake_phri.station.hardware_station import (
+from drake_phri.hardware import lcm_messages
+from drake_phri.hardware.decision_log import DecisionLog, DecisionRecorder, EventFolder
+from drake_phri.hardware.hardware_station import (
     RECEIVER_NAME,
     add_scenario_argument,
     bus_open_error,
     load_hardware_scenario,
     make_hardware_station,
 )
+from drake_phri.hardware.status_receiver import ReceiverState
+from drake_phri.learning.artifacts import ArtifactError, check_policy_xi
+from drake_phri.outputs import check_output_file
 from drake_phri.station.policy_side import add_policy_side, make_controller
 from drake_phri.station.scenario import Scenario, ScenarioError
-from drake_phri.station.status_receiver import ReceiverState
 from drake_phri.systems.safety_filter import SafetyFilter, SafetyStatus
 
 EXIT_OK = 0

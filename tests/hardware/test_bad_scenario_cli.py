@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from drake_phri import cli
-from drake_phri.station import emulator, runner
+from drake_phri.hardware import emulator, runner
 
 HARDWARE = Path(__file__).resolve().parents[2] / "diagrams" / "hardware_pr2.yaml"
 ALL = ("run-hardware", "emulate-robot", "simulate")
@@ -138,7 +138,7 @@ def test_a_bad_scenario_value_exits_2_with_one_line_naming_file_key_and_reason(
 
 def test_the_shipped_hardware_scenario_passes_the_same_checks(tmp_path):
     """The base of the table is a good file: each case fails for its one change only."""
-    from drake_phri.station.hardware_station import load_hardware_scenario
+    from drake_phri.hardware.hardware_station import load_hardware_scenario
 
     path = tmp_path / "good.yaml"
     path.write_text(yaml.safe_dump(yaml.safe_load(HARDWARE.read_text())))

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from hardware_rig import ScriptedRobot, scenario_file
 
+from drake_phri.hardware.decision_log import load_hardware_log, off_period
+from drake_phri.hardware.hardware_collect import HardwareDataStation, RobotUnavailableError
 from drake_phri.learning.policy import ExplorationPolicy
 from drake_phri.learning.station import Station
-from drake_phri.station.decision_log import load_hardware_log, off_period
-from drake_phri.station.hardware_collect import HardwareDataStation, RobotUnavailableError
 
 
 def test_collect_returns_the_logged_transitions_of_the_policy_on_the_robot(tmp_path):

@@ -13,7 +13,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
-from drake_phri.station.lcm_messages import (
+from drake_phri.hardware.lcm_messages import (
     Decoded,
     MessageError,
     decode_ball_measurement,

@@ -2,7 +2,8 @@
 
 Both export the station ports of docs/architecture.md (`ee_velocity_command` in; `ee_pose`,
 `wrist_wrench`, `ball_measurement` out); the simulated one adds sim-only ports with a
-`true_` or `sim_` prefix (see sim_station.py).
+`true_` or `sim_` prefix (see drake_phri/station/sim_station.py). It lives here, above
+both stations, so that drake_phri/station/ never imports drake_phri/hardware/.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ def make_station(scenario: Scenario, meshcat: Meshcat | None = None, lcm=None) -
     """
     if scenario.hardware:
         # Imported here, so each side needs only its own modules.
-        from drake_phri.station.hardware_station import make_hardware_station
+        from drake_phri.hardware.hardware_station import make_hardware_station
 
         return make_hardware_station(scenario, lcm=lcm)
     from drake_phri.station.sim_station import make_sim_station

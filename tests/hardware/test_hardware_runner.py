@@ -18,9 +18,9 @@ from hardware_rig import (
 )
 from pydrake.systems.analysis import Simulator
 
-from drake_phri.station import lcm_messages as m
-from drake_phri.station.decision_log import load_hardware_log
-from drake_phri.station.runner import EXIT_FORCE_STOP, EXIT_TERMINATED
+from drake_phri.hardware import lcm_messages as m
+from drake_phri.hardware.decision_log import load_hardware_log
+from drake_phri.hardware.runner import EXIT_FORCE_STOP, EXIT_TERMINATED
 from drake_phri.systems.ball_pd_controller import BallPDController
 from drake_phri.systems.safety_filter import SafetyStatus
 
@@ -236,8 +236,8 @@ class _FailingController(BallPDController):
 def test_an_error_inside_the_loop_sends_zero_twists_and_closes_the_log(tmp_path):
     from pydrake.lcm import DrakeLcm
 
-    from drake_phri.station.decision_log import DecisionLog
-    from drake_phri.station.runner import run_on_robot
+    from drake_phri.hardware.decision_log import DecisionLog
+    from drake_phri.hardware.runner import run_on_robot
 
     scenario, _ = scenario_file(tmp_path, 9)
     robot = ScriptedRobot(scenario)
@@ -282,7 +282,7 @@ def test_run_hardware_exits_2_with_one_line_when_lcm_cannot_open_the_bus(
     """A valid URL the host cannot serve (no multicast route: DrakeLcm raises "LCM self
     test failed"): exit 2 and one line naming lcm.url, no traceback, no log opened."""
     from drake_phri import cli
-    from drake_phri.station import runner
+    from drake_phri.hardware import runner
 
     def unopenable(url):
         raise RuntimeError("LCM self test failed!!\nCheck your routing tables and firewall")
@@ -307,8 +307,8 @@ def test_a_policy_whose_xi_exceeds_the_scenario_max_velocity_is_refused_at_load(
     [0.1, 0.1, 0.2]: it was accepted (only (0, 1] checked) and the SafetyFilter clamped
     every such action; now exit 2 with one line naming the file and 'xi', before any bus."""
     from drake_phri import cli
+    from drake_phri.hardware import runner
     from drake_phri.learning import artifacts
-    from drake_phri.station import runner
 
     def no_bus(*args):
         raise AssertionError("an LCM bus was opened for a policy the scenario cannot run")
@@ -336,7 +336,7 @@ def test_every_run_hardware_option_has_real_help():
     import argparse
 
     parser = argparse.ArgumentParser()
-    from drake_phri.station.runner import add_arguments
+    from drake_phri.hardware.runner import add_arguments
 
     add_arguments(parser)
     helps = {a.dest: a.help or "" for a in parser._actions if a.dest != "help"}
@@ -354,8 +354,8 @@ def test_ctrl_c_or_sigterm_while_waiting_for_the_robot_closes_the_log_and_sends_
 
     from hardware_rig import REPO, ConstantAction
 
-    from drake_phri.station import runner
-    from drake_phri.station.decision_log import DecisionLog
+    from drake_phri.hardware import runner
+    from drake_phri.hardware.decision_log import DecisionLog
     from drake_phri.station.scenario import load_scenario
 
     def signalled_wait(scenario, lcm, timeout):

@@ -1,0 +1,116 @@
+"""Algorithm 1's collection step on the robot: a learning.Station over the LCM protocol.
+
+`HardwareDataStation(scenario).collect(policy, num_steps)` runs the policy (inside a
+QPolicySystem, behind the SafetyFilter) against whatever answers on the scenario's
+LCM bus (the PR2, or `drake-phri emulate-robot`), in real time, exactly as
+`drake-phri run-hardware` does, and returns the transitions (s_k, a_k, s_k+1) with
+a_k = the command actually sent. Each collection run keeps its decision log.
+
+A transition whose wall-clock period (the log's wall_time) is off the control period
+by more than 20 % (decision_log.MAX_PERIOD_ERROR) is dropped, not flagged: the robot
+moved for another time than the model assumes. `summaries` says how many per run
+(and a warning on logger drake_phri.hardware).
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.lcm import DrakeLcm, DrakeLcmInterface
+
+from drake_phri.hardware.decision_log import (
+    MAX_PERIOD_ERROR,
+    DecisionLog,
+    load_hardware_log,
+    log_to_transitions,
+)
+from drake_phri.hardware.hardware_station import validate_lcm_config
+from drake_phri.hardware.runner import run_on_robot
+from drake_phri.learning.data import Transitions
+from drake_phri.learning.station import Policy, Station
+from drake_phri.station.scenario import Scenario
+
+LOGGER = logging.getLogger("drake_phri.hardware")
+
+
+class RobotUnavailableError(RuntimeError):
+    """The robot did not answer, or went silent, during a collection run."""
+
+
+@dataclass(frozen=True)
+class CollectSummary:
+    """One collection run: what the log held and what became transitions."""
+
+    episode: int
+    log_path: Path
+    decisions: int  # rows logged
+    transitions: int  # returned
+    off_period: int  # valid transitions dropped: wall-clock period off by > MAX_PERIOD_ERROR
+    worst_period: float  # s, the wall-clock period furthest from the control period
+
+
+class HardwareDataStation(Station):
+    """Collects on the robot behind scenario.lcm; logs under log_dir (None: a temp dir)."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        lcm: DrakeLcmInterface | None = None,
+        log_dir: str | Path | None = None,
+    ):
+        validate_lcm_config(scenario.lcm)
+        self.scenario = scenario
+        self.lcm = lcm if lcm is not None else DrakeLcm(scenario.lcm.url)
+        self.log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp())
+        self.log_paths: list[Path] = []
+        self.summaries: list[CollectSummary] = []
+
+    def collect(
+        self, policy: Policy, num_steps: int, *, seed: int = 0, episode: int = 0
+    ) -> Transitions:
+        """num_steps transitions (fewer when states were invalid, e.g. vision dropouts,
+        or a wall-clock period was off by more than MAX_PERIOD_ERROR: see `summaries`).
+
+        Runs (num_steps + 1) control periods plus a little: the first decision (t = 0)
+        comes before the first status is processed and has no valid state.
+        Raises RobotUnavailableError when the robot does not answer or goes silent.
+        """
+        from drake_phri.systems.q_policy_system import QPolicySystem
+
+        if num_steps < 1:
+            raise ValueError(f"collect: num_steps must be >= 1, got {num_steps}")
+        policy.reset(seed)
+        period = self.scenario.control_period
+        controller = QPolicySystem(policy, period)
+        path = self.log_dir / f"collect_episode{episode:03d}.npz"
+        meta = {"scenario": self.scenario.name, "episode": episode, "seed": seed}
+        log = DecisionLog(path, meta)
+        result = run_on_robot(
+            self.scenario, controller, self.lcm, log, (num_steps + 1) * period + 0.5 * period
+        )
+        self.log_paths.append(path)
+        if result.outcome in ("no_robot", "robot_silent", "force_stop"):
+            raise RobotUnavailableError(result.describe(self.scenario))
+        if result.outcome in ("interrupted", "terminated"):
+            raise KeyboardInterrupt
+        if result.outcome == "error":
+            raise RuntimeError(f"collect: {result.describe(self.scenario)}")
+        arrays, _ = load_hardware_log(path)
+        data = log_to_transitions(arrays, episode=episode, control_period=period)
+        off = len(log_to_transitions(arrays)) - len(data)  # valid but off period
+        periods = np.diff(arrays["wall_time"])
+        worst = float(periods[np.argmax(np.abs(periods - period))]) if len(periods) else 0.0
+        summary = CollectSummary(episode, path, len(arrays["t"]), len(data), off, worst)
+        self.summaries.append(summary)
+        if summary.off_period:
+            LOGGER.warning(
+                "collect episode %d: %d of %d transitions dropped, their wall-clock period "
+                "was off %.3f s by more than %d %% (worst %.3f s); log %s",
+                episode, off, off + len(data), period, round(100 * MAX_PERIOD_ERROR),
+                worst, path,
+            )  # fmt: skip
+        return data
