@@ -9,7 +9,7 @@ from drake import lcmt_robot_state
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem
 
-from drake_phri.hardware.lcm_messages import TWIST_NAMES
+from drake_phri.hardware.lcm_messages import twist_command_message
 
 
 class PhriCommandSender(LeafSystem):
@@ -46,9 +46,5 @@ class PhriCommandSender(LeafSystem):
         return np.clip(command, -self._xi, self._xi)
 
     def _calc(self, context: Context, output: AbstractValue) -> None:
-        message = lcmt_robot_state()
-        message.utime = int(round(context.get_time() * 1e6))
-        message.num_joints = 3
-        message.joint_name = list(TWIST_NAMES)
-        message.joint_position = [float(v) for v in self.twist(context)]
-        output.set_value(message)
+        utime = int(round(context.get_time() * 1e6))
+        output.set_value(twist_command_message(utime, self.twist(context)))

@@ -12,7 +12,10 @@ The protocol (docs/hardware_protocol.md) uses Drake's shipped lcmt types only:
 Every message carries a timestamp in microseconds (`utime`; `timestamp` for
 lcmt_force_torque) on the sender's clock. A decoder returns a `Decoded(utime, values)`
 or raises `MessageError` whose `reason` is one of `REASONS`; it never returns NaN or
-out-of-range values. This module needs the `drake` LCM types but not pydrake.
+out-of-range values. The `*_message` functions build each message (sent as given: a NaN
+stays NaN), for the LeafSystems that hand messages to an LcmPublisherSystem
+(PhriCommandSender, PhriStatusSender); the `encode_*` functions are their bytes. This
+module needs the `drake` LCM types but not pydrake.
 """
 
 from __future__ import annotations
@@ -95,13 +98,13 @@ def _decode_type(data: bytes, lcm_type, what: str):
     return message
 
 
-def _encode_named(utime: int, names: Sequence[str], values: np.ndarray) -> bytes:
+def _named_message(utime: int, names: Sequence[str], values: np.ndarray) -> lcmt_robot_state:
     message = lcmt_robot_state()
     message.utime = int(utime)
     message.num_joints = len(names)
     message.joint_name = list(names)
     message.joint_position = [float(v) for v in values]
-    return message.encode()
+    return message
 
 
 def _decode_named(data: bytes, names: Sequence[str], what: str) -> Decoded:
@@ -128,9 +131,14 @@ def _check_bounds(values: np.ndarray, bounds, names: Sequence[str], what: str) -
 # --- command: runner -> robot ------------------------------------------------------------
 
 
+def twist_command_message(utime: int, twist: Sequence[float]) -> lcmt_robot_state:
+    """[x_dot, z_dot, theta_dot] (m/s, m/s, rad/s, base frame) -> lcmt_robot_state."""
+    return _named_message(utime, TWIST_NAMES, _vector(twist, 3, "twist"))
+
+
 def encode_twist_command(utime: int, twist: Sequence[float]) -> bytes:
-    """[x_dot, z_dot, theta_dot] (m/s, m/s, rad/s, base frame) -> lcmt_robot_state bytes."""
-    return _encode_named(utime, TWIST_NAMES, _vector(twist, 3, "twist"))
+    """twist_command_message's bytes."""
+    return twist_command_message(utime, twist).encode()
 
 
 def decode_twist_command(data: bytes, max_velocity: Sequence[float]) -> Decoded:
@@ -145,9 +153,14 @@ def decode_twist_command(data: bytes, max_velocity: Sequence[float]) -> Decoded:
 # --- status: robot -> runner -------------------------------------------------------------
 
 
+def robot_status_message(utime: int, ee_pose: Sequence[float]) -> lcmt_robot_state:
+    """[x, z, theta] (m, m, rad; base frame, theta about +Y) -> lcmt_robot_state."""
+    return _named_message(utime, POSE_NAMES, _vector(ee_pose, 3, "ee_pose"))
+
+
 def encode_robot_status(utime: int, ee_pose: Sequence[float]) -> bytes:
-    """[x, z, theta] (m, m, rad; base frame, theta about +Y) -> lcmt_robot_state bytes."""
-    return _encode_named(utime, POSE_NAMES, _vector(ee_pose, 3, "ee_pose"))
+    """robot_status_message's bytes."""
+    return robot_status_message(utime, ee_pose).encode()
 
 
 def decode_robot_status(data: bytes) -> Decoded:
@@ -156,13 +169,18 @@ def decode_robot_status(data: bytes) -> Decoded:
     return decoded
 
 
-def encode_wrist_wrench(utime: int, wrench: Sequence[float]) -> bytes:
-    """[tx, ty, tz, fx, fy, fz] (N m, N; F/T sensor frame) -> lcmt_force_torque bytes."""
+def wrist_wrench_message(utime: int, wrench: Sequence[float]) -> lcmt_force_torque:
+    """[tx, ty, tz, fx, fy, fz] (N m, N; F/T sensor frame) -> lcmt_force_torque."""
     w = _vector(wrench, 6, "wrist_wrench")
     message = lcmt_force_torque()
     message.timestamp = int(utime)
     message.tx, message.ty, message.tz, message.fx, message.fy, message.fz = (float(v) for v in w)
-    return message.encode()
+    return message
+
+
+def encode_wrist_wrench(utime: int, wrench: Sequence[float]) -> bytes:
+    """wrist_wrench_message's bytes."""
+    return wrist_wrench_message(utime, wrench).encode()
 
 
 def decode_wrist_wrench(data: bytes) -> Decoded:
@@ -180,12 +198,17 @@ def decode_wrist_wrench(data: bytes) -> Decoded:
     return Decoded(int(message.timestamp), values)
 
 
-def encode_ball_measurement(utime: int, measurement: Sequence[float]) -> bytes:
-    """[d, d_dot, valid] (scaled plank units, 1/s, 0 or 1) -> lcmt_robot_state bytes.
+def ball_measurement_message(utime: int, measurement: Sequence[float]) -> lcmt_robot_state:
+    """[d, d_dot, valid] (scaled plank units, 1/s, 0 or 1) -> lcmt_robot_state.
 
     With valid = 0 (vision dropout) d and d_dot are not used; send 0.
     """
-    return _encode_named(utime, BALL_NAMES, _vector(measurement, 3, "ball_measurement"))
+    return _named_message(utime, BALL_NAMES, _vector(measurement, 3, "ball_measurement"))
+
+
+def encode_ball_measurement(utime: int, measurement: Sequence[float]) -> bytes:
+    """ball_measurement_message's bytes."""
+    return ball_measurement_message(utime, measurement).encode()
 
 
 def decode_ball_measurement(data: bytes) -> Decoded:

@@ -6,7 +6,11 @@ from drake import lcmt_force_torque, lcmt_robot_state
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem
 
-from drake_phri.hardware.lcm_messages import BALL_NAMES, POSE_NAMES
+from drake_phri.hardware.lcm_messages import (
+    ball_measurement_message,
+    robot_status_message,
+    wrist_wrench_message,
+)
 
 
 class PhriStatusSender(LeafSystem):
@@ -42,28 +46,13 @@ class PhriStatusSender(LeafSystem):
     def _utime(context: Context) -> int:
         return int(round(context.get_time() * 1e6))
 
-    @staticmethod
-    def _named(utime: int, names, values) -> lcmt_robot_state:
-        message = lcmt_robot_state()
-        message.utime = utime
-        message.num_joints = len(names)
-        message.joint_name = list(names)
-        message.joint_position = [float(v) for v in values]
-        return message
-
     def _calc_status(self, context: Context, output: AbstractValue) -> None:
-        pose = self._pose.Eval(context)
-        output.set_value(self._named(self._utime(context), POSE_NAMES, pose))
+        output.set_value(robot_status_message(self._utime(context), self._pose.Eval(context)))
 
     def _calc_wrench(self, context: Context, output: AbstractValue) -> None:
-        tx, ty, tz, fx, fy, fz = (float(v) for v in self._wrench.Eval(context))
-        message = lcmt_force_torque()
-        message.timestamp = self._utime(context)
-        message.fx, message.fy, message.fz = fx, fy, fz
-        message.tx, message.ty, message.tz = tx, ty, tz
-        output.set_value(message)
+        output.set_value(wrist_wrench_message(self._utime(context), self._wrench.Eval(context)))
 
     def _calc_ball(self, context: Context, output: AbstractValue) -> None:
         d, d_dot, valid = (float(v) for v in self._ball.Eval(context))
         values = (d, d_dot, 1.0) if valid == 1.0 else (0.0, 0.0, 0.0)
-        output.set_value(self._named(self._utime(context), BALL_NAMES, values))
+        output.set_value(ball_measurement_message(self._utime(context), values))

@@ -108,6 +108,23 @@ def test_status_sender_messages_decode_to_the_inputs():
     assert list(ball.joint_position) == [0.0, 0.0, 0.0]
 
 
+def test_status_sender_sends_the_encoders_bytes():
+    """One encoder: PhriStatusSender's messages are lcm_messages.encode_*'s bytes."""
+    sender = PhriStatusSender()
+    context = sender.CreateDefaultContext()
+    context.SetTime(2.5)
+    pose, wrench = [0.61, 0.95, math.nan], [0.1, -0.3, 0.02, 1.0, -2.0, -9.5]
+    sender.GetInputPort("ee_pose").FixValue(context, pose)
+    sender.GetInputPort("wrist_wrench").FixValue(context, wrench)
+    for ball, sent in (([0.42, -0.1, 1.0], [0.42, -0.1, 1.0]), ([0.4, 0.1, 0.0], [0, 0, 0])):
+        sender.GetInputPort("ball_measurement").FixValue(context, ball)
+        out = {name: sender.GetOutputPort(name).Eval(context).encode() for name in
+               ("robot_status", "wrist_wrench", "ball_measurement")}
+        assert out["robot_status"] == m.encode_robot_status(2_500_000, pose)
+        assert out["wrist_wrench"] == m.encode_wrist_wrench(2_500_000, wrench)
+        assert out["ball_measurement"] == m.encode_ball_measurement(2_500_000, sent)
+
+
 def test_emulate_robot_exits_2_with_one_line_when_lcm_cannot_open_the_bus(capsys, monkeypatch):
     """A valid URL the host cannot serve (e.g. no multicast route: DrakeLcm raises): exit 2
     and one line naming lcm.url, not a traceback."""
