@@ -17,7 +17,7 @@ action a_k decided from s_k, the true ball state and the human's wrench at t_k.
 
 from __future__ import annotations
 
-import os
+import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +28,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import VectorLogSink, ZeroOrderHold
 
+from drake_phri.learning.artifacts import atomic_write_bytes
 from drake_phri.station.policy_side import (  # noqa: F401 (re-exported for callers)
     CONTROLLERS,
     add_policy_side,
@@ -175,14 +176,7 @@ def simulate_closed_loop(
 
 
 def save_log(log: dict[str, np.ndarray], path: str | Path) -> None:
-    """np.savez of the log's arrays (no pickles), written atomically (tmp + os.replace)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **{k: np.asarray(v, dtype=float) for k, v in log.items()})
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    """np.savez of the log's arrays (no pickles), written atomically (atomic_write_bytes)."""
+    buf = io.BytesIO()
+    np.savez(buf, **{k: np.asarray(v, dtype=float) for k, v in log.items()})
+    atomic_write_bytes(path, buf.getvalue())

@@ -1,14 +1,13 @@
 """The report's figures (matplotlib, Agg canvas; no pyplot, no display needed).
 
-Each function takes plain arrays, draws one PNG and writes it atomically (tmp file +
-os.replace); it returns the path. They hold no experiment logic: reproduce.py computes,
-these only draw, so they can be tested on synthetic data.
+Each function takes plain arrays, draws one PNG and writes it atomically
+(artifacts.atomic_write_bytes); it returns the path. They hold no experiment logic:
+reproduce.py computes, these only draw, so they can be tested on synthetic data.
 """
 
 from __future__ import annotations
 
 import io
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -16,6 +15,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
+
+from drake_phri.learning.artifacts import atomic_write_bytes
 
 DPI = 110
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -25,16 +26,10 @@ POINT_MARKERS = ("*", "P", "X", "D")
 def save_figure(fig: Figure, path: str | Path) -> Path:
     """Renders `fig` as PNG to `path` atomically."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_bytes(buf.getvalue())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic_write_bytes(path, buf.getvalue())
     return path
 
 

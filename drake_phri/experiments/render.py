@@ -11,7 +11,6 @@ Needs graphviz's `dot` on the PATH (apt-get install -y graphviz).
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import subprocess
 import sys
@@ -30,11 +29,10 @@ def render_svg(dot_source: str, output: str | Path) -> Path:
     )
     if result.returncode != 0:
         raise RuntimeError(f"dot failed: {result.stderr.decode(errors='replace').strip()}")
+    from drake_phri.learning.artifacts import atomic_write_bytes
+
     output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    tmp = output.with_name(output.name + ".tmp")
-    tmp.write_bytes(result.stdout)
-    os.replace(tmp, output)
+    atomic_write_bytes(output, result.stdout)
     return output
 
 

@@ -30,12 +30,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from drake_phri.learning.artifacts import atomic_write_bytes
 
 METRIC_KEYS: dict[str, tuple[str, ...]] = {
     "run": ("scale", "sizes", "seeds", "scenario", "wall_time_s"),
@@ -95,17 +96,9 @@ def to_jsonable(obj: Any) -> Any:
     raise TypeError(f"metrics: value of type {type(obj).__name__} is not JSON-able: {obj!r}")
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+def _atomic_write_text(path: str | Path, text: str) -> None:
+    """`text` as UTF-8, written atomically (artifacts.atomic_write_bytes)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def write_metrics(path: str | Path, metrics: Mapping) -> Path:

@@ -14,7 +14,6 @@ run_simulation() is the function behind it.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_phri.experiments.viewer import DEFAULT_HOST
+from drake_phri.learning.artifacts import atomic_write_bytes
 
 CONTROLLERS = ("passive", "pd", "constant")
 LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "true_ball_state")
@@ -136,16 +136,6 @@ def parse_command(text: str) -> np.ndarray:
     return np.array(values)
 
 
-def _write_atomic(path: Path, data: str | bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    if isinstance(data, str):
-        tmp.write_text(data)
-    else:
-        tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def run_simulation(
     scenario,
     controller: str = "passive",
@@ -236,7 +226,7 @@ def run_simulation(
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
-        _write_atomic(Path(record), meshcat.StaticHtml())
+        atomic_write_bytes(record, meshcat.StaticHtml().encode("utf-8"))
     if log is not None:
         save_log(result.log, log)
     return result

@@ -371,14 +371,12 @@ def _non_finite(value, key: str):
 
 
 def save_scenario(scenario: Scenario, path: str | Path) -> None:
-    """Writes a scenario as YAML (all fields), atomically."""
+    """Writes a scenario as YAML (all fields), atomically (artifacts.atomic_write_bytes)."""
     from pydrake.common.yaml import yaml_dump_typed
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(yaml_dump_typed(scenario))
-    tmp.replace(path)
+    from drake_phri.learning.artifacts import atomic_write_bytes
+
+    atomic_write_bytes(path, yaml_dump_typed(scenario).encode("utf-8"))
 
 
 _ROLES = ("none", "equal", "leader", "follower", "passive")
