@@ -37,10 +37,11 @@ from drake_phri.station.policy_side import (  # noqa: F401 (re-exported for call
     make_controller,
 )
 from drake_phri.station.scenario import Scenario
+from drake_phri.systems import ports
 from drake_phri.systems.safety_filter import SafetyFilter
 from drake_phri.systems.sensorimotor_state import SensorimotorState
 
-STATION_LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement")
+STATION_LOG_PORTS = ports.STATION_OUTPUTS
 LOG_FIELDS = ("t", "s", "a", "true_ball_state", "human_force", "safety_status")
 """The arrays of a closed-loop log (see ClosedLoop.log), plus STATION_LOG_PORTS."""
 
@@ -126,10 +127,10 @@ def build_closed_loop(
         "a": action,
         "safety_status": safety.GetOutputPort("safety_status"),
     }
-    if station.HasOutputPort("true_ball_state"):
-        sources["true_ball_state"] = station.GetOutputPort("true_ball_state")
-    if station.HasOutputPort("sim_human_wrench"):
-        sources["human_force"] = station.GetOutputPort("sim_human_wrench")
+    if station.HasOutputPort(ports.TRUE_BALL_STATE):
+        sources["true_ball_state"] = station.GetOutputPort(ports.TRUE_BALL_STATE)
+    if station.HasOutputPort(ports.SIM_HUMAN_WRENCH):
+        sources["human_force"] = station.GetOutputPort(ports.SIM_HUMAN_WRENCH)
     for name in STATION_LOG_PORTS:
         sources[name] = station.GetOutputPort(name)
     loggers = {}

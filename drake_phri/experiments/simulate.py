@@ -23,9 +23,10 @@ import numpy as np
 
 from drake_phri.experiments.viewer import DEFAULT_HOST
 from drake_phri.learning.artifacts import atomic_write_bytes
+from drake_phri.systems import ports
 
 CONTROLLERS = ("passive", "pd", "constant")
-LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "true_ball_state")
+LOG_PORTS = (*ports.STATION_OUTPUTS, ports.TRUE_BALL_STATE)
 PROGRESS_STEP = 1.0  # s of simulated time between progress updates
 
 
@@ -328,8 +329,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     finally:
         bar.close()
-    pose = result.final["ee_pose"]
-    ball = result.final["true_ball_state"]
+    pose = result.final[ports.EE_POSE]
+    ball = result.final[ports.TRUE_BALL_STATE]
     goal = result.log["s"][-1, 4] - result.log["s"][-1, 3] if len(result.log["t"]) else np.nan
     print(
         f"simulated {result.duration:g} s in {result.wall_time:.2f} s "

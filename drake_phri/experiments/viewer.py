@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from drake_phri.systems import ports
+
 if TYPE_CHECKING:
     from pydrake.geometry import Meshcat
     from pydrake.systems.analysis import Simulator
@@ -77,7 +79,7 @@ class PartnerFigureMonitor:
     ) -> None:
         self.figure = figure
         self._station = station
-        self._poses = station.GetOutputPort("sim_body_poses")
+        self._poses = station.GetOutputPort(ports.SIM_BODY_POSES)
         self._context = figure.CreateDefaultContext()
         self._input = figure.GetInputPort("body_poses")
         self._then = then

@@ -12,6 +12,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
 from drake_phri.hardware.lcm_messages import MessageError, decode_twist_command
+from drake_phri.systems import ports
 
 LOGGER = logging.getLogger("drake_phri.robot")
 
@@ -55,7 +56,7 @@ class PhriCommandReceiver(LeafSystem):
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(CommandState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         self.DeclareVectorOutputPort(
-            "ee_velocity_command",
+            ports.EE_VELOCITY_COMMAND,
             3,
             self._calc,
             {self.time_ticket(), self.abstract_state_ticket(self._state_index)},

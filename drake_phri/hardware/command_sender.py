@@ -10,6 +10,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem
 
 from drake_phri.hardware.lcm_messages import twist_command_message
+from drake_phri.systems import ports
 
 
 class PhriCommandSender(LeafSystem):
@@ -31,8 +32,8 @@ class PhriCommandSender(LeafSystem):
         if self._xi.shape != (3,) or np.any(self._xi <= 0):
             raise ValueError(f"max_velocity: needs 3 positive values, got {max_velocity}")
         self._status_timeout = float(status_timeout)
-        self._command = self.DeclareVectorInputPort("ee_velocity_command", 3)
-        self._age = self.DeclareVectorInputPort("status_age", 1)
+        self._command = self.DeclareVectorInputPort(ports.EE_VELOCITY_COMMAND, 3)
+        self._age = self.DeclareVectorInputPort(ports.STATUS_AGE, 1)
         self.DeclareAbstractOutputPort(
             "lcmt_robot_state", lambda: AbstractValue.Make(lcmt_robot_state()), self._calc
         )

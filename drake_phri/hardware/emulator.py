@@ -40,9 +40,11 @@ from drake_phri.hardware.hardware_station import (
     load_hardware_scenario,
     validate_lcm_config,
 )
+from drake_phri.hardware.lcm_messages import STATUS_MESSAGES
 from drake_phri.hardware.lcm_raw import RawLcmHistorySerializer
 from drake_phri.hardware.status_sender import PhriStatusSender
 from drake_phri.station.scenario import Scenario, ScenarioError
+from drake_phri.systems import ports
 
 STATION_NAME = "sim_station"
 COMMAND_RECEIVER_NAME = "command_receiver"
@@ -88,19 +90,19 @@ def make_robot_emulator(
         ),
     )
     builder.Connect(subscriber.get_output_port(), receiver.GetInputPort("command_bytes"))
-    builder.Connect(
-        receiver.GetOutputPort("ee_velocity_command"), station.GetInputPort("ee_velocity_command")
-    )
+    command = ports.EE_VELOCITY_COMMAND
+    builder.Connect(receiver.GetOutputPort(command), station.GetInputPort(command))
 
     sender = builder.AddNamedSystem("status_sender", PhriStatusSender())
-    for port in ("ee_pose", "wrist_wrench", "ball_measurement"):
+    for port in ports.STATION_OUTPUTS:
         builder.Connect(station.GetOutputPort(port), sender.GetInputPort(port))
     status_period = 1.0 / config.status_rate
+    status, wrench, ball = STATUS_MESSAGES  # the sender's output ports
     for port, channel, lcm_type, period, offset in (
-        ("robot_status", config.status_channel, lcmt_robot_state, status_period, 0.0),
-        ("wrist_wrench", config.wrench_channel, lcmt_force_torque, status_period, 0.0),
+        (status, config.status_channel, lcmt_robot_state, status_period, 0.0),
+        (wrench, config.wrench_channel, lcmt_force_torque, status_period, 0.0),
         (
-            "ball_measurement",
+            ball,
             config.ball_channel,
             lcmt_robot_state,
             scenario.vision.period,
@@ -113,11 +115,11 @@ def make_robot_emulator(
         )
         builder.Connect(sender.GetOutputPort(port), publisher.get_input_port())
 
-    if station.HasInputPort("sim_goal"):
+    if station.HasInputPort(ports.SIM_GOAL):
         from drake_phri.station.policy_side import make_goal_source
 
         goal = builder.AddNamedSystem("goal", make_goal_source(scenario.goal_steps))
-        builder.Connect(goal.get_output_port(), station.GetInputPort("sim_goal"))
+        builder.Connect(goal.get_output_port(), station.GetInputPort(ports.SIM_GOAL))
     diagram = builder.Build()
     diagram.set_name("robot_emulator")
     return diagram

@@ -32,10 +32,11 @@ from drake_phri.station.scenario import (
     check_lcm_url,
     load_scenario,
 )
+from drake_phri.systems import ports
 
 # Ports a hardware station exports (docs/architecture.md's station ports + status_age).
-INPUT_PORTS = ("ee_velocity_command",)
-OUTPUT_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "status_age")
+INPUT_PORTS = ports.STATION_INPUTS
+OUTPUT_PORTS = (*ports.STATION_OUTPUTS, ports.STATUS_AGE)
 RECEIVER_NAME = "status_receiver"
 COMMAND_SENDER_NAME = "command_sender"
 
@@ -150,9 +151,9 @@ def make_hardware_station(scenario: Scenario, lcm: DrakeLcmInterface | None = No
         ),
     )
     builder.Connect(sender.get_output_port(), publisher.get_input_port())
-    builder.Connect(receiver.GetOutputPort("status_age"), sender.GetInputPort("status_age"))
+    builder.Connect(receiver.GetOutputPort(ports.STATUS_AGE), sender.GetInputPort(ports.STATUS_AGE))
 
-    builder.ExportInput(sender.GetInputPort("ee_velocity_command"), "ee_velocity_command")
+    builder.ExportInput(sender.GetInputPort(ports.EE_VELOCITY_COMMAND), ports.EE_VELOCITY_COMMAND)
     for port in OUTPUT_PORTS:
         builder.ExportOutput(receiver.GetOutputPort(port), port)
     diagram = builder.Build()

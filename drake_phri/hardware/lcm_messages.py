@@ -27,6 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 from drake import lcmt_force_torque, lcmt_robot_state
 
+# The three status messages, robot -> controller, in this order: PhriStatusSender's output
+# ports, PhriStatusReceiver's channels (its events' `channel`, the run log's `source`).
+STATUS_MESSAGES = ("robot_status", "wrist_wrench", "ball_measurement")
+
 TWIST_NAMES = ("x_dot", "z_dot", "theta_dot")
 POSE_NAMES = ("x", "z", "theta")
 BALL_NAMES = ("d", "d_dot", "valid")

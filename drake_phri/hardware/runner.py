@@ -57,6 +57,7 @@ from drake_phri.learning.artifacts import ArtifactError, check_policy_xi
 from drake_phri.outputs import check_output_file
 from drake_phri.station.policy_side import add_policy_side, make_controller
 from drake_phri.station.scenario import Scenario, ScenarioError
+from drake_phri.systems import ports
 from drake_phri.systems.safety_filter import SafetyFilter, SafetyStatus
 
 EXIT_OK = 0
@@ -150,9 +151,10 @@ def build_hardware_loop(
     )
     builder.Connect(sensorimotor.GetOutputPort("state"), recorder.GetInputPort("state"))
     builder.Connect(controller.GetOutputPort("action"), recorder.GetInputPort("action"))
-    builder.Connect(safety.GetOutputPort("ee_velocity_command"), recorder.GetInputPort("command"))
+    command = safety.GetOutputPort(ports.EE_VELOCITY_COMMAND)
+    builder.Connect(command, recorder.GetInputPort("command"))
     builder.Connect(safety.GetOutputPort("safety_status"), recorder.GetInputPort("safety_status"))
-    builder.Connect(station.GetOutputPort("status_age"), recorder.GetInputPort("status_age"))
+    builder.Connect(station.GetOutputPort(ports.STATUS_AGE), recorder.GetInputPort("status_age"))
     tap = builder.AddNamedSystem("log_tap", LogTap(1.0 / scenario.lcm.command_rate, collector.tick))
     builder.Connect(safety.GetOutputPort("safety_status"), tap.GetInputPort("safety_status"))
     if poll_period > 0:

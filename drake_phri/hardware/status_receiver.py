@@ -14,16 +14,18 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
 from drake_phri.hardware.lcm_messages import (
+    STATUS_MESSAGES,
     Decoded,
     MessageError,
     decode_ball_measurement,
     decode_robot_status,
     decode_wrist_wrench,
 )
+from drake_phri.systems import ports
 
 LOGGER = logging.getLogger("drake_phri.hardware")
 
-CHANNELS = ("robot_status", "wrist_wrench", "ball_measurement")
+CHANNELS = STATUS_MESSAGES  # the events' `channel` (the run log's `source`)
 _SIZES = (3, 6, 3)
 _DECODERS: tuple[Callable[[bytes], Decoded], ...] = (
     decode_robot_status,
@@ -188,10 +190,10 @@ class PhriStatusReceiver(LeafSystem):
         # t = k T, so a controller and a logger deciding at k T see the same status.
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, period / 2, self._update)
         depends = {self.time_ticket(), self.abstract_state_ticket(self._state_index)}
-        self.DeclareVectorOutputPort("ee_pose", 3, self._calc_pose, depends)
-        self.DeclareVectorOutputPort("wrist_wrench", 6, self._calc_wrench, depends)
-        self.DeclareVectorOutputPort("ball_measurement", 3, self._calc_ball, depends)
-        self.DeclareVectorOutputPort("status_age", 1, self._calc_age, depends)
+        self.DeclareVectorOutputPort(ports.EE_POSE, 3, self._calc_pose, depends)
+        self.DeclareVectorOutputPort(ports.WRIST_WRENCH, 6, self._calc_wrench, depends)
+        self.DeclareVectorOutputPort(ports.BALL_MEASUREMENT, 3, self._calc_ball, depends)
+        self.DeclareVectorOutputPort(ports.STATUS_AGE, 1, self._calc_age, depends)
         self.DeclareAbstractOutputPort(
             "status_events",
             lambda: AbstractValue.Make(initial),
@@ -317,7 +319,7 @@ class PhriStatusReceiver(LeafSystem):
         if event is None and (not channel.ok or channel.stale_reported):
             event = StatusEvent(t, name, "recovered", f"valid message, utime {decoded.utime} us")
         held = channel.ball_held
-        if name == "ball_measurement" and decoded.values[2] == 1.0:
+        if name == CHANNELS[2] and decoded.values[2] == 1.0:  # the ball
             held = (float(decoded.values[0]), float(decoded.values[1]))
         values = tuple(float(v) for v in decoded.values)
         return _Channel(

@@ -7,10 +7,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem
 
 from drake_phri.hardware.lcm_messages import (
+    STATUS_MESSAGES,
     ball_measurement_message,
     robot_status_message,
     wrist_wrench_message,
 )
+from drake_phri.systems import ports
 
 
 class PhriStatusSender(LeafSystem):
@@ -29,17 +31,18 @@ class PhriStatusSender(LeafSystem):
 
     def __init__(self):
         super().__init__()
-        self._pose = self.DeclareVectorInputPort("ee_pose", 3)
-        self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
-        self._ball = self.DeclareVectorInputPort("ball_measurement", 3)
+        self._pose = self.DeclareVectorInputPort(ports.EE_POSE, 3)
+        self._wrench = self.DeclareVectorInputPort(ports.WRIST_WRENCH, 6)
+        self._ball = self.DeclareVectorInputPort(ports.BALL_MEASUREMENT, 3)
+        status, wrench, ball = STATUS_MESSAGES
         self.DeclareAbstractOutputPort(
-            "robot_status", lambda: AbstractValue.Make(lcmt_robot_state()), self._calc_status
+            status, lambda: AbstractValue.Make(lcmt_robot_state()), self._calc_status
         )
         self.DeclareAbstractOutputPort(
-            "wrist_wrench", lambda: AbstractValue.Make(lcmt_force_torque()), self._calc_wrench
+            wrench, lambda: AbstractValue.Make(lcmt_force_torque()), self._calc_wrench
         )
         self.DeclareAbstractOutputPort(
-            "ball_measurement", lambda: AbstractValue.Make(lcmt_robot_state()), self._calc_ball
+            ball, lambda: AbstractValue.Make(lcmt_robot_state()), self._calc_ball
         )
 
     @staticmethod

@@ -15,6 +15,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
+from drake_phri.systems import ports
+
 _SOLVED = DifferentialInverseKinematicsStatus.kSolutionFound
 _KV = JacobianWrtVariable.kV
 _ORIGIN = np.zeros(3)
@@ -92,7 +94,7 @@ class CartesianVelocityController(LeafSystem):
         )
         self._params = p
 
-        self._command = self.DeclareVectorInputPort("ee_velocity_command", 3)
+        self._command = self.DeclareVectorInputPort(ports.EE_VELOCITY_COMMAND, 3)
         self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(n)]))
         self._pose = self.DeclareDiscreteState(self._pose0.copy())
         self._cmd = self.DeclareDiscreteState(np.zeros(3))

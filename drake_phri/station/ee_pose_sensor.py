@@ -8,6 +8,8 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem
 
+from drake_phri.systems import ports
+
 
 class EndEffectorPoseSensor(LeafSystem):
     """The measured end-effector pose in the plane of the task.
@@ -26,7 +28,7 @@ class EndEffectorPoseSensor(LeafSystem):
         super().__init__()
         self._index = int(body_index)
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self.DeclareVectorOutputPort("ee_pose", 3, self._calc)
+        self.DeclareVectorOutputPort(ports.EE_POSE, 3, self._calc)
 
     def _calc(self, context, output) -> None:
         X = self.get_input_port(0).Eval(context)[self._index]

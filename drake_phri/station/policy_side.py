@@ -22,6 +22,7 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_phri.station.scenario import Scenario
+from drake_phri.systems import ports
 from drake_phri.systems.ball_pd_controller import BallPDController
 from drake_phri.systems.passive_robot import PassiveRobot
 from drake_phri.systems.safety_filter import SafetyFilter
@@ -131,7 +132,7 @@ def add_policy_side(
     controller = builder.AddNamedSystem("controller", controller)
     safety = builder.AddNamedSystem("safety_filter", make_safety_filter(scenario))
 
-    for name in ("ee_pose", "wrist_wrench", "ball_measurement"):
+    for name in ports.STATION_OUTPUTS:
         builder.Connect(station.GetOutputPort(name), state.GetInputPort(name))
     builder.Connect(goal.get_output_port(), state.GetInputPort("goal"))
     if controller.HasInputPort("state"):
@@ -141,12 +142,11 @@ def add_policy_side(
     else:
         action = controller.get_output_port(0)
     builder.Connect(action, safety.GetInputPort("action"))
-    builder.Connect(station.GetOutputPort("wrist_wrench"), safety.GetInputPort("wrist_wrench"))
-    if station.HasOutputPort("status_age"):
-        builder.Connect(station.GetOutputPort("status_age"), safety.GetInputPort("status_age"))
-    builder.Connect(
-        safety.GetOutputPort("ee_velocity_command"), station.GetInputPort("ee_velocity_command")
-    )
-    if station.HasInputPort("sim_goal"):
-        builder.Connect(goal.get_output_port(), station.GetInputPort("sim_goal"))
+    wrench, age, command = ports.WRIST_WRENCH, ports.STATUS_AGE, ports.EE_VELOCITY_COMMAND
+    builder.Connect(station.GetOutputPort(wrench), safety.GetInputPort(wrench))
+    if station.HasOutputPort(age):
+        builder.Connect(station.GetOutputPort(age), safety.GetInputPort(age))
+    builder.Connect(safety.GetOutputPort(command), station.GetInputPort(command))
+    if station.HasInputPort(ports.SIM_GOAL):
+        builder.Connect(goal.get_output_port(), station.GetInputPort(ports.SIM_GOAL))
     return PolicySide(goal, state, controller, action, safety)

@@ -97,6 +97,7 @@ from drake_phri.station.ee_pose_sensor import EndEffectorPoseSensor
 from drake_phri.station.fixture_anchor import FixtureAnchor
 from drake_phri.station.scenario import BallConfig, PlankConfig, Scenario
 from drake_phri.station.wrist_wrench_sensor import WristWrenchSensor
+from drake_phri.systems import ports
 from drake_phri.systems.ball_vision import BallVisionEstimator
 from drake_phri.systems.human_partner import HumanPartner
 
@@ -395,8 +396,8 @@ def add_ball_measurement(
             initial_state=[d0 / scenario.plank.length, scenario.ball.initial_d_dot],
         ),
     )
-    builder.Connect(true_ball_state, vision.GetInputPort("true_ball_state"))
-    return vision.GetOutputPort("ball_measurement")
+    builder.Connect(true_ball_state, vision.GetInputPort(ports.TRUE_BALL_STATE))
+    return vision.GetOutputPort(ports.BALL_MEASUREMENT)
 
 
 def human_active(scenario: Scenario) -> bool:
@@ -551,7 +552,7 @@ def make_sim_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Diag
         add_fixture(builder, scenario, sim, arm_controller)
     if human_active(scenario):
         human = add_human_partner(builder, scenario, sim, ball_state)
-        builder.ExportInput(human.GetInputPort("goal"), "sim_goal")
+        builder.ExportInput(human.GetInputPort("goal"), ports.SIM_GOAL)
         human_wrench = human.GetOutputPort("wrench")
     else:
         no_human = builder.AddNamedSystem("no_human_wrench", ConstantVectorSource(np.zeros(6)))
@@ -559,18 +560,19 @@ def make_sim_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Diag
     if meshcat is not None:
         add_visualization(builder, sim, meshcat)
 
-    builder.ExportInput(arm_controller.GetInputPort("ee_velocity_command"), "ee_velocity_command")
-    builder.ExportOutput(ee_pose, "ee_pose")
-    builder.ExportOutput(wrench, "wrist_wrench")
-    builder.ExportOutput(measurement, "ball_measurement")
-    builder.ExportOutput(ball_state, "true_ball_state")
-    builder.ExportOutput(human_wrench, "sim_human_wrench")
-    builder.ExportOutput(sim.plant.get_state_output_port(), "sim_plant_state")
-    builder.ExportOutput(sim.plant.get_body_poses_output_port(), "sim_body_poses")
+    command = ports.EE_VELOCITY_COMMAND
+    builder.ExportInput(arm_controller.GetInputPort(command), command)
+    builder.ExportOutput(ee_pose, ports.EE_POSE)
+    builder.ExportOutput(wrench, ports.WRIST_WRENCH)
+    builder.ExportOutput(measurement, ports.BALL_MEASUREMENT)
+    builder.ExportOutput(ball_state, ports.TRUE_BALL_STATE)
+    builder.ExportOutput(human_wrench, ports.SIM_HUMAN_WRENCH)
+    builder.ExportOutput(sim.plant.get_state_output_port(), ports.SIM_PLANT_STATE)
+    builder.ExportOutput(sim.plant.get_body_poses_output_port(), ports.SIM_BODY_POSES)
     builder.ExportOutput(
-        sim.plant.get_body_spatial_velocities_output_port(), "sim_body_spatial_velocities"
+        sim.plant.get_body_spatial_velocities_output_port(), ports.SIM_BODY_SPATIAL_VELOCITIES
     )
-    builder.ExportOutput(arm_controller.GetOutputPort("desired_state"), "sim_desired_arm_state")
+    builder.ExportOutput(arm_controller.GetOutputPort("desired_state"), ports.SIM_DESIRED_ARM_STATE)
     diagram = builder.Build()
     diagram.set_name("sim_station")
     return diagram

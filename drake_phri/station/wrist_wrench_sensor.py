@@ -8,6 +8,8 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.tree import JointIndex
 from pydrake.systems.framework import LeafSystem
 
+from drake_phri.systems import ports
+
 
 class WristWrenchSensor(LeafSystem):
     """The wrench the distal side (palm, plank, ball, partner) exerts on the F/T sensor.
@@ -30,7 +32,7 @@ class WristWrenchSensor(LeafSystem):
         super().__init__()
         self._index = int(joint_index)
         self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()]))
-        self.DeclareVectorOutputPort("wrist_wrench", 6, self._calc)
+        self.DeclareVectorOutputPort(ports.WRIST_WRENCH, 6, self._calc)
 
     def _calc(self, context, output) -> None:
         forces = self.get_input_port(0).Eval(context)

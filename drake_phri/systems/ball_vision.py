@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from drake_phri.systems import ports
 from drake_phri.systems.configs import VisionConfig
 
 
@@ -89,7 +90,7 @@ class BallVisionEstimator(LeafSystem):
             self._initial_velocity = float(initial_state[1])
         self.config = config
 
-        self._true = self.DeclareVectorInputPort("true_ball_state", 2)
+        self._true = self.DeclareVectorInputPort(ports.TRUE_BALL_STATE, 2)
         if initial_state is None:
             start = np.array([np.nan, np.nan, 0.0])
         else:
@@ -105,7 +106,7 @@ class BallVisionEstimator(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             config.period, config.period - config.latency, self._sample
         )
-        self.DeclareStateOutputPort("ball_measurement", self._measurement)
+        self.DeclareStateOutputPort(ports.BALL_MEASUREMENT, self._measurement)
 
     def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
         cfg = self.config

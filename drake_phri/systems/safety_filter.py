@@ -9,6 +9,8 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from drake_phri.systems import ports
+
 LOGGER = logging.getLogger("drake_phri.safety")
 # The status-change lines (logger drake_phri.safety): at most this many per kind (the
 # new status: "changes to STALE") per LOG_WINDOW s of the filter's own clock (context
@@ -133,12 +135,12 @@ class SafetyFilter(LeafSystem):
         self.max_wrist_force = float(max_wrist_force)  # N
         self.log_limiter = LogRateLimiter(LOGGER, log_per_window, LOG_WINDOW)
         self._action = self.DeclareVectorInputPort("action", 3)
-        self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
-        self._age = self.DeclareVectorInputPort("status_age", 1)
+        self._wrench = self.DeclareVectorInputPort(ports.WRIST_WRENCH, 6)
+        self._age = self.DeclareVectorInputPort(ports.STATUS_AGE, 1)
         # [latched (0/1), status code of the last update (-1 before the first)]
         self._state = self.DeclareDiscreteState([0.0, -1.0])
         self.DeclarePeriodicDiscreteUpdateEvent(update_period, 0.0, self._update)
-        self.DeclareVectorOutputPort("ee_velocity_command", 3, self._calc_command)
+        self.DeclareVectorOutputPort(ports.EE_VELOCITY_COMMAND, 3, self._calc_command)
         self.DeclareVectorOutputPort("safety_status", 1, self._calc_status)
 
     def evaluate(self, context: Context) -> tuple[np.ndarray, SafetyStatus]:

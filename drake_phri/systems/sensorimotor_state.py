@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from drake_phri.learning.vectors import STATE_NAMES
+from drake_phri.systems import ports
 
 __all__ = ["STATE_NAMES", "SensorimotorState", "assemble_state"]
 
@@ -43,9 +44,9 @@ class SensorimotorState(LeafSystem):
 
     def __init__(self) -> None:
         super().__init__()
-        self._ee_pose = self.DeclareVectorInputPort("ee_pose", 3)
-        self._wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
-        self._ball = self.DeclareVectorInputPort("ball_measurement", 3)
+        self._ee_pose = self.DeclareVectorInputPort(ports.EE_POSE, 3)
+        self._wrist_wrench = self.DeclareVectorInputPort(ports.WRIST_WRENCH, 6)
+        self._ball = self.DeclareVectorInputPort(ports.BALL_MEASUREMENT, 3)
         self._goal = self.DeclareVectorInputPort("goal", 1)
         self.DeclareVectorOutputPort("state", 7, self._calc_state)
         self.DeclareVectorOutputPort("valid", 1, self._calc_valid)
