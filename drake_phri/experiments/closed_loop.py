@@ -17,7 +17,7 @@ action a_k decided from s_k, the true ball state and the human's wrench at t_k.
 
 from __future__ import annotations
 
-import os
+import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +28,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import VectorLogSink, ZeroOrderHold
 
+from drake_phri.learning.artifacts import atomic_write_bytes
 from drake_phri.station.policy_side import (  # noqa: F401 (re-exported for callers)
     CONTROLLERS,
     add_policy_side,
@@ -36,10 +37,11 @@ from drake_phri.station.policy_side import (  # noqa: F401 (re-exported for call
     make_controller,
 )
 from drake_phri.station.scenario import Scenario
+from drake_phri.systems import ports
 from drake_phri.systems.safety_filter import SafetyFilter
 from drake_phri.systems.sensorimotor_state import SensorimotorState
 
-STATION_LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement")
+STATION_LOG_PORTS = ports.STATION_OUTPUTS
 LOG_FIELDS = ("t", "s", "a", "true_ball_state", "human_force", "safety_status")
 """The arrays of a closed-loop log (see ClosedLoop.log), plus STATION_LOG_PORTS."""
 
@@ -112,7 +114,7 @@ def build_closed_loop(
     LeafSystem with an input `state` (7) and an output `action` (3); a source with
     one output (e.g. a ConstantVectorSource of an action) works too.
     """
-    from drake_phri.station.make_station import make_station
+    from drake_phri.hardware.make_station import make_station
 
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", make_station(scenario, meshcat=meshcat))
@@ -125,10 +127,10 @@ def build_closed_loop(
         "a": action,
         "safety_status": safety.GetOutputPort("safety_status"),
     }
-    if station.HasOutputPort("true_ball_state"):
-        sources["true_ball_state"] = station.GetOutputPort("true_ball_state")
-    if station.HasOutputPort("sim_human_wrench"):
-        sources["human_force"] = station.GetOutputPort("sim_human_wrench")
+    if station.HasOutputPort(ports.TRUE_BALL_STATE):
+        sources["true_ball_state"] = station.GetOutputPort(ports.TRUE_BALL_STATE)
+    if station.HasOutputPort(ports.SIM_HUMAN_WRENCH):
+        sources["human_force"] = station.GetOutputPort(ports.SIM_HUMAN_WRENCH)
     for name in STATION_LOG_PORTS:
         sources[name] = station.GetOutputPort(name)
     loggers = {}
@@ -175,14 +177,7 @@ def simulate_closed_loop(
 
 
 def save_log(log: dict[str, np.ndarray], path: str | Path) -> None:
-    """np.savez of the log's arrays (no pickles), written atomically (tmp + os.replace)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **{k: np.asarray(v, dtype=float) for k, v in log.items()})
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    """np.savez of the log's arrays (no pickles), written atomically (atomic_write_bytes)."""
+    buf = io.BytesIO()
+    np.savez(buf, **{k: np.asarray(v, dtype=float) for k, v in log.items()})
+    atomic_write_bytes(path, buf.getvalue())

@@ -14,7 +14,6 @@ run_simulation() is the function behind it.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,9 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from drake_phri.experiments.viewer import DEFAULT_HOST
+from drake_phri.learning.artifacts import atomic_write_bytes
+from drake_phri.systems import ports
 
 CONTROLLERS = ("passive", "pd", "constant")
-LOG_PORTS = ("ee_pose", "wrist_wrench", "ball_measurement", "true_ball_state")
+LOG_PORTS = (*ports.STATION_OUTPUTS, ports.TRUE_BALL_STATE)
 PROGRESS_STEP = 1.0  # s of simulated time between progress updates
 
 
@@ -136,16 +137,6 @@ def parse_command(text: str) -> np.ndarray:
     return np.array(values)
 
 
-def _write_atomic(path: Path, data: str | bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    if isinstance(data, str):
-        tmp.write_text(data)
-    else:
-        tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def run_simulation(
     scenario,
     controller: str = "passive",
@@ -236,7 +227,7 @@ def run_simulation(
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
-        _write_atomic(Path(record), meshcat.StaticHtml())
+        atomic_write_bytes(record, meshcat.StaticHtml().encode("utf-8"))
     if log is not None:
         save_log(result.log, log)
     return result
@@ -338,8 +329,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     finally:
         bar.close()
-    pose = result.final["ee_pose"]
-    ball = result.final["true_ball_state"]
+    pose = result.final[ports.EE_POSE]
+    ball = result.final[ports.TRUE_BALL_STATE]
     goal = result.log["s"][-1, 4] - result.log["s"][-1, 3] if len(result.log["t"]) else np.nan
     print(
         f"simulated {result.duration:g} s in {result.wall_time:.2f} s "

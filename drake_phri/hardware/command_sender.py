@@ -9,7 +9,8 @@ from drake import lcmt_robot_state
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem
 
-from drake_phri.station.lcm_messages import TWIST_NAMES
+from drake_phri.hardware.lcm_messages import twist_command_message
+from drake_phri.systems import ports
 
 
 class PhriCommandSender(LeafSystem):
@@ -31,8 +32,8 @@ class PhriCommandSender(LeafSystem):
         if self._xi.shape != (3,) or np.any(self._xi <= 0):
             raise ValueError(f"max_velocity: needs 3 positive values, got {max_velocity}")
         self._status_timeout = float(status_timeout)
-        self._command = self.DeclareVectorInputPort("ee_velocity_command", 3)
-        self._age = self.DeclareVectorInputPort("status_age", 1)
+        self._command = self.DeclareVectorInputPort(ports.EE_VELOCITY_COMMAND, 3)
+        self._age = self.DeclareVectorInputPort(ports.STATUS_AGE, 1)
         self.DeclareAbstractOutputPort(
             "lcmt_robot_state", lambda: AbstractValue.Make(lcmt_robot_state()), self._calc
         )
@@ -46,9 +47,5 @@ class PhriCommandSender(LeafSystem):
         return np.clip(command, -self._xi, self._xi)
 
     def _calc(self, context: Context, output: AbstractValue) -> None:
-        message = lcmt_robot_state()
-        message.utime = int(round(context.get_time() * 1e6))
-        message.num_joints = 3
-        message.joint_name = list(TWIST_NAMES)
-        message.joint_position = [float(v) for v in self.twist(context)]
-        output.set_value(message)
+        utime = int(round(context.get_time() * 1e6))
+        output.set_value(twist_command_message(utime, self.twist(context)))

@@ -10,10 +10,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
 
-from drake_phri.station import lcm_messages as m
-from drake_phri.station.command_receiver import PhriCommandReceiver
-from drake_phri.station.lcm_raw import RawLcmHistorySerializer
-from drake_phri.station.status_sender import PhriStatusSender
+from drake_phri.hardware import lcm_messages as m
+from drake_phri.hardware.command_receiver import PhriCommandReceiver
+from drake_phri.hardware.lcm_raw import RawLcmHistorySerializer
+from drake_phri.hardware.status_sender import PhriStatusSender
 
 XI = [0.1, 0.1, 0.2]
 TIMEOUT = 0.1
@@ -108,11 +108,28 @@ def test_status_sender_messages_decode_to_the_inputs():
     assert list(ball.joint_position) == [0.0, 0.0, 0.0]
 
 
+def test_status_sender_sends_the_encoders_bytes():
+    """One encoder: PhriStatusSender's messages are lcm_messages.encode_*'s bytes."""
+    sender = PhriStatusSender()
+    context = sender.CreateDefaultContext()
+    context.SetTime(2.5)
+    pose, wrench = [0.61, 0.95, math.nan], [0.1, -0.3, 0.02, 1.0, -2.0, -9.5]
+    sender.GetInputPort("ee_pose").FixValue(context, pose)
+    sender.GetInputPort("wrist_wrench").FixValue(context, wrench)
+    for ball, sent in (([0.42, -0.1, 1.0], [0.42, -0.1, 1.0]), ([0.4, 0.1, 0.0], [0, 0, 0])):
+        sender.GetInputPort("ball_measurement").FixValue(context, ball)
+        out = {name: sender.GetOutputPort(name).Eval(context).encode() for name in
+               ("robot_status", "wrist_wrench", "ball_measurement")}
+        assert out["robot_status"] == m.encode_robot_status(2_500_000, pose)
+        assert out["wrist_wrench"] == m.encode_wrist_wrench(2_500_000, wrench)
+        assert out["ball_measurement"] == m.encode_ball_measurement(2_500_000, sent)
+
+
 def test_emulate_robot_exits_2_with_one_line_when_lcm_cannot_open_the_bus(capsys, monkeypatch):
     """A valid URL the host cannot serve (e.g. no multicast route: DrakeLcm raises): exit 2
     and one line naming lcm.url, not a traceback."""
     from drake_phri import cli
-    from drake_phri.station import emulator
+    from drake_phri.hardware import emulator
 
     def unopenable(url):
         raise RuntimeError("LCM self test failed!!\nCheck your routing tables and firewall")
@@ -128,7 +145,7 @@ def test_emulate_robot_exits_2_with_one_line_when_lcm_cannot_open_the_bus(capsys
 
 def test_emulate_robot_refuses_a_nan_duration_or_an_infinite_realtime_rate(capsys, monkeypatch):
     from drake_phri import cli
-    from drake_phri.station import emulator
+    from drake_phri.hardware import emulator
 
     def no_bus(url):
         raise AssertionError("the bus was opened for a bad option")
