@@ -117,7 +117,7 @@ class TrainingRun:
         self.collection = collection or CollectionSettings()
         self.progress = progress
         if scenario.hardware:  # collect on the robot (or the emulator) behind scenario.lcm
-            from drake_phri.station.hardware_collect import HardwareDataStation
+            from drake_phri.hardware.hardware_collect import HardwareDataStation
 
             self.station = HardwareDataStation(scenario, log_dir=self.out / "hardware_logs")
         else:
