@@ -66,8 +66,9 @@ def test_emulator_and_runner_for_10_s_then_the_emulator_is_killed(tmp_path):
     after = np.arange(rows) >= ball_seen[0]
     assert np.all(np.isfinite(arrays["states"][alive & after]))
     assert np.all(np.isfinite(arrays["states"][1:][alive[1:], :3]))  # the pose from the start
-    # ... the ball moved and the policy acted on it.
-    assert np.ptp(arrays["states"][1:, 4]) > 0.01
+    # ... the ball moved and the policy acted on it (over the rows that saw it: ptp of a
+    # column with a NaN is NaN, and the first rows may precede the first ball message).
+    assert np.ptp(arrays["states"][alive & after, 4]) > 0.01
     assert np.ptp(arrays["actions"][:, 2]) > 0.01
 
     # The logged actions are what the policy computes offline for the logged states
