@@ -45,7 +45,9 @@ def draw_situation(
     rng = np.random.default_rng(seed)
     sc.human.seed = int(rng.integers(2**31))
     sc.vision.seed = int(rng.integers(2**31))
-    sc.random_seed = int(rng.integers(2**31))
+    # (a third draw, once the scenario's unused random_seed: kept so that every later
+    # draw, and so every collected situation, stays the same)
+    rng.integers(2**31)
     if settings.randomize:
         sc.ball.initial_d = float(rng.uniform(*settings.initial_d_range))
         n_goals = max(1, int(np.ceil(duration / settings.goal_interval)))

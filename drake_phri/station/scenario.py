@@ -138,7 +138,6 @@ class Scenario:
     # Goal schedule: [[t, d_star], ...], t in s, d_star in [0, 1]; the first entry
     # holds from t = 0.
     goal_steps: list[list[float]] = field(default_factory=lambda: [[0.0, 0.5]])
-    random_seed: int = 0
 
 
 class ScenarioError(ValueError):
@@ -505,7 +504,7 @@ _NON_NEGATIVE = (
     "human.stiffness", "human.damping", "human.rotational_stiffness",
     "human.rotational_damping", "human.delay", "human.noise_std", "human.velocity_noise_std",
     "human.kp", "human.kd", "human.max_tilt", "human.seed",
-    "vision.noise_std", "vision.seed", "vision.hold_time", "random_seed",
+    "vision.noise_std", "vision.seed", "vision.hold_time",
 )
 
 

@@ -70,7 +70,8 @@ CASES = [
     ("plank", 3, r"key 'plank': must be a mapping of PlankConfig keys, got int 3", ALL),
     ("human.stiffness", -600.0, r"key 'human.stiffness': must be >= 0, got -600", ALL),
     ("vision.latency", 0.5, r"key 'vision.latency': must be in \(0, vision.period\)", ALL),
-    ("random_seed", 1.5, r"key 'random_seed': must be an integer, got float 1.5", ALL),
+    ("human.seed", 1.5, r"key 'human.seed': must be an integer, got float 1.5", ALL),
+    ("random_seed", 0, r"key 'random_seed': is not a scenario key", ALL),
 ]
 
 
