@@ -12,6 +12,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, State
 
 from drake_phri.hardware.lcm_messages import MessageError, decode_twist_command
+from drake_phri.learning.actions import check_max_velocity
 from drake_phri.systems import ports
 
 LOGGER = logging.getLogger("drake_phri.robot")
@@ -46,9 +47,7 @@ class PhriCommandReceiver(LeafSystem):
 
     def __init__(self, max_velocity: Sequence[float], command_timeout: float, period: float):
         super().__init__()
-        self._xi = np.asarray(max_velocity, dtype=float)
-        if self._xi.shape != (3,) or not np.all(self._xi > 0):
-            raise ValueError(f"max_velocity: needs 3 positive values, got {max_velocity}")
+        self._xi = check_max_velocity(max_velocity, "PhriCommandReceiver")
         if not command_timeout > 0 or not period > 0:
             raise ValueError("command_timeout and period must be > 0")
         self._timeout = float(command_timeout)

@@ -10,6 +10,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem
 
 from drake_phri.hardware.lcm_messages import twist_command_message
+from drake_phri.learning.actions import check_max_velocity
 from drake_phri.systems import ports
 
 
@@ -28,9 +29,7 @@ class PhriCommandSender(LeafSystem):
 
     def __init__(self, max_velocity: Sequence[float], status_timeout: float):
         super().__init__()
-        self._xi = np.asarray(max_velocity, dtype=float)
-        if self._xi.shape != (3,) or np.any(self._xi <= 0):
-            raise ValueError(f"max_velocity: needs 3 positive values, got {max_velocity}")
+        self._xi = check_max_velocity(max_velocity, "PhriCommandSender")
         self._status_timeout = float(status_timeout)
         self._command = self.DeclareVectorInputPort(ports.EE_VELOCITY_COMMAND, 3)
         self._age = self.DeclareVectorInputPort(ports.STATUS_AGE, 1)

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from drake import lcmt_force_torque, lcmt_robot_state
 
+from drake_phri.learning.actions import check_max_velocity
+
 # The three status messages, robot -> controller, in this order: PhriStatusSender's output
 # ports, PhriStatusReceiver's channels (its events' `channel`, the run log's `source`).
 STATUS_MESSAGES = ("robot_status", "wrist_wrench", "ball_measurement")
@@ -148,7 +150,7 @@ def encode_twist_command(utime: int, twist: Sequence[float]) -> bytes:
 def decode_twist_command(data: bytes, max_velocity: Sequence[float]) -> Decoded:
     """Validates a command; |component| must not exceed max_velocity (xi)."""
     decoded = _decode_named(data, TWIST_NAMES, "twist command")
-    xi = _vector(max_velocity, 3, "max_velocity")
+    xi = check_max_velocity(max_velocity, "decode_twist_command")
     bounds = [(-(b + _TWIST_TOLERANCE), b + _TWIST_TOLERANCE) for b in xi]
     _check_bounds(decoded.values, bounds, TWIST_NAMES, "twist command")
     return Decoded(decoded.utime, np.clip(decoded.values, -xi, xi))

@@ -16,6 +16,18 @@ def _xi(xi) -> np.ndarray:
     return xi
 
 
+def check_max_velocity(max_velocity, owner: str = "") -> np.ndarray:
+    """The action bounds xi = [x_dot, z_dot, theta_dot] (the scenario's
+    command_limits.max_velocity) as a float array, or ValueError naming `owner` (the
+    system that takes them): 3 finite values > 0. The one check of every system that
+    clamps or validates a command by them."""
+    xi = np.asarray(max_velocity, dtype=float)
+    if xi.shape != (3,) or not np.all(np.isfinite(xi)) or not np.all(xi > 0):
+        where = f"{owner}: " if owner else ""
+        raise ValueError(f"{where}max_velocity: needs 3 finite values > 0, got {max_velocity}")
+    return xi
+
+
 def action_from_alpha(alpha: np.ndarray, xi) -> np.ndarray:
     """a = xi (1 - e^-alpha) / (1 + e^-alpha), elementwise; alpha (..., 3)."""
     return _xi(xi) * np.tanh(0.5 * np.asarray(alpha, dtype=float))

@@ -15,6 +15,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
+from drake_phri.learning.actions import check_max_velocity
 from drake_phri.systems import ports
 
 _SOLVED = DifferentialInverseKinematicsStatus.kSolutionFound
@@ -69,9 +70,7 @@ class CartesianVelocityController(LeafSystem):
         self._n = n
         self._zeros = np.zeros(n)
         self._h = float(period)
-        self._max = np.asarray(max_velocity, dtype=float)
-        if self._max.shape != (3,) or np.any(self._max <= 0):
-            raise ValueError(f"max_velocity needs 3 positive values, got {max_velocity}")
+        self._max = check_max_velocity(max_velocity, "CartesianVelocityController")
         self._max_floats = [float(m) for m in self._max]
 
         control_plant.SetPositions(self._context, q0)

@@ -39,6 +39,8 @@ import numpy as np
 import scipy.linalg
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from drake_phri.learning.actions import check_max_velocity
+
 GRAVITY = 9.81  # m/s^2
 
 
@@ -99,9 +101,7 @@ class BallPDController(LeafSystem):
         super().__init__()
         if not control_period > 0:
             raise ValueError(f"BallPDController: control_period must be > 0, got {control_period}")
-        xi = np.asarray(max_velocity, dtype=float)
-        if xi.shape != (3,) or not np.all(xi > 0):
-            raise ValueError(f"BallPDController: max_velocity needs 3 values > 0, got {xi}")
+        xi = check_max_velocity(max_velocity, "BallPDController")
         if not 0.0 <= pivot <= 1.0:
             raise ValueError(f"BallPDController: pivot must be in [0, 1], got {pivot}")
         self.control_period = control_period

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from drake_phri.learning.actions import check_max_velocity
 from drake_phri.systems import ports
 
 LOGGER = logging.getLogger("drake_phri.safety")
@@ -126,9 +127,7 @@ class SafetyFilter(LeafSystem):
         log_per_window: int = LOG_PER_WINDOW,
     ):
         super().__init__()
-        self._xi = np.asarray(max_velocity, dtype=float)
-        if self._xi.shape != (3,) or not np.all(self._xi > 0):
-            raise ValueError(f"max_velocity: needs 3 positive values, got {max_velocity}")
+        self._xi = check_max_velocity(max_velocity, "SafetyFilter")
         if not control_period > 0 or not max_wrist_force > 0 or not update_period > 0:
             raise ValueError("control_period, max_wrist_force and update_period must be > 0")
         self.stale_after = 2.0 * float(control_period)  # s

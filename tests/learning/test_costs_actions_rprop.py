@@ -153,3 +153,19 @@ def test_irprop_steps_stay_within_bounds(scale):
     irprop_plus(f, np.full((1, 2), 3.0), RpropSettings(max_iter=60, step_tol=0.0))
     steps = np.abs(np.diff(np.array(seen)[:, 0, :], axis=0))
     assert np.all(steps <= 50.0 + 1e-12)
+
+
+@pytest.mark.parametrize("bad", [[0.1, 0.1], [0.1, 0.0, 0.2], [0.1, -0.1, 0.2],
+                                 [0.1, float("inf"), 0.2], [0.1, float("nan"), 0.2]])
+def test_check_max_velocity_is_the_one_check_of_every_system_that_clamps_by_xi(bad):
+    from drake_phri.learning.actions import check_max_velocity
+    from drake_phri.systems.ball_pd_controller import BallPDController
+    from drake_phri.systems.safety_filter import SafetyFilter
+
+    np.testing.assert_array_equal(check_max_velocity((0.1, 0.1, 0.2)), [0.1, 0.1, 0.2])
+    with pytest.raises(ValueError, match=r"^SafetyFilter: max_velocity: needs 3 finite"):
+        check_max_velocity(bad, "SafetyFilter")
+    with pytest.raises(ValueError, match=r"^BallPDController: max_velocity"):
+        BallPDController(max_velocity=bad)
+    with pytest.raises(ValueError, match=r"^SafetyFilter: max_velocity"):
+        SafetyFilter(bad, 0.25, 60.0)
