@@ -44,6 +44,7 @@ from drake_phri.learning.policy import UCBPolicy, UCBSettings  # noqa: E402
 from drake_phri.learning.q_function import GPQFunction, QConfig  # noqa: E402
 from drake_phri.learning.search import minimise_over_actions  # noqa: E402
 from drake_phri.learning.station import Decision, Policy  # noqa: E402
+from drake_phri.station.scenario import Scenario  # noqa: E402
 
 
 class FDPolicy(Policy):
@@ -93,7 +94,7 @@ def time_system(policy: Policy, states: np.ndarray) -> tuple[np.ndarray, list[np
     """Times the QPolicySystem's discrete update (the decision) at each state."""
     from drake_phri.systems.q_policy_system import QPolicySystem
 
-    system = QPolicySystem(policy, 0.25)
+    system = QPolicySystem(policy, Scenario().control_period)
     context = system.CreateDefaultContext()
     port = system.GetInputPort("state")
     times, actions = [], []

@@ -66,6 +66,11 @@ def load_training_config(path: str | Path | None) -> tuple[LearningConfig, Colle
     if not isinstance(data, dict):
         raise TrainingError(f"{path}: the top level must be a mapping of LearningConfig keys")
     collection = data.pop("collection", {}) or {}
+    if isinstance(data.get("forward_model"), dict) and "control_period" in data["forward_model"]:
+        raise TrainingError(
+            f"{path}: key 'forward_model.control_period': is the scenario's control_period "
+            f"(TrainingRun sets it); remove it from the learning config"
+        )
     try:
         config = config_from_dict(data)
         fields = {f.name for f in dataclasses.fields(CollectionSettings)}
@@ -104,12 +109,10 @@ class TrainingRun:
         collection: CollectionSettings | None = None,
         progress=None,
     ) -> None:
-        if config.forward_model.control_period != scenario.control_period:
-            raise TrainingError(
-                f"learning config: key 'forward_model.control_period' "
-                f"({config.forward_model.control_period} s) must be the scenario's "
-                f"control_period ({scenario.control_period} s)"
-            )
+        # The forward model's period is the scenario's (the learning layer has no scenario,
+        # so its config carries the one copy, set here).
+        config = dataclasses.replace(config, forward_model=dataclasses.replace(
+            config.forward_model, control_period=scenario.control_period))
         self.out = Path(out)
         self.scenario = scenario
         self.scenario_path = str(scenario_path)

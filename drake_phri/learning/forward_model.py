@@ -93,7 +93,10 @@ class ForwardModelConfig:
     signal_std_bounds: tuple[float, float] = (1e-3, 10.0)
     noise_std_bounds: tuple[float, float] = (1e-3, 2.0)
     include_noise: bool = True  # the next-state covariance includes the GP noise variance
-    control_period: float = 0.25  # s, of the data (must equal the scenario's)
+    # s, of the data: the scenario's control_period, which TrainingRun sets here (the
+    # learning layer has no scenario; a learning config file may not set it). The saved
+    # model records it.
+    control_period: float = 0.25
     mean: str = "physics"  # "physics": the GPs model the residual of the physics mean; "zero"
 
 

@@ -7,7 +7,8 @@ are the closed-form discrete LQR of the linearised, sampled ball-on-plank model
     d_ddot = c sin(theta) ~ c theta,   c = k_roll g / L_travel,
 
 with k_roll = 5/7 (solid ball) or 3/5 (hollow), zero-order hold over the control
-period T = 0.25 s (exact discretisation with the matrix exponential). Only the
+period T (the scenario's control_period, 0.25 s in every shipped scenario; exact
+discretisation with the matrix exponential). Only the
 weights Q = diag(1, 1, 1), R = 3 were tuned, in two steps:
   1. on the model: a sweep over Q = diag(1, q_v, q_theta), q_v, q_theta in
      {0, 0.1, 0.2, 0.5, 1, 2}, R in {0.1, 0.3, 1, 3, 10, 30}, each candidate simulated
@@ -87,7 +88,7 @@ class BallPDController(LeafSystem):
 
     def __init__(
         self,
-        control_period: float = 0.25,
+        control_period: float,
         max_velocity: Sequence[float] = (0.1, 0.1, 0.2),
         plank_travel: float = 1.0,
         hollow_ball: bool = False,

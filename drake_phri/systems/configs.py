@@ -44,7 +44,10 @@ class HumanPartnerConfig:
 class VisionConfig:
     """The ball-vision estimator: samples d at 1/period Hz."""
 
-    period: float = 0.25  # s
+    # s, the camera's own sample period, not the control period (the scenario's
+    # control_period): it may differ. Equal in every shipped scenario, so that each
+    # decision sees a fresh image `latency` old.
+    period: float = 0.25
     noise_std: float = 0.01  # scaled d units
     dropout_probability: float = 0.0  # per sample
     seed: int = 0

@@ -17,10 +17,11 @@ class PassiveRobot(LeafSystem):
       invalid_input (1): 1 when the state read at the last decision had a
         non-finite entry, else 0 (the action is 0 either way).
 
-    Decides at t = 0, T, 2T, ... (periodic discrete update, output held).
+    Decides at t = 0, T, 2T, ... (periodic discrete update, output held); T =
+    control_period, the scenario's (make_controller passes it; no default).
     """
 
-    def __init__(self, control_period: float = 0.25) -> None:
+    def __init__(self, control_period: float) -> None:
         super().__init__()
         if not control_period > 0:
             raise ValueError(f"PassiveRobot: control_period must be > 0, got {control_period}")

@@ -24,7 +24,8 @@ class QPolicySystem(LeafSystem):
       invalid_input (1): 1 when the state read at the last decision was not finite;
         the action is then 0 (and q_ucb nan).
 
-    Decides at t = 0, T, 2T, ... (periodic discrete update, output held). The held action
+    Decides at t = 0, T, 2T, ... (periodic discrete update, output held), T = control_period
+    (the scenario's: every caller passes it, there is no default). The held action
     is passed to the policy as its warm start. A UCBPolicy's one state outside the context
     is its pivot-line hold's line, latched at its first decision after reset()
     (search.PivotLineHold): reset the policy before each run, as collection, evaluate,
@@ -33,7 +34,7 @@ class QPolicySystem(LeafSystem):
     between contexts that run at the same time.
     """
 
-    def __init__(self, policy: Policy, control_period: float = 0.25) -> None:
+    def __init__(self, policy: Policy, control_period: float) -> None:
         super().__init__()
         if not control_period > 0:
             raise ValueError(f"QPolicySystem: control_period must be > 0, got {control_period}")
@@ -51,7 +52,7 @@ class QPolicySystem(LeafSystem):
         self.DeclareStateOutputPort("invalid_input", self._invalid)
 
     @staticmethod
-    def from_artifact(path: str | Path, control_period: float = 0.25) -> QPolicySystem:
+    def from_artifact(path: str | Path, control_period: float) -> QPolicySystem:
         """A QPolicySystem around the UCBPolicy saved at `path` (ArtifactError if bad)."""
         return QPolicySystem(UCBPolicy.load(path), control_period)
 

@@ -1,5 +1,6 @@
 """`drake-phri train`: artifacts, save -> load identical actions, resume after a kill."""
 
+import dataclasses
 import json
 import os
 import signal
@@ -100,9 +101,15 @@ def test_refuses_to_overwrite_and_checks_the_config_on_resume(trained, small_con
         load_training_config(bad)
     period = tmp_path / "period.yaml"
     period.write_text("forward_model: {control_period: 0.1}\n")
-    mismatched, _ = load_training_config(period)
-    with pytest.raises(TrainingError, match="forward_model.control_period"):
-        TrainingRun(tmp_path / "new", sc, str(SCENARIO), mismatched, collection)
+    with pytest.raises(TrainingError, match=r"period.yaml: key 'forward_model.control_period'"
+                                            r": is the scenario's control_period"):
+        load_training_config(period)
+    # The forward model's period comes from the scenario, whatever the config held.
+    faster = dataclasses.replace(sc, control_period=0.2)
+    run = TrainingRun(tmp_path / "new", faster, str(SCENARIO), config, collection)
+    assert run.config.forward_model.control_period == 0.2
+    assert run.learner.config.forward_model.control_period == 0.2
+    assert config.forward_model.control_period == 0.25  # the caller's config is not changed
 
 
 def _train_cmd(out, config, iterations=3):

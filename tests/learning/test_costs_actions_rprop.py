@@ -166,6 +166,6 @@ def test_check_max_velocity_is_the_one_check_of_every_system_that_clamps_by_xi(b
     with pytest.raises(ValueError, match=r"^SafetyFilter: max_velocity: needs 3 finite"):
         check_max_velocity(bad, "SafetyFilter")
     with pytest.raises(ValueError, match=r"^BallPDController: max_velocity"):
-        BallPDController(max_velocity=bad)
+        BallPDController(0.25, max_velocity=bad)
     with pytest.raises(ValueError, match=r"^SafetyFilter: max_velocity"):
         SafetyFilter(bad, 0.25, 60.0)

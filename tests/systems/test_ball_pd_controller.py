@@ -124,8 +124,8 @@ def test_nan_state_gives_zero_action_then_recovers(entry):
 
 def test_bad_constructor_arguments_name_the_argument():
     with pytest.raises(ValueError, match="max_velocity"):
-        BallPDController(max_velocity=(0.1, 0.1))
+        BallPDController(control_period=T, max_velocity=(0.1, 0.1))
     with pytest.raises(ValueError, match="pivot"):
-        BallPDController(pivot=1.5)
+        BallPDController(control_period=T, pivot=1.5)
     with pytest.raises(ValueError, match="control_period"):
         BallPDController(control_period=0.0)

@@ -113,7 +113,7 @@ def test_from_artifact_decides_like_the_policy(policy, tmp_path):
     np.testing.assert_array_equal(a, b["action"].data())
     (tmp_path / "x.npz").write_text("not a policy")
     with pytest.raises(ArtifactError, match="x.npz"):
-        QPolicySystem.from_artifact(tmp_path / "x.npz")
+        QPolicySystem.from_artifact(tmp_path / "x.npz", 0.25)
 
 
 def test_rejects_bad_arguments(policy):
@@ -121,4 +121,4 @@ def test_rejects_bad_arguments(policy):
     with pytest.raises(ValueError, match="control_period"):
         QPolicySystem(pol, 0.0)
     with pytest.raises(TypeError, match="learning Policy"):
-        QPolicySystem(object())
+        QPolicySystem(object(), 0.25)
