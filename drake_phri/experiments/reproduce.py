@@ -240,6 +240,7 @@ def run_trial(scenario: Scenario, controller: str, trial, scale: Scale,
         ctrl: Any = controller
     else:
         policy = UCBPolicy.load(controller)
+        artifacts.check_policy_xi(controller, policy.xi, sc.command_limits.max_velocity)
         policy.reset(trial.index)
         ctrl = QPolicySystem(policy, sc.control_period)
     _, log = simulate_closed_loop(build_closed_loop(sc, ctrl), scale.trial_duration)

@@ -137,7 +137,7 @@ def train_job(scenario_path: str, config_path: str | None, seed: int, iterations
         ],
         "model_lqr": None,
     }
-    lqr = model_lqr_policy(state, config)
+    lqr = model_lqr_policy(state, run.config)  # (xi: the scenario's)
     if lqr is not None:
         results["model_lqr"] = evaluate(scenario, lqr, n_trials, duration)
     _save_cache(out / RESULTS_FILE, key, results)

@@ -50,6 +50,29 @@ class TrainingError(RuntimeError):
     """A training run cannot start or resume; the message says why."""
 
 
+# The learning settings that copy a scenario fact (the learning layer has no scenario):
+# (section, key, the scenario's key). TrainingRun sets them; a config file may not.
+_FROM_SCENARIO = (
+    ("forward_model", "control_period", "control_period"),
+    ("ucb", "xi", "command_limits.max_velocity"),
+    ("exploration", "xi", "command_limits.max_velocity"),
+)
+
+
+def from_scenario(config: LearningConfig, scenario: Scenario) -> LearningConfig:
+    """A copy of `config` with its copies of scenario facts set from `scenario`: the
+    forward model's control_period, and the bounds xi of the UCB policy and of the
+    exploration (command_limits.max_velocity)."""
+    xi = tuple(float(v) for v in scenario.command_limits.max_velocity)
+    return dataclasses.replace(
+        config,
+        forward_model=dataclasses.replace(config.forward_model,
+                                          control_period=scenario.control_period),
+        ucb=dataclasses.replace(config.ucb, xi=xi),
+        exploration=dataclasses.replace(config.exploration, xi=xi),
+    )
+
+
 def load_training_config(path: str | Path | None) -> tuple[LearningConfig, CollectionSettings]:
     """LearningConfig (+ CollectionSettings under the key `collection`) from YAML."""
     if path is None:
@@ -66,11 +89,12 @@ def load_training_config(path: str | Path | None) -> tuple[LearningConfig, Colle
     if not isinstance(data, dict):
         raise TrainingError(f"{path}: the top level must be a mapping of LearningConfig keys")
     collection = data.pop("collection", {}) or {}
-    if isinstance(data.get("forward_model"), dict) and "control_period" in data["forward_model"]:
-        raise TrainingError(
-            f"{path}: key 'forward_model.control_period': is the scenario's control_period "
-            f"(TrainingRun sets it); remove it from the learning config"
-        )
+    for section, key, owner in _FROM_SCENARIO:
+        if isinstance(data.get(section), dict) and key in data[section]:
+            raise TrainingError(
+                f"{path}: key '{section}.{key}': is the scenario's {owner} "
+                f"(TrainingRun sets it); remove it from the learning config"
+            )
     try:
         config = config_from_dict(data)
         fields = {f.name for f in dataclasses.fields(CollectionSettings)}
@@ -109,10 +133,9 @@ class TrainingRun:
         collection: CollectionSettings | None = None,
         progress=None,
     ) -> None:
-        # The forward model's period is the scenario's (the learning layer has no scenario,
-        # so its config carries the one copy, set here).
-        config = dataclasses.replace(config, forward_model=dataclasses.replace(
-            config.forward_model, control_period=scenario.control_period))
+        # The scenario's period and xi (the learning layer has no scenario, so its config
+        # carries copies, set here).
+        config = from_scenario(config, scenario)
         self.out = Path(out)
         self.scenario = scenario
         self.scenario_path = str(scenario_path)

@@ -6,7 +6,7 @@
 
 Runs paced to real time (Simulator target realtime rate 1.0; it does not catch up when
 it falls behind). Before anything is sent the scenario, the options and the policy file
-are checked (a truncated, edited or foreign file, or an xi above the scenario's
+are checked (a truncated, edited or foreign file, or an xi other than the scenario's
 command_limits.max_velocity, is an error) and the run waits, at most
 lcm.first_status_timeout s, for the robot's first valid status and wrench. Every
 decision, every rejected message the status receiver reads (on udpm LCM itself drops
@@ -112,7 +112,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_policy_controller(path: Path, scenario: Scenario) -> LeafSystem:
     """The exported policy as a LeafSystem (state -> action); raises ArtifactError, also
-    when the policy's xi exceeds the scenario's command_limits.max_velocity."""
+    when the policy's xi differs from the scenario's command_limits.max_velocity."""
     from drake_phri.systems.q_policy_system import QPolicySystem
 
     controller = QPolicySystem.from_artifact(path, scenario.control_period)

@@ -310,15 +310,17 @@ def _entry(a: np.ndarray, flat: int) -> str:
 def check_policy_xi(path: str | Path, xi, max_velocity, key: str = "command_limits.max_velocity"
                     ) -> None:
     """ArtifactError naming the file and setting 'xi' when the policy's action bounds xi
-    exceed the scenario's (`key`) in any entry: such a policy would choose actions
-    that the SafetyFilter clamps at run time, so it is refused at load instead."""
+    (the ones it was trained with) differ from the scenario's (`key`) in any entry: above,
+    it would choose actions that the SafetyFilter clamps at run time; below, its Q was
+    learned for other bounds than the task's. Either is refused at load."""
     xi = np.asarray(xi, dtype=float).reshape(-1)
     limit = np.asarray(max_velocity, dtype=float).reshape(-1)
     names = ("x_dot", "z_dot", "theta_dot")
     for i, (value, bound) in enumerate(zip(xi, limit, strict=True)):
-        if value > bound:
+        if not np.isclose(value, bound, rtol=1e-9, atol=0.0):
+            side = "above" if value > bound else "below"
             raise ArtifactError(
-                f"{path}: setting 'xi' entry {i} ({names[i]}) is {value:g}, above the "
+                f"{path}: setting 'xi' entry {i} ({names[i]}) is {value:g}, {side} the "
                 f"scenario's {key} {bound:g} (xi {xi.tolist()} against {limit.tolist()})"
             )
 

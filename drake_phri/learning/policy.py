@@ -43,7 +43,7 @@ class UCBSettings:
     """The action choice: UCB weight, bounds xi and the search."""
 
     delta: float = -0.5
-    xi: tuple[float, float, float] = DEFAULT_XI
+    xi: tuple[float, float, float] = DEFAULT_XI  # TrainingRun: the scenario's max_velocity
     prune: float = 1e-12  # ActionSlice: mean pruning level (relative kernel value)
     max_variance_points: int = 128  # ActionSlice: points the variance conditions on
     search: SearchSettings = field(default_factory=pivot_search)
@@ -242,7 +242,7 @@ def _settings_from_dict(d: dict) -> UCBSettings:
 class ExplorationSettings:
     """The exploratory initial policy (see ExplorationPolicy)."""
 
-    xi: tuple[float, float, float] = DEFAULT_XI
+    xi: tuple[float, float, float] = DEFAULT_XI  # TrainingRun: the scenario's max_velocity
     # Uniform noise amplitude per axis as a fraction of xi: the pitch rate is excited with
     # the whole pivot-line range (0.1 rad/s, where z_dot = 1 m * theta_dot reaches its
     # bound); x gets none (the pivot search never moves it, and x noise pulls on the

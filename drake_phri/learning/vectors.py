@@ -24,7 +24,10 @@ COST_INDICES: tuple[int, ...] = (DELTA_D, D_DOT, TAU)
 # The end-effector pose [x, z, theta] (the cost's optional pose term).
 POSE_INDICES: tuple[int, ...] = (X, Z, THETA)
 
-# Default bounds xi on the action (m/s, m/s, rad/s).
+# Default bounds xi on the action (m/s, m/s, rad/s): the one literal. The scenario's
+# command_limits.max_velocity defaults to it and is the bounds' home; TrainingRun sets the
+# learning settings' ucb.xi and exploration.xi from the scenario (these are their defaults
+# where there is no scenario).
 DEFAULT_XI: tuple[float, float, float] = (0.1, 0.1, 0.2)
 
 # The ball rolls freely only between the plank's end stops: states with d within this

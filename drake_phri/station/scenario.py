@@ -21,6 +21,7 @@ from pathlib import Path
 
 # The partner's and the vision's settings live with their LeafSystems (the package's
 # dependency direction: systems <- station); they are part of the scenario schema here.
+from drake_phri.learning.vectors import DEFAULT_XI
 from drake_phri.systems.configs import HumanPartnerConfig, VisionConfig  # noqa: F401
 
 
@@ -71,9 +72,11 @@ PROTOCOL_MAX_WRIST_FORCE: float = 150.0
 
 @dataclass
 class CommandLimits:
-    """Bounds xi on the end-effector velocity command a = [x_dot, z_dot, theta_dot]."""
+    """Bounds xi on the end-effector velocity command a = [x_dot, z_dot, theta_dot]: the
+    one home of xi (the controllers, the SafetyFilter, the station and the learning
+    settings take it from here; a policy file must record the same xi)."""
 
-    max_velocity: list[float] = field(default_factory=lambda: [0.1, 0.1, 0.2])
+    max_velocity: list[float] = field(default_factory=lambda: list(DEFAULT_XI))
 
 
 @dataclass

@@ -89,7 +89,7 @@ class BallPDController(LeafSystem):
     def __init__(
         self,
         control_period: float,
-        max_velocity: Sequence[float] = (0.1, 0.1, 0.2),
+        max_velocity: Sequence[float],
         plank_travel: float = 1.0,
         hollow_ball: bool = False,
         theta_level: float = 0.0,

@@ -110,6 +110,19 @@ def test_refuses_to_overwrite_and_checks_the_config_on_resume(trained, small_con
     assert run.config.forward_model.control_period == 0.2
     assert run.learner.config.forward_model.control_period == 0.2
     assert config.forward_model.control_period == 0.25  # the caller's config is not changed
+    # So do the bounds xi of the UCB policy and of the exploration, and no file sets them.
+    for key in ("ucb", "exploration"):
+        bounds = tmp_path / f"{key}.yaml"
+        bounds.write_text(f"{key}: {{xi: [0.1, 0.1, 0.25]}}\n")
+        with pytest.raises(TrainingError, match=rf"key '{key}.xi': is the scenario's "
+                                                r"command_limits.max_velocity"):
+            load_training_config(bounds)
+    slower = dataclasses.replace(sc, command_limits=dataclasses.replace(
+        sc.command_limits, max_velocity=[0.1, 0.05, 0.2]))
+    run = TrainingRun(tmp_path / "slow", slower, str(SCENARIO), config, collection)
+    assert run.config.ucb.xi == run.config.exploration.xi == (0.1, 0.05, 0.2)
+    assert run.learner.xi.tolist() == [0.1, 0.05, 0.2]
+    assert config.ucb.xi == (0.1, 0.1, 0.2)
 
 
 def _train_cmd(out, config, iterations=3):

@@ -225,7 +225,8 @@ class _FailingController(BallPDController):
     """The ball PD controller, whose decisions raise from t = 1 s on (a bug in a policy)."""
 
     def __init__(self, scenario):
-        super().__init__(control_period=scenario.control_period)
+        super().__init__(control_period=scenario.control_period,
+                         max_velocity=scenario.command_limits.max_velocity)
         self.DeclarePeriodicDiscreteUpdateEvent(scenario.control_period, 0.0, self._fail)
 
     def _fail(self, context, state):
@@ -400,3 +401,38 @@ def test_evaluate_refuses_a_policy_whose_xi_exceeds_the_scenario_max_velocity(tm
     assert len(lines) == 1, lines
     assert lines[0].startswith(f"drake-phri evaluate: {fast}: setting 'xi' entry 2 (theta_dot)")
     assert not (tmp_path / "eval.json").exists()
+
+
+@pytest.mark.parametrize("command", ["run-hardware", "evaluate"])
+def test_a_policy_trained_with_a_smaller_xi_than_the_scenario_is_refused(
+    tmp_path, capsys, monkeypatch, command
+):
+    """The policy file records the xi it was trained with; one below the scenario's
+    command_limits.max_velocity (its Q learned other bounds than the task's) was accepted;
+    now exit 2 with one line naming the file and 'xi', before any bus or trial."""
+    from drake_phri import cli
+    from drake_phri.hardware import runner
+    from drake_phri.learning import artifacts
+
+    def no_bus(*args):
+        raise AssertionError("an LCM bus was opened for a policy the scenario cannot run")
+
+    monkeypatch.setattr(runner, "DrakeLcm", no_bus)
+    arrays, meta = artifacts.load_npz(make_test_policy(tmp_path / "good.npz"), "policy")
+    meta["settings"]["xi"] = [0.1, 0.05, 0.2]  # the scenario's z_dot bound is 0.1
+    slow = tmp_path / "slow.npz"
+    artifacts.save_npz(slow, "policy", arrays, meta)
+    if command == "run-hardware":
+        argv = ["run-hardware", "--scenario", "hardware_pr2", "--duration", "1",
+                "--log", str(tmp_path / "hw.npz"), "--policy", str(slow)]
+    else:
+        argv = ["evaluate", "--policy", str(slow), "--scenario", "sim_equal_partner",
+                "--trials", "1", "--no-progress", "--out", str(tmp_path / "eval.json")]
+    capsys.readouterr()
+    assert cli.main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(
+        f"drake-phri {command}: {slow}: setting 'xi' entry 1 (z_dot) is 0.05, below the "
+        "scenario's command_limits.max_velocity 0.1"), lines[0]
+    assert not (tmp_path / "hw.npz").exists() and not (tmp_path / "eval.json").exists()

@@ -12,6 +12,7 @@ from drake_phri.systems.ball_pd_controller import (
 )
 
 T = 0.25
+XI = (0.1, 0.1, 0.2)  # the scenario's command_limits.max_velocity
 C = 5.0 / 7.0 * 9.81  # plank travel 1 m
 
 
@@ -53,7 +54,7 @@ def test_roll_gain_solid_and_hollow():
 @pytest.mark.parametrize("step", [0.1, 0.4])
 def test_tuning_claims_on_the_nonlinear_sampled_model(step):
     """The docstring's numbers: no overshoot, in the +-5 % band of the step within 3.5 s."""
-    controller = BallPDController(control_period=T)
+    controller = BallPDController(control_period=T, max_velocity=XI)
     context = controller.CreateDefaultContext()
     goal = 0.3 + step
     y = np.array([0.3, 0.0, 0.0])  # d, d_dot, theta (a level plank, ball at rest)
@@ -79,14 +80,14 @@ def test_tuning_claims_on_the_nonlinear_sampled_model(step):
 
 
 def test_signs_ball_beyond_goal_raises_the_human_end():
-    controller = BallPDController(control_period=T)
+    controller = BallPDController(control_period=T, max_velocity=XI)
     context = controller.CreateDefaultContext()
     action, invalid = _decide(controller, context, [0.5, 1.0, 0.0, 0.2, 0.7, 0.0, 0.0])
     assert invalid == 0.0
     assert action[2] < 0.0  # negative pitch about Y lifts the +x (human) end
     # The plank turns about the human's grip (pivot 1): the robot's end goes down.
     assert action[1] == pytest.approx(1.0 * action[2])
-    controller = BallPDController(control_period=T, pivot=0.5)
+    controller = BallPDController(control_period=T, max_velocity=XI, pivot=0.5)
     context = controller.CreateDefaultContext()
     half, _ = _decide(controller, context, [0.5, 1.0, 0.0, 0.2, 0.7, 0.0, 0.0])
     assert half[1] == pytest.approx(0.5 * half[2])
@@ -94,12 +95,12 @@ def test_signs_ball_beyond_goal_raises_the_human_end():
 
 
 def test_clipped_to_xi_and_holds_the_latched_position():
-    controller = BallPDController(control_period=T, max_velocity=(0.1, 0.1, 0.2))
+    controller = BallPDController(control_period=T, max_velocity=XI)
     context = controller.CreateDefaultContext()
     _decide(controller, context, [0.5, 1.0, 0.0, 0.0, 0.5, 0.0, 0.0])  # latch x0, z0
     action, _ = _decide(controller, context, [0.9, 1.0, 0.0, -5.0, 0.5, -5.0, 0.0])
     np.testing.assert_allclose(action, [-0.1, 0.1, 0.1])  # pitch rate: 0.1 m/s / 1 m
-    controller = BallPDController(control_period=T, pivot=0.0)
+    controller = BallPDController(control_period=T, max_velocity=XI, pivot=0.0)
     context = controller.CreateDefaultContext()
     _decide(controller, context, [0.5, 1.0, 0.0, 0.0, 0.5, 0.0, 0.0])
     action, _ = _decide(controller, context, [0.5, 1.2, 0.0, -5.0, 0.5, -5.0, 0.0])
@@ -108,7 +109,7 @@ def test_clipped_to_xi_and_holds_the_latched_position():
 
 @pytest.mark.parametrize("entry", range(7))
 def test_nan_state_gives_zero_action_then_recovers(entry):
-    controller = BallPDController(control_period=T)
+    controller = BallPDController(control_period=T, max_velocity=XI)
     context = controller.CreateDefaultContext()
     s = np.array([0.5, 1.0, 0.0, 0.3, 0.8, 0.0, 1.0])
     good, _ = _decide(controller, context, s)
@@ -126,6 +127,6 @@ def test_bad_constructor_arguments_name_the_argument():
     with pytest.raises(ValueError, match="max_velocity"):
         BallPDController(control_period=T, max_velocity=(0.1, 0.1))
     with pytest.raises(ValueError, match="pivot"):
-        BallPDController(control_period=T, pivot=1.5)
+        BallPDController(control_period=T, max_velocity=XI, pivot=1.5)
     with pytest.raises(ValueError, match="control_period"):
-        BallPDController(control_period=0.0)
+        BallPDController(control_period=0.0, max_velocity=XI)
