@@ -65,6 +65,7 @@ from drake_phri.learning.data import Transitions
 from drake_phri.learning.vectors import (
     ACTION_DIM,
     D_DOT,
+    DEFAULT_CONTROL_PERIOD,
     DELTA_D,
     INPUT_DIM,
     MODELLED,
@@ -96,7 +97,7 @@ class ForwardModelConfig:
     # s, of the data: the scenario's control_period, which TrainingRun sets here (the
     # learning layer has no scenario; a learning config file may not set it). The saved
     # model records it.
-    control_period: float = 0.25
+    control_period: float = DEFAULT_CONTROL_PERIOD
     mean: str = "physics"  # "physics": the GPs model the residual of the physics mean; "zero"
 
 

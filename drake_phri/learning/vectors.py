@@ -24,6 +24,12 @@ COST_INDICES: tuple[int, ...] = (DELTA_D, D_DOT, TAU)
 # The end-effector pose [x, z, theta] (the cost's optional pose term).
 POSE_INDICES: tuple[int, ...] = (X, Z, THETA)
 
+# s, the default control period (4 Hz decisions): the one literal. The scenario's
+# control_period defaults to it and is the period's home; TrainingRun sets the forward
+# model's forward_model.control_period from the scenario (this is its default where
+# there is no scenario).
+DEFAULT_CONTROL_PERIOD: float = 0.25
+
 # Default bounds xi on the action (m/s, m/s, rad/s): the one literal. The scenario's
 # command_limits.max_velocity defaults to it and is the bounds' home; TrainingRun sets the
 # learning settings' ucb.xi and exploration.xi from the scenario (these are their defaults

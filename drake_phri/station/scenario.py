@@ -21,7 +21,7 @@ from pathlib import Path
 
 # The partner's and the vision's settings live with their LeafSystems (the package's
 # dependency direction: systems <- station); they are part of the scenario schema here.
-from drake_phri.learning.vectors import DEFAULT_XI
+from drake_phri.learning.vectors import DEFAULT_CONTROL_PERIOD, DEFAULT_XI
 from drake_phri.systems.configs import HumanPartnerConfig, VisionConfig  # noqa: F401
 
 
@@ -128,7 +128,9 @@ class Scenario:
     name: str = "sim_default"
     hardware: bool = False  # True: make_station builds the LCM hardware interface
     time_step: float = 0.01  # s, MultibodyPlant discrete step (SAP)
-    control_period: float = 0.25  # s, 4 Hz decisions
+    # s, 4 Hz decisions: the period's one home (every controller and the learning take it
+    # from here; its default is learning/vectors.DEFAULT_CONTROL_PERIOD)
+    control_period: float = DEFAULT_CONTROL_PERIOD
     plank: PlankConfig = field(default_factory=PlankConfig)
     ball: BallConfig = field(default_factory=BallConfig)
     arm: ArmConfig = field(default_factory=ArmConfig)
