@@ -92,13 +92,13 @@ def planning_prediction(fm, q_config, pose_reference, states: np.ndarray,
     A = np.atleast_2d(np.asarray(actions, dtype=float))
     if not q_config.plan_on_physics_mean:
         return fm.predict_batch(S, A, residual_mean=True)
-    mu, cov = fm.predict_batch(S, A, residual_mean=False, partner=False)
+    mu, cov = fm.predict_batch(S, A, residual_mean=False, planning=True)
     s_eq = S[0].copy()
     s_eq[list(POSE_INDICES)] = np.asarray(pose_reference, dtype=float)
     s_eq[DELTA_D] = 0.0
     s_eq[D_DOT] = 0.0
     mu_eq, _ = fm.predict_batch(s_eq[None], np.zeros((1, ACTION_DIM)), residual_mean=False,
-                               partner=False)
+                               planning=True)
     shifted = list(POSE_INDICES) + [DELTA_D, D, D_DOT]
     mu = mu.copy()
     mu[:, shifted] -= (mu_eq[0] - s_eq)[shifted]

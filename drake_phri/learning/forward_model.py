@@ -21,7 +21,7 @@ of d theta / d a at 2 of 4 test states; the ball itself is simple and almost lin
   blocked, d_ddot = 0 whatever the pitch; the GPs see those).
 
 The Q update plans on the physics model: the physics mean with the GPs' noise variance
-(predict(..., residual_mean=False, partner=False); q.plan_on_physics_mean), its pose rows
+(predict(..., residual_mean=False, planning=True); q.plan_on_physics_mean), its pose rows
 the command's response alone (`planning_weights`: the partner's answer to the ball is late,
 not immediate as the 7-D state makes it look). Why the noise variance and not
 the GPs' predictive variance: the latent part grows away from the data, so E[c(s')] grew
@@ -262,11 +262,11 @@ class ForwardModel:
     def is_fitted(self) -> bool:
         return len(self.gps) == len(MODELLED)
 
-    def physics_mean(self, X: np.ndarray, partner: bool = True) -> np.ndarray:
+    def physics_mean(self, X: np.ndarray, planning: bool = False) -> np.ndarray:
         """The physics mean of the change (M, 6) at raw [s, a] X (M, 10) (0 for mean: zero);
-        without `partner`, the planning weights (planning_weights)."""
+        with `planning`, on the planning weights (planning_weights)."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
-        W = self.mean_weights if partner else self.planning_weights
+        W = self.planning_weights if planning else self.mean_weights
         return W[:, 0] + X @ W[:, 1:].T
 
     @property
@@ -300,17 +300,17 @@ class ForwardModel:
     # ------------------------------------------------------------------ prediction
     def predict_change(
         self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True,
-        partner: bool = True,
+        planning: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Mean (M, 6) and variance (M, 6) of the change of the modelled entries: the GPs'
         predictive mean and variance on top of the physics mean; without residual_mean the
         physics model alone, the physics mean plus the residuals' average with the GPs'
         noise variance (the transitions' own scatter about it, the same at every input);
-        without `partner` also (the planning model) on the planning weights."""
+        with `planning` also on the planning weights (the model the Q update plans with)."""
         if not self.is_fitted:
             raise RuntimeError("ForwardModel is not fitted: call fit(transitions) first")
-        if residual_mean and not partner:
-            raise ValueError("forward model: partner=False is the physics model's "
+        if residual_mean and planning:
+            raise ValueError("forward model: planning=True is the physics model's "
                              "(residual_mean=False): the GPs' residual holds the partner too")
         S = np.atleast_2d(np.asarray(states, dtype=float))
         A = np.atleast_2d(np.asarray(actions, dtype=float))
@@ -321,7 +321,7 @@ class ForwardModel:
             )
         X = np.hstack([S, A])
         Z = (X - self.x_mean) / self.x_std
-        mean = self.physics_mean(X, partner)
+        mean = self.physics_mean(X, planning)
         var = np.empty_like(mean)
         for j, gp in enumerate(self.gps):
             if residual_mean:
@@ -335,12 +335,12 @@ class ForwardModel:
 
     def predict_batch(
         self, states: np.ndarray, actions: np.ndarray, residual_mean: bool = True,
-        partner: bool = True,
+        planning: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Next-state mean (M, 7) and covariance (M, 7, 7) (residual_mean, partner:
+        """Next-state mean (M, 7) and covariance (M, 7, 7) (residual_mean, planning:
         predict_change)."""
         S = np.atleast_2d(np.asarray(states, dtype=float))
-        dm, dv = self.predict_change(S, actions, residual_mean, partner)
+        dm, dv = self.predict_change(S, actions, residual_mean, planning)
         mean = S.copy()
         idx = np.array(MODELLED)
         mean[:, idx] += dm

@@ -48,6 +48,18 @@ def _offline_ball_pd(scenario, states):
     return np.array(actions)
 
 
+def _policy_with_xi(tmp_path, name, xi):
+    """make_test_policy's file (tmp_path/good.npz) and a copy recording the action bounds
+    `xi` instead (checksums recomputed, so only the xi check can refuse it)."""
+    from drake_phri.learning import artifacts
+
+    arrays, meta = artifacts.load_npz(make_test_policy(tmp_path / "good.npz"), "policy")
+    meta["settings"]["xi"] = list(xi)
+    path = tmp_path / f"{name}.npz"
+    artifacts.save_npz(path, "policy", arrays, meta)
+    return path
+
+
 def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_path):
     scenario, path = scenario_file(tmp_path, 1)
     ch = scenario.lcm
@@ -309,16 +321,13 @@ def test_a_policy_whose_xi_exceeds_the_scenario_max_velocity_is_refused_at_load(
     every such action; now exit 2 with one line naming the file and 'xi', before any bus."""
     from drake_phri import cli
     from drake_phri.hardware import runner
-    from drake_phri.learning import artifacts
 
     def no_bus(*args):
         raise AssertionError("an LCM bus was opened for a policy the scenario cannot run")
 
     monkeypatch.setattr(runner, "DrakeLcm", no_bus)
-    arrays, meta = artifacts.load_npz(make_test_policy(tmp_path / "good.npz"), "policy")
-    meta["settings"]["xi"] = [0.2, 0.1, 0.2]  # inside (0, 1], above the scenario's 0.1
-    fast = tmp_path / "fast.npz"
-    artifacts.save_npz(fast, "policy", arrays, meta)
+    # inside (0, 1], above the scenario's 0.1
+    fast = _policy_with_xi(tmp_path, "fast", [0.2, 0.1, 0.2])
     log = tmp_path / "hw.npz"
     base = ["run-hardware", "--scenario", "hardware_pr2", "--duration", "1", "--log", str(log)]
     capsys.readouterr()
@@ -387,12 +396,9 @@ def test_evaluate_refuses_a_policy_whose_xi_exceeds_the_scenario_max_velocity(tm
     """evaluate checks the policy's xi against its scenario as run-hardware does: exit 2,
     one line naming the file and 'xi', before any trial."""
     from drake_phri import cli
-    from drake_phri.learning import artifacts
 
-    arrays, meta = artifacts.load_npz(make_test_policy(tmp_path / "good.npz"), "policy")
-    meta["settings"]["xi"] = [0.1, 0.1, 0.3]  # the scenario's theta_dot bound is 0.2
-    fast = tmp_path / "fast.npz"
-    artifacts.save_npz(fast, "policy", arrays, meta)
+    # the scenario's theta_dot bound is 0.2
+    fast = _policy_with_xi(tmp_path, "fast", [0.1, 0.1, 0.3])
     capsys.readouterr()
     argv = ["evaluate", "--policy", str(fast), "--scenario", "sim_equal_partner",
             "--trials", "1", "--no-progress", "--out", str(tmp_path / "eval.json")]
@@ -412,16 +418,13 @@ def test_a_policy_trained_with_a_smaller_xi_than_the_scenario_is_refused(
     now exit 2 with one line naming the file and 'xi', before any bus or trial."""
     from drake_phri import cli
     from drake_phri.hardware import runner
-    from drake_phri.learning import artifacts
 
     def no_bus(*args):
         raise AssertionError("an LCM bus was opened for a policy the scenario cannot run")
 
     monkeypatch.setattr(runner, "DrakeLcm", no_bus)
-    arrays, meta = artifacts.load_npz(make_test_policy(tmp_path / "good.npz"), "policy")
-    meta["settings"]["xi"] = [0.1, 0.05, 0.2]  # the scenario's z_dot bound is 0.1
-    slow = tmp_path / "slow.npz"
-    artifacts.save_npz(slow, "policy", arrays, meta)
+    # the scenario's z_dot bound is 0.1
+    slow = _policy_with_xi(tmp_path, "slow", [0.1, 0.05, 0.2])
     if command == "run-hardware":
         argv = ["run-hardware", "--scenario", "hardware_pr2", "--duration", "1",
                 "--log", str(tmp_path / "hw.npz"), "--policy", str(slow)]

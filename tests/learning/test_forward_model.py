@@ -252,11 +252,11 @@ def test_the_planning_weights_are_the_pose_rows_command_response_alone():
     np.testing.assert_array_equal(P[kept], W[kept])
     S, A = data.states[:5], data.actions[:5]
     full, cov_full = fm.predict_batch(S, A, residual_mean=False)
-    plan, cov_plan = fm.predict_batch(S, A, residual_mean=False, partner=False)
+    plan, cov_plan = fm.predict_batch(S, A, residual_mean=False, planning=True)
     state_terms = [1 + i for i in range(7)]
     np.testing.assert_allclose(full[:, THETA] - plan[:, THETA],
                                S @ W[row, state_terms], rtol=1e-12)
     np.testing.assert_array_equal(full[:, [DELTA_D, D, D_DOT]], plan[:, [DELTA_D, D, D_DOT]])
     np.testing.assert_array_equal(cov_full, cov_plan)
-    with pytest.raises(ValueError, match="partner"):
-        fm.predict_batch(S, A, partner=False)
+    with pytest.raises(ValueError, match="planning"):
+        fm.predict_batch(S, A, planning=True)

@@ -225,7 +225,7 @@ def test_the_planning_model_is_the_physics_model_with_the_equilibrium_a_fixed_po
     data, fm, cost, q0 = setup
     S, A = data.states[:20], data.actions[:20]
     mu, cov = planning_prediction(fm, q0.config, cost.pose_reference, S, A)
-    mu0, cov0 = fm.predict_batch(S, A, residual_mean=False, partner=False)
+    mu0, cov0 = fm.predict_batch(S, A, residual_mean=False, planning=True)
     np.testing.assert_array_equal(cov, cov0)
     shift = mu0 - mu
     np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape), atol=1e-12)
