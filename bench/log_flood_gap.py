@@ -99,7 +99,8 @@ def _spawn(*args: str) -> subprocess.Popen:
 def one_run(url: str, channel: str, rate: float, listed: bool, poll: bool, args, tmp: Path) -> dict:
     from pydrake.lcm import DrakeLcm
 
-    from drake_phri.hardware.decision_log import DecisionLog, EventFolder, load_hardware_log
+    from drake_phri.hardware.decision_log import DecisionLog, load_hardware_log
+    from drake_phri.hardware.event_folder import EventFolder
     from drake_phri.hardware.runner import LCM_POLL_PERIOD, run_on_robot
     from drake_phri.station.policy_side import make_controller
     from drake_phri.station.scenario import load_scenario

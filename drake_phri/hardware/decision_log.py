@@ -1,16 +1,15 @@
-"""The hardware run log: one row per decision and every event, written off the control thread.
+"""The hardware run log: every decision and every event, written off the control thread.
 
-`DecisionRecorder` (a LeafSystem) hands each control period's row to a `DecisionLog`.
-The log keeps rows and events in memory and queues them (bounded queue, never
-blocking the caller) for its writer thread, which appends them as JSON lines to
-`<path>.jsonl`, flushes each batch and fsyncs at most every FSYNC_INTERVAL s (a crash
-loses at most the records of the last FSYNC_INTERVAL s). A record that finds the queue
-full is not written to the .jsonl; it is counted (`dropped`, a "dropped" line in the
-.jsonl once there is room, `meta.log_dropped` in the .npz), and it still reaches the
-.npz, which `close()` writes atomically from memory (kind "hardware_log",
-drake_phri/learning/artifacts.py). `EventFolder` rate-limits a flood of events of one
-kind into counted "folded" records. `load_hardware_log` reads the .npz, or the .jsonl
-a crashed run left behind.
+`DecisionLog` keeps the rows (from a DecisionRecorder, decision_recorder.py) and the
+events (already rate-limited by an EventFolder, event_folder.py) in memory and queues
+them (bounded queue, never blocking the caller) for its writer thread, which appends
+them as JSON lines to `<path>.jsonl`, flushes each batch and fsyncs at most every
+FSYNC_INTERVAL s (a crash loses at most the records of the last FSYNC_INTERVAL s). A
+record that finds the queue full is not written to the .jsonl; it is counted
+(`dropped`, a "dropped" line in the .jsonl once there is room, `meta.log_dropped` in the
+.npz), and it still reaches the .npz, which `close()` writes atomically from memory
+(kind "hardware_log", drake_phri/learning/artifacts.py). `load_hardware_log` reads the
+.npz, or the .jsonl a crashed run left behind: the writer and the reader of one format.
 """
 
 from __future__ import annotations
@@ -22,71 +21,16 @@ import os
 import queue
 import threading
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.framework import Context, LeafSystem
 
 from drake_phri.learning import artifacts
-from drake_phri.learning.data import Transitions
 
 KIND = "hardware_log"
-ROW_FIELDS = ("t", "wall_time", "state", "action", "command", "safety_status", "status_age")
-_PORTS = ("state", "action", "command", "safety_status", "status_age")
-_SIZES = {"state": 7, "action": 3, "command": 3, "safety_status": 1, "status_age": 1}
 QUEUE_SIZE = 10_000  # records waiting for the writer thread
 FSYNC_INTERVAL = 0.1  # s: the writer fsyncs at most this often (and at close)
-FOLD_WINDOW = 1.0  # s (controller clock): EventFolder's window
-EVENTS_PER_WINDOW = 10  # events of one kind listed one by one per window; the rest folded
-
-
-class DecisionRecorder(LeafSystem):
-    """Calls `sink(row)` once per decision, for the decision at t = k control_period.
-
-    Input ports:
-      state (7): s from SensorimotorState; latched at t by a discrete update, so it is
-        the value the controller's own update at t reads.
-      action (3): the controller's decision made at t (m/s, m/s, rad/s).
-      command (3): the SafetyFilter's output sent from t on.
-      safety_status (1): the SafetyFilter's SafetyStatus code.
-      status_age (1): s since the latest valid robot status.
-    The row is written by a publish event `delay` s after t (a Simulator publishes
-    before it applies the updates of the same instant, so at t itself the action would
-    still be the previous one). row: dict with ROW_FIELDS (t = the decision time, s,
-    controller clock; wall_time = `wall_clock()` when the row was taken, s).
-    """
-
-    def __init__(
-        self,
-        control_period: float,
-        sink: Callable[[dict], None],
-        delay: float = 1e-4,
-        wall_clock: Callable[[], float] = time.monotonic,
-    ):
-        super().__init__()
-        if not 0.0 < delay < control_period:
-            raise ValueError(f"DecisionRecorder: delay must be in (0, control_period), got {delay}")
-        self._sink = sink
-        self._delay = delay
-        self._wall_clock = wall_clock
-        self._ports = {name: self.DeclareVectorInputPort(name, _SIZES[name]) for name in _PORTS}
-        self._latched = self.DeclareDiscreteState(7)
-        self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._latch)
-        self.DeclarePeriodicPublishEvent(control_period, delay, self._publish)
-
-    def _latch(self, context: Context, discrete_state) -> None:
-        discrete_state.get_mutable_vector(self._latched).SetFromVector(
-            self._ports["state"].Eval(context)
-        )
-
-    def _publish(self, context: Context) -> None:
-        row = {"t": context.get_time() - self._delay, "wall_time": self._wall_clock()}
-        for name, port in self._ports.items():
-            row[name] = [float(v) for v in port.Eval(context)]
-        row["state"] = [float(v) for v in context.get_discrete_state(self._latched).get_value()]
-        self._sink(row)
 
 
 def _jsonable(value):
@@ -240,101 +184,6 @@ def _line(record: dict) -> str:
     return json.dumps(_jsonable_record(record), allow_nan=False) + "\n"
 
 
-@dataclass
-class _Window:
-    start: float  # s, the first event of the window
-    listed: int = 0  # events written one by one
-    folded: int = 0  # events only counted
-    t_first: float = math.nan  # s, the first and last folded event
-    t_last: float = math.nan
-
-
-class EventFolder:
-    """Rate limit for the log's events, per kind (source, reason).
-
-    In each window of `window` s (controller clock, opened by the kind's first event)
-    the first `per_window` events of a kind are listed one by one; later ones are only
-    counted, and when the window is over (`due`) or the log closes (`flush`) one record
-    says how many: {"t", "source", "reason": "folded", "kind": the folded reason,
-    "count", "t_first", "t_last", "detail"}. An event may stand for several (its
-    "count", default 1). Listed + folded counts = every event.
-    """
-
-    def __init__(self, per_window: float = EVENTS_PER_WINDOW, window: float = FOLD_WINDOW):
-        if not per_window >= 0 or not window > 0:
-            raise ValueError("EventFolder: per_window must be >= 0 and window > 0")
-        self.per_window = per_window
-        self.window = window
-        self._windows: dict[tuple[str, str], _Window] = {}
-
-    def add(self, event: dict) -> list[dict]:
-        """The records to write now for `event` (itself, or nothing if folded, after
-        the folded record of the kind's previous window if that one is over)."""
-        kind = (event["source"], event["reason"])
-        out, window = self._open(kind, event["t"])
-        if window.listed < self.per_window:
-            window.listed += 1
-            out.append(event)
-        else:
-            self._fold(window, int(event.get("count", 1)), event["t"])
-        return out
-
-    def add_count(self, source: str, reason: str, count: int, t: float) -> list[dict]:
-        """`count` events of a kind known by number only (never listed one by one)."""
-        if count <= 0:
-            return []
-        out, window = self._open((source, reason), t)
-        self._fold(window, count, t)
-        return out
-
-    def due(self, t: float) -> list[dict]:
-        """Folded records of the windows that are over at t (s)."""
-        over = [k for k, w in self._windows.items() if t >= w.start + self.window]
-        return [r for k in over for r in self._close(k)]
-
-    def flush(self) -> list[dict]:
-        """Every pending folded record (at the end of the run)."""
-        return [r for k in list(self._windows) for r in self._close(k)]
-
-    def _open(self, kind: tuple[str, str], t: float) -> tuple[list[dict], _Window]:
-        window = self._windows.get(kind)
-        out = []
-        if window is not None and t >= window.start + self.window:
-            out, window = self._close(kind), None
-        if window is None:
-            window = self._windows[kind] = _Window(start=t)
-        return out, window
-
-    @staticmethod
-    def _fold(window: _Window, count: int, t: float) -> None:
-        if window.folded == 0:
-            window.t_first = t
-        window.folded += count
-        window.t_last = t
-
-    def _close(self, kind: tuple[str, str]) -> list[dict]:
-        window = self._windows.pop(kind)
-        if window.folded == 0:
-            return []
-        source, reason = kind
-        return [
-            {
-                "t": window.t_last,
-                "source": source,
-                "reason": "folded",
-                "kind": reason,
-                "count": window.folded,
-                "t_first": window.t_first,
-                "t_last": window.t_last,
-                "detail": (
-                    f"{window.folded} more {reason} events from t = {window.t_first:.3f} to "
-                    f"{window.t_last:.3f} s, after the {window.listed} listed in the "
-                    f"{self.window:g} s from t = {window.start:.3f} s"
-                ),
-            }
-        ]
-
-
 def _jsonable_record(record: dict) -> dict:
     return {
         key: ({k: _jsonable(v) for k, v in value.items()} if isinstance(value, dict) else value)
@@ -342,7 +191,7 @@ def _jsonable_record(record: dict) -> dict:
     }
 
 
-# row field -> (array name in the .npz, width; 1 = a flat (N,) array)
+# row field (decision_recorder.ROW_FIELDS) -> (array name in the .npz, width; 1 = a flat (N,) array)
 _ARRAYS = {
     "t": ("t", 1),
     "wall_time": ("wall_time", 1),
@@ -390,32 +239,3 @@ def load_hardware_log(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
             elif "dropped" in record:
                 meta["log_dropped"] = record["dropped"]
     return _rows_to_arrays(rows), {**meta, "events": events, "crashed": True}
-
-
-MAX_PERIOD_ERROR = 0.2  # a transition whose wall-clock period is off by more is dropped
-
-
-def off_period(
-    arrays: dict[str, np.ndarray], control_period: float, tolerance: float = MAX_PERIOD_ERROR
-) -> np.ndarray:
-    """(N - 1,) bool: transition k -> k+1 took a wall-clock time (wall_time[k+1] -
-    wall_time[k], s) off control_period by more than tolerance x control_period."""
-    periods = np.diff(arrays["wall_time"])
-    return ~(np.abs(periods - control_period) <= tolerance * control_period)
-
-
-def log_to_transitions(
-    arrays: dict[str, np.ndarray], episode: int = 0, control_period: float | None = None
-) -> Transitions:
-    """Consecutive decisions k, k+1 as transitions (s_k, a_k, s_k+1), a_k = the command
-    actually sent (after the SafetyFilter). Rows with a non-finite state drop the
-    transitions that touch them; with control_period (s), so do transitions whose
-    wall-clock period is off by more than MAX_PERIOD_ERROR (`off_period`): the robot
-    moved for another time than the model assumes."""
-    states, commands = arrays["states"], arrays["commands"]
-    if len(states) < 2:
-        return Transitions.empty()
-    actions = np.array(commands[:-1], dtype=float)
-    if control_period is not None:
-        actions[off_period(arrays, control_period)] = np.nan
-    return Transitions.from_trajectory(states, actions, episode=episode)

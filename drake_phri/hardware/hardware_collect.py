@@ -7,9 +7,10 @@ LCM bus (the PR2, or `drake-phri emulate-robot`), in real time, exactly as
 a_k = the command actually sent. Each collection run keeps its decision log.
 
 A transition whose wall-clock period (the log's wall_time) is off the control period
-by more than 20 % (decision_log.MAX_PERIOD_ERROR) is dropped, not flagged: the robot
+by more than 20 % (MAX_PERIOD_ERROR, `off_period`) is dropped, not flagged: the robot
 moved for another time than the model assumes. `summaries` says how many per run
-(and a warning on logger drake_phri.hardware).
+(and a warning on logger drake_phri.hardware). `log_to_transitions` turns a run log
+(decision_log.load_hardware_log) into Algorithm 1's data.
 """
 
 from __future__ import annotations
@@ -22,12 +23,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.lcm import DrakeLcm, DrakeLcmInterface
 
-from drake_phri.hardware.decision_log import (
-    MAX_PERIOD_ERROR,
-    DecisionLog,
-    load_hardware_log,
-    log_to_transitions,
-)
+from drake_phri.hardware.decision_log import DecisionLog, load_hardware_log
 from drake_phri.hardware.hardware_station import validate_lcm_config
 from drake_phri.hardware.runner import run_on_robot
 from drake_phri.learning.data import Transitions
@@ -35,6 +31,33 @@ from drake_phri.learning.station import Policy, Station
 from drake_phri.station.scenario import Scenario
 
 LOGGER = logging.getLogger("drake_phri.hardware")
+MAX_PERIOD_ERROR = 0.2  # a transition whose wall-clock period is off by more is dropped
+
+
+def off_period(
+    arrays: dict[str, np.ndarray], control_period: float, tolerance: float = MAX_PERIOD_ERROR
+) -> np.ndarray:
+    """(N - 1,) bool: transition k -> k+1 took a wall-clock time (wall_time[k+1] -
+    wall_time[k], s) off control_period by more than tolerance x control_period."""
+    periods = np.diff(arrays["wall_time"])
+    return ~(np.abs(periods - control_period) <= tolerance * control_period)
+
+
+def log_to_transitions(
+    arrays: dict[str, np.ndarray], episode: int = 0, control_period: float | None = None
+) -> Transitions:
+    """Consecutive decisions k, k+1 as transitions (s_k, a_k, s_k+1), a_k = the command
+    actually sent (after the SafetyFilter). Rows with a non-finite state drop the
+    transitions that touch them; with control_period (s), so do transitions whose
+    wall-clock period is off by more than MAX_PERIOD_ERROR (`off_period`): the robot
+    moved for another time than the model assumes."""
+    states, commands = arrays["states"], arrays["commands"]
+    if len(states) < 2:
+        return Transitions.empty()
+    actions = np.array(commands[:-1], dtype=float)
+    if control_period is not None:
+        actions[off_period(arrays, control_period)] = np.nan
+    return Transitions.from_trajectory(states, actions, episode=episode)
 
 
 class RobotUnavailableError(RuntimeError):

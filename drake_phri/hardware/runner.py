@@ -44,7 +44,9 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
 from drake_phri.hardware import lcm_messages
-from drake_phri.hardware.decision_log import DecisionLog, DecisionRecorder, EventFolder
+from drake_phri.hardware.decision_log import DecisionLog
+from drake_phri.hardware.decision_recorder import DecisionRecorder
+from drake_phri.hardware.event_folder import EventFolder
 from drake_phri.hardware.hardware_station import (
     RECEIVER_NAME,
     add_scenario_argument,

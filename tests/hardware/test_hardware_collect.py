@@ -4,8 +4,12 @@ import numpy as np
 import pytest
 from hardware_rig import ScriptedRobot, scenario_file
 
-from drake_phri.hardware.decision_log import load_hardware_log, off_period
-from drake_phri.hardware.hardware_collect import HardwareDataStation, RobotUnavailableError
+from drake_phri.hardware.decision_log import load_hardware_log
+from drake_phri.hardware.hardware_collect import (
+    HardwareDataStation,
+    RobotUnavailableError,
+    off_period,
+)
 from drake_phri.learning.policy import ExplorationPolicy
 from drake_phri.learning.station import Station
 
