@@ -3,12 +3,12 @@
     .venv/bin/python bench/log_flood_gap.py [--duration 7] [--flood 3] [--rates 1000 5000]
 
 Three processes on a loopback udpm bus (a port of its own): this one runs the real
-run-hardware loop (`runner.run_on_robot`, ball PD controller, real time); a robot
+run-hardware loop (`hardware_loop.run_on_robot`, ball PD controller, real time); a robot
 process publishes status and wrench at 100 Hz and the ball at 4 Hz, and floods for
 --flood s from 2 s after its start; a listener process stamps every twist command on
 arrival (time.monotonic, shared by the processes). Rows, each one run:
 - peer: no flood (the same loop and log, no events), and the same without the loop's
-  extra bus poll (runner.LCM_POLL_PERIOD; steps only at the loop's own events);
+  extra bus poll (hardware_loop.LCM_POLL_PERIOD; steps only at the loop's own events);
 - `ball out_of_range R/s, all listed`: out-of-range ball messages at R/s with no
   folding (every event written to the log one by one): the writer under load (the
   log's events per second are printed: the target load is 1,000/s);
@@ -101,7 +101,7 @@ def one_run(url: str, channel: str, rate: float, listed: bool, poll: bool, args,
 
     from drake_phri.hardware.decision_log import DecisionLog, load_hardware_log
     from drake_phri.hardware.event_folder import EventFolder
-    from drake_phri.hardware.runner import LCM_POLL_PERIOD, run_on_robot
+    from drake_phri.hardware.hardware_loop import LCM_POLL_PERIOD, run_on_robot
     from drake_phri.station.policy_side import make_controller
     from drake_phri.station.scenario import load_scenario
 

@@ -24,8 +24,8 @@ import numpy as np
 from pydrake.lcm import DrakeLcm, DrakeLcmInterface
 
 from drake_phri.hardware.decision_log import DecisionLog, load_hardware_log
+from drake_phri.hardware.hardware_loop import run_on_robot
 from drake_phri.hardware.hardware_station import validate_lcm_config
-from drake_phri.hardware.runner import run_on_robot
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.station import Policy, Station
 from drake_phri.station.scenario import Scenario

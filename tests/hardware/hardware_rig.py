@@ -239,7 +239,8 @@ class LoopRig:
         from pydrake.systems.analysis import Simulator
 
         from drake_phri.hardware.decision_log import DecisionLog
-        from drake_phri.hardware.runner import RunLogCollector, build_hardware_loop
+        from drake_phri.hardware.hardware_loop import build_hardware_loop
+        from drake_phri.hardware.run_log_collector import RunLogCollector
 
         scenario = load_scenario(REPO / "diagrams" / "hardware_pr2.yaml")
         scenario.lcm.url = "memq://"

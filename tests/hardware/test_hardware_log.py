@@ -14,7 +14,7 @@ from drake_phri.hardware import lcm_messages as m
 from drake_phri.hardware.decision_log import DecisionLog, _rows_to_arrays, load_hardware_log
 from drake_phri.hardware.event_folder import EVENTS_PER_WINDOW, EventFolder
 from drake_phri.hardware.hardware_collect import log_to_transitions, off_period
-from drake_phri.hardware.runner import _collect_last_events
+from drake_phri.hardware.hardware_loop import _collect_last_events
 from drake_phri.hardware.status_receiver import LOG_PER_WINDOW
 from drake_phri.learning.artifacts import ArtifactError
 

@@ -250,7 +250,7 @@ def test_an_error_inside_the_loop_sends_zero_twists_and_closes_the_log(tmp_path)
     from pydrake.lcm import DrakeLcm
 
     from drake_phri.hardware.decision_log import DecisionLog
-    from drake_phri.hardware.runner import run_on_robot
+    from drake_phri.hardware.hardware_loop import run_on_robot
 
     scenario, _ = scenario_file(tmp_path, 9)
     robot = ScriptedRobot(scenario)
@@ -363,8 +363,9 @@ def test_ctrl_c_or_sigterm_while_waiting_for_the_robot_closes_the_log_and_sends_
     import signal
 
     from hardware_rig import REPO, ConstantAction
+    from pydrake.lcm import DrakeLcm
 
-    from drake_phri.hardware import runner
+    from drake_phri.hardware import hardware_loop
     from drake_phri.hardware.decision_log import DecisionLog
     from drake_phri.station.scenario import load_scenario
 
@@ -374,15 +375,15 @@ def test_ctrl_c_or_sigterm_while_waiting_for_the_robot_closes_the_log_and_sends_
         signal.raise_signal(signal.SIGTERM)  # the handler raises inside the wait
         raise AssertionError("SIGTERM did not stop the wait")
 
-    monkeypatch.setattr(runner, "wait_for_status", signalled_wait)
+    monkeypatch.setattr(hardware_loop, "wait_for_status", signalled_wait)
     scenario = load_scenario(REPO / "diagrams" / "hardware_pr2.yaml")
     scenario.lcm.url = "memq://"
-    lcm = runner.DrakeLcm("memq://")
+    lcm = DrakeLcm("memq://")
     sent = []
     lcm.Subscribe(scenario.lcm.command_channel, sent.append)
     before = signal.getsignal(signal.SIGTERM)
     log = DecisionLog(tmp_path / "hw.npz", {"source": "test"})
-    result = runner.run_on_robot(scenario, ConstantAction([0.05, 0, 0]), lcm, log, 1.0)
+    result = hardware_loop.run_on_robot(scenario, ConstantAction([0.05, 0, 0]), lcm, log, 1.0)
     lcm.HandleSubscriptions(0)
     assert result.outcome == how and result.decisions == 0
     assert "nothing was sent" in result.describe(scenario)
