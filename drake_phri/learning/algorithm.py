@@ -123,12 +123,52 @@ class Learner:
 
     def run_iteration(self, state: LearnerState) -> dict:
         """Runs one iteration in place on `state`; returns its learning-curve entry."""
-        c = self.config
         it = state.iteration
         timings: dict[str, float] = {}
 
         # 1. collect
         t0 = time.perf_counter()
+        new = self._collect(state)
+        data = state.all_data
+        cost = self.cost(state)
+        timings["collect"] = time.perf_counter() - t0
+
+        # 2. forward model
+        t0 = time.perf_counter()
+        fm = self._retrain_forward_model(state, data)
+        timings["forward_model"] = time.perf_counter() - t0
+
+        # 3. Q points from the new data
+        t0 = time.perf_counter()
+        q = self._add_q_points(state, new, fm, cost)
+        timings["q_points"] = time.perf_counter() - t0
+
+        # 4. and 5. the Q update, around the simulated episodes
+        targets = self._update_q(q, fm, data, cost, it, timings)
+
+        # 6. the new policy; canonicalise Q (rebuild from its saved arrays)
+        state.q = GPQFunction.from_arrays(q.to_arrays(), q.config, q.seed, q.counts)
+        state.policy = UCBPolicy.from_q(state.q, self.config.ucb)
+        state.iteration = it + 1
+        entry = {
+            "iteration": it,
+            "collected": len(new),
+            "total_data": len(data),
+            "collected_mean_cost": float(np.mean(self.task_cost(new.next_states))),
+            "q_points": state.q.size,
+            "q_counts": dict(q.counts),
+            "mean_target": float(np.mean(targets)),
+            "roll_gain": fm.roll_gain if np.isfinite(fm.roll_gain) else None,  # JSON: no nan
+            "timings": timings,
+        }
+        state.curve.append(entry)
+        return entry
+
+    def _collect(self, state: LearnerState) -> Transitions:
+        """Step 1: this iteration's policy (the exploration's first, then the latest
+        policy, excited if config.excite_policy) on the station; appends to state.data."""
+        c = self.config
+        it = state.iteration
         if state.policy is None:
             policy = self.exploration_policy(it)
         elif c.excite_policy:
@@ -144,40 +184,49 @@ class Learner:
                 f"iteration {it}: the station returned {len(new)} usable transitions"
             )
         state.data.append(new)
-        data = state.all_data
-        cost = self.cost(state)
-        timings["collect"] = time.perf_counter() - t0
+        return new
 
-        # 2. forward model
-        t0 = time.perf_counter()
+    def _retrain_forward_model(self, state: LearnerState, data: Transitions) -> ForwardModel:
+        """Step 2: the forward model refit on all data (state.forward_model)."""
+        c = self.config
         fm = state.forward_model or ForwardModel(c.forward_model, c.seed)
         fm.fit(
-            data, seed=iteration_seed(c.seed, it, "forward_model"), progress=self.progress_or_none,
+            data, seed=iteration_seed(c.seed, state.iteration, "forward_model"),
+            progress=self.progress_or_none,
             identification=len(state.data[0]),  # iteration 0: the exploration's collection
         )
         state.forward_model = fm
-        timings["forward_model"] = time.perf_counter() - t0
+        return fm
 
-        # 3. Q points from the new data
-        t0 = time.perf_counter()
-        q_seed = iteration_seed(c.seed, it, "q")
+    def _add_q_points(
+        self, state: LearnerState, new: Transitions, fm: ForwardModel, cost: QuadraticCost
+    ) -> GPQFunction:
+        """Step 3: the new data's Q points; in the first iteration they initialise Q
+        (targets: the immediate expected cost) and state.initial_policy."""
+        c = self.config
+        q_seed = iteration_seed(c.seed, state.iteration, "q")
         points = self.data_points(new, np.random.default_rng(q_seed))
-        if state.q is None:
-            q = GPQFunction(c.q, c.seed, cost, c.gamma, c.action_weights)
-            mu, cov = planning_prediction(fm, c.q, cost.pose_reference,
-                                          points[:, :STATE_DIM], points[:, STATE_DIM:])
-            immediate = cost.expected(mu, cov) + q.action_cost(points[:, STATE_DIM:])
-            q.initialise(points, immediate, seed=q_seed)
-            state.initial_policy = UCBPolicy.from_q(q, c.ucb)
-        else:
-            q = state.q
+        if state.q is not None:
             for x in points:
-                q.propose(x)
-        timings["q_points"] = time.perf_counter() - t0
+                state.q.propose(x)
+            return state.q
+        q = GPQFunction(c.q, c.seed, cost, c.gamma, c.action_weights)
+        mu, cov = planning_prediction(fm, c.q, cost.pose_reference,
+                                      points[:, :STATE_DIM], points[:, STATE_DIM:])
+        immediate = cost.expected(mu, cov) + q.action_cost(points[:, STATE_DIM:])
+        q.initialise(points, immediate, seed=q_seed)
+        state.initial_policy = UCBPolicy.from_q(q, c.ucb)
+        return q
 
-        # 4. sweeps on the new points, then the simulated episodes with the swept Q's
-        # greedy policy (the initialised-only Q's is myopic and runs the episodes off to
-        # the plank's ends, where Q is far from quadratic)
+    def _update_q(
+        self, q: GPQFunction, fm: ForwardModel, data: Transitions, cost: QuadraticCost,
+        it: int, timings: dict[str, float],
+    ) -> np.ndarray:
+        """Steps 4 and 5: sweeps on the new points, then the simulated episodes with the
+        swept Q's greedy policy (the initialised-only Q's is myopic and runs the episodes
+        off to the plank's ends, where Q is far from quadratic), then a refit of Q's mean
+        and hyperparameters on all points and the sweeps again. Returns the last targets;
+        adds the q_update and episodes times (s) to `timings`."""
         t0 = time.perf_counter()
         cap = self.target_cap(q, data, cost)
         self.sweep(q, fm, cap)
@@ -185,30 +234,11 @@ class Learner:
         t0 = time.perf_counter()
         self.simulate_episodes(q, fm, data, it)
         timings["episodes"] = time.perf_counter() - t0
-
-        # 5. refit Q's mean and hyperparameters on all points, sweep again
         t0 = time.perf_counter()
-        q.refit(seed=q_seed)
+        q.refit(seed=iteration_seed(self.config.seed, it, "q"))
         targets = self.sweep(q, fm, cap)
         timings["q_update"] += time.perf_counter() - t0
-
-        # 6. the new policy; canonicalise Q (rebuild from its saved arrays)
-        state.q = GPQFunction.from_arrays(q.to_arrays(), q.config, q.seed, q.counts)
-        state.policy = UCBPolicy.from_q(state.q, c.ucb)
-        state.iteration = it + 1
-        entry = {
-            "iteration": it,
-            "collected": len(new),
-            "total_data": len(data),
-            "collected_mean_cost": float(np.mean(self.task_cost(new.next_states))),
-            "q_points": state.q.size,
-            "q_counts": dict(q.counts),
-            "mean_target": float(np.mean(targets)),
-            "roll_gain": fm.roll_gain if np.isfinite(fm.roll_gain) else None,  # JSON: no nan
-            "timings": timings,
-        }
-        state.curve.append(entry)
-        return entry
+        return targets
 
     def data_points(self, new: Transitions, rng: np.random.Generator) -> np.ndarray:
         """Q points from collected pairs: each [s, a] with a projected onto the actions the
