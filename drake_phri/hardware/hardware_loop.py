@@ -42,10 +42,11 @@ from drake_phri.systems import ports
 from drake_phri.systems.safety_filter import SafetyFilter
 
 # s: the loop steps, and so handles the bus, at least this often (a C++ no-op update).
-# A DrakeLcm subscription holds one message between two handles, so in a flood every
-# message but the last of each step is lost on the way in; at the 2.5 ms the loop's own
-# events leave, a 5,000/s status flood drowned the robot's good statuses and the run
-# exited "robot_silent". 0.5 ms lets ~2,000 messages/s per channel through.
+# A DrakeLcm subscription holds one message per channel between two handles, so in a
+# flood all but one of each step's messages are lost on the way in, and at the 2.5 ms
+# between the loop's own events a flood of bad statuses leaves few of the robot's good
+# ones. 0.5 ms lets ~2,000 messages/s per channel through (docs/hardware_protocol.md,
+# "What reaches the controller").
 LCM_POLL_PERIOD = 0.0005
 
 

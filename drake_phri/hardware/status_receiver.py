@@ -45,12 +45,13 @@ LOG_WINDOW = 1.0  # s, receiver clock
 MAX_CLOCK_LEAD = 1.0
 # One outlier must not lock the real stream out. Two ways it could: an outlier inside the
 # lead is accepted, and every real message after it is old (old_utime) until the real
-# clock passes it (with a 1 s lead the channel went stale and the run exited 3); or the
-# sender's clock really jumped ahead (or the runner fell behind by more than the lead),
-# and every message runs ahead (bad_utime). Either way, this many consecutive rejected
-# messages that are consistent with each other (increasing, no faster than the local
-# clock + the lead; for old ones also later than the message accepted before the last)
-# re-anchor the channel on them (event "reanchored"). One outlier alone cannot.
+# clock passes it (up to the lead, 1 s, as long as the default lcm.silence_timeout: the
+# run would end silent); or the sender's clock really jumped ahead (or the runner fell
+# behind by more than the lead), and every message runs ahead (bad_utime). Either way,
+# this many consecutive rejected messages that are consistent with each other
+# (increasing, no faster than the local clock + the lead; for old ones also later than
+# the message accepted before the last) re-anchor the channel on them (event
+# "reanchored"). One outlier alone cannot.
 REANCHOR_COUNT = 3
 
 
@@ -128,7 +129,7 @@ class ReceiverState:
 
     def __deepcopy__(self, memo) -> ReceiverState:
         # Drake copies abstract state with deepcopy at every update: an immutable
-        # state can be shared (a real copy of 100 events cost ~0.4 ms per update).
+        # state can be shared, where a real copy costs time with every event kept.
         return self
 
 

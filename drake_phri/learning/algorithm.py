@@ -268,8 +268,8 @@ class Learner:
         search coordinates, those the search holds at 0 set to 0, clipped to the box. Q is
         a function of the actions the policy can take; collected commands also carry the
         exploration's pull-back and the SafetyFilter's clamp, which with the pivot search
-        lie off that set, and Q's GP then spent its fit telling the two kinds of point apart
-        (its x_dot lengthscale at the lower bound)."""
+        lie off that set: unprojected, Q's GP would spend its fit telling the two kinds of
+        point apart (docs/learning.md, the "Q points" row)."""
         s = self.config.search
         B, xi_v = search_coordinates(self.xi, s.pivot_arm, s.deviation_fraction)
         V = np.linalg.solve(B, np.atleast_2d(actions).T).T
