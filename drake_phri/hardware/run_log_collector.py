@@ -1,8 +1,9 @@
 """The run-hardware log's collector: decisions, the receiver's events and the
 SafetyFilter's changes into a DecisionLog, with LogTap, the LeafSystem that ticks it.
 
-    DecisionRecorder --row--> RunLogCollector --> EventFolder --> DecisionLog
-    LogTap (every command period) --tick--^  (reads the status receiver's state)
+    DecisionRecorder --row---> RunLogCollector ------------------> DecisionLog
+    LogTap ------------tick---> RunLogCollector --> EventFolder --> DecisionLog
+    (every command period)      (the receiver's events, SafetyFilter changes)
 """
 
 from __future__ import annotations
