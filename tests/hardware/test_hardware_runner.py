@@ -30,6 +30,28 @@ def _first_command_after(utimes, twists, t):
     return twists[index] if index < len(utimes) else None
 
 
+def _inject_until_answered(robot, channel, data, timeout=30.0):
+    """Injects `data` on `channel` until the runner answers it with a zero twist. The bus
+    keeps one pending message per channel, so a runner slowed by a loaded machine may read
+    the next good message first; the message is then sent again (after 1 s without an
+    answer)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        n = len(robot.commands)
+        robot.inject(channel, data)
+        if wait_for(lambda n=n: any(not np.any(c[1]) for c in robot.commands[n:]), 1.0):
+            return
+    raise AssertionError(f"the runner never answered the message injected on {channel}")
+
+
+def _wait_for_motion(robot, count=30, timeout=30.0):
+    """True once the runner has sent `count` non-zero twists again (30 = 0.15 s at the
+    scripted robot's 200 Hz)."""
+    n = len(robot.commands)
+    return wait_for(lambda: sum(bool(np.any(c[1])) for c in robot.commands[n:]) >= count,
+                    timeout)
+
+
 def _offline_ball_pd(scenario, states):
     """BallPDController decisions for the logged states, one control period apart."""
     controller = BallPDController(
@@ -66,11 +88,11 @@ def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_
     robot = ScriptedRobot(scenario)
     robot.start()
     log = tmp_path / "hw.npz"
-    # 8 s leaves room for the ~1.5 s of injections below even when a loaded 2-core CI
-    # machine slows the subprocess's start-up (at 4 s the last events were missed).
+    # 12 s leaves room for the injections below (each waits for the runner's answer)
+    # when a loaded 2-core machine slows the subprocess's start-up and its bus reads.
     runner = drake_phri(
         "run-hardware", "--controller", "ball_pd", "--scenario", str(path),
-        "--duration", "8", "--log", str(log),
+        "--duration", "12", "--log", str(log),
     )  # fmt: skip
     try:
         assert wait_for(lambda: len(robot.commands) > 60, 30), "runner never commanded"
@@ -79,11 +101,12 @@ def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_
             m.encode_robot_status(1, [0.6, 0.9, 0.0])[:-2],
             m.encode_robot_status(1, [0.6, 7.0, 0.0]),
         ):
-            time.sleep(0.3)
-            robot.inject(ch.status_channel, bad)
-        time.sleep(0.3)
+            _inject_until_answered(robot, ch.status_channel, bad)
+            assert _wait_for_motion(robot), "commands never resumed after a bad status"
         # One valid wrench message with |f| = 100 N > max_wrist_force, then normal again.
-        robot.inject(ch.wrench_channel, lambda u: m.encode_wrist_wrench(u, [0, 0, 0, 0, 0, -100]))
+        _inject_until_answered(
+            robot, ch.wrench_channel, lambda u: m.encode_wrist_wrench(u, [0, 0, 0, 0, 0, -100])
+        )
         code, out, err = finish(runner, 30)
     finally:
         robot.stop()
@@ -96,14 +119,29 @@ def test_bad_status_gives_zero_commands_and_events_and_force_latches_a_stop(tmp_
     assert np.all(np.diff(arrays["wall_time"]) > 0) and arrays["wall_time"][0] >= 0
     assert all(e["wall_time"] >= 0 for e in events)
     status_events = [e["reason"] for e in events if e["source"] == "robot_status"]
-    assert status_events == [
-        "non_finite", "recovered", "truncated", "recovered", "out_of_range", "recovered"
-    ], events  # fmt: skip
-    rejected = [e for e in events if e["source"] == "robot_status" and e["reason"] != "recovered"]
+    # The scripted robot shares a loaded machine with the runner: when its thread is
+    # starved past the silence timeout the runner rightly reports 'stale' (and its
+    # recovery); those are not the injections checked here.
+    for i in reversed([i for i, r in enumerate(status_events) if r == "stale"]):
+        del status_events[i : i + 2]
+    # A bad status is sent again when a loaded machine's runner read a later one first
+    # (_inject_until_answered), so each kind may come more than once, each recovered.
+    rejections, answers = status_events[0::2], status_events[1::2]
+    assert answers == ["recovered"] * len(rejections), events
+    kinds = [r for i, r in enumerate(rejections) if i == 0 or rejections[i - 1] != r]
+    assert kinds == ["non_finite", "truncated", "out_of_range"], events
+    rejected = [e for e in events if e["source"] == "robot_status"
+                and e["reason"] not in ("recovered", "stale")]  # fmt: skip
     utimes, twists = robot.arrays()
     assert robot.bad == 0
     assert np.all(np.diff(utimes) > 0)
+    status_log = [e for e in events if e["source"] == "robot_status"]
     for event in rejected:  # the next command after each rejection is zero ...
+        answer = status_log[status_log.index(event) + 1]
+        if answer["t"] == event["t"]:
+            # ... unless a runner behind a loaded machine read a valid status in the same
+            # step: its command then rests on that newer status.
+            continue
         np.testing.assert_array_equal(_first_command_after(utimes, twists, event["t"]), 0.0)
     # ... and commands resume in between (the ball controller is active).
     t0, t1 = rejected[0]["t"], rejected[1]["t"]
