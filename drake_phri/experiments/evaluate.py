@@ -17,96 +17,46 @@ it (mean and largest over the trials; also in --out's "arm_saturation").
 from __future__ import annotations
 
 import argparse
-import copy
+import dataclasses
 import sys
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from drake_phri.experiments.metrics import StepMetrics, step_metrics
+from drake_phri.experiments.controllers import (
+    LearnedPolicy,
+    parse_baseline,
+    parse_controller,
+)
+from drake_phri.experiments.metrics import StepMetrics
+from drake_phri.experiments.trials import Controller, StepTrial, make_trials, run_trial
 from drake_phri.learning.costs import QuadraticCost
-from drake_phri.learning.station import Policy
 from drake_phri.station.scenario import Scenario
 
-BASELINES = ("pd", "passive")
 
-
-@dataclass
-class StepTrial:
-    """One goal-step trial's draws."""
-
-    index: int
-    d_start: float
-    goal: float
-    human_seed: int
-    vision_seed: int
-
-
-def make_trials(n: int, seed: int = 0) -> list[StepTrial]:
-    """n seeded trials: d0 in [0.25, 0.4] and d1 in [0.6, 0.75], in a random direction."""
-    trials = []
-    for i in range(n):
-        rng = np.random.default_rng([seed, i])
-        lo, hi = rng.uniform(0.25, 0.4), rng.uniform(0.6, 0.75)
-        d0, d1 = (lo, hi) if rng.random() < 0.5 else (hi, lo)
-        trials.append(
-            StepTrial(i, float(d0), float(d1), int(rng.integers(2**31)), int(rng.integers(2**31)))
-        )
-    return trials
-
-
-def trial_scenario(base: Scenario, trial: StepTrial, step_time: float) -> Scenario:
-    sc = copy.deepcopy(base)
-    sc.ball.initial_d = trial.d_start
-    sc.ball.initial_d_dot = 0.0
-    sc.goal_steps = [[0.0, trial.d_start], [float(step_time), trial.goal]]
-    sc.human.seed = trial.human_seed
-    sc.vision.seed = trial.vision_seed
-    return sc
+class EvaluateError(ValueError):
+    """The evaluation cannot start with these inputs; the message says why."""
 
 
 def run_step_trial(
     base: Scenario,
-    controller: str | Policy,
+    controller: Controller | str,
     trial: StepTrial,
     cost: QuadraticCost,
     duration: float = 20.0,
     step_time: float = 1.0,
 ) -> tuple[StepMetrics, dict]:
-    """Runs one trial with a baseline name ('pd', 'passive') or a learning Policy.
-
-    The log is ClosedLoop.log's, plus on a simulated station the arm's torques per plant
-    step and "arm_saturation", the per-joint fraction of time at the effort limit
-    (simulate.ArmEffortRecorder)."""
-    from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator
-    from drake_phri.experiments.simulate import ArmEffortRecorder
-    from drake_phri.systems.q_policy_system import QPolicySystem
-
-    sc = trial_scenario(base, trial, step_time)
-    if isinstance(controller, Policy):
-        controller.reset(trial.index)
-        controller = QPolicySystem(controller, sc.control_period)
-    loop = build_closed_loop(sc, controller)
-    if not duration > 0:
-        raise ValueError(f"duration must be > 0 s, got {duration}")
-    # closed_loop.simulate_closed_loop's steps, with the effort recorder as monitor.
-    simulator = make_simulator(loop)
-    effort = None if sc.hardware else ArmEffortRecorder(loop, sc.time_step)
-    if effort is not None:
-        effort.attach(simulator)
-    simulator.Initialize()
-    simulator.AdvanceTo(duration)
-    simulator.AdvancePendingEvents()
-    log = loop.log(simulator.get_context(), events_done=True)
-    if effort is not None:
-        log.update(effort.arrays())
-    return step_metrics(log, trial.goal, step_time, cost), log
+    """One trial (trials.run_trial) of a controller variant, a learning Policy, or a
+    controller's command-line form ('pd', 'passive', a policy .npz path); returns its
+    StepMetrics and log (with the arm's torques on a simulated station)."""
+    if isinstance(controller, str):
+        controller = parse_controller(controller)
+    result = run_trial(base, controller, trial, duration, step_time, cost)
+    return result.metrics.step, result.log
 
 
 def evaluate_controllers(
     base: Scenario,
-    controllers: dict[str, str | Policy],
+    controllers: dict[str, Controller],
     trials: list[StepTrial],
     cost: QuadraticCost,
     duration: float = 20.0,
@@ -114,16 +64,17 @@ def evaluate_controllers(
     progress=None,
     saturation: dict[str, list[np.ndarray]] | None = None,
 ) -> dict[str, list[StepMetrics]]:
-    """Every controller on every trial; {name: [StepMetrics per trial]}. saturation, when
-    given, gets {name: [per-joint fraction of time at the effort limit, per trial]}."""
+    """Every controller on every trial (trials.run_trial); {name: [StepMetrics per trial]}.
+    saturation, when given, gets {name: [per-joint fraction of time at the effort limit,
+    per trial]}."""
     results: dict[str, list[StepMetrics]] = {name: [] for name in controllers}
     jobs = [(name, t) for name in controllers for t in trials]
     it = progress(jobs, desc="trials") if progress else jobs
     for name, t in it:
-        m, log = run_step_trial(base, controllers[name], t, cost, duration, step_time)
-        results[name].append(m)
-        if saturation is not None and "arm_saturation" in log:
-            saturation.setdefault(name, []).append(np.asarray(log["arm_saturation"]))
+        result = run_trial(base, controllers[name], t, duration, step_time, cost)
+        results[name].append(result.metrics.step)
+        if saturation is not None and "arm_saturation" in result.log:
+            saturation.setdefault(name, []).append(result.log["arm_saturation"])
     return results
 
 
@@ -214,48 +165,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import math
-
-    from drake_phri.learning.artifacts import ArtifactError, check_policy_xi, save_json
-    from drake_phri.learning.policy import UCBPolicy
-    from drake_phri.outputs import check_output_file
-    from drake_phri.station.scenario import ScenarioError, load_scenario
+    from drake_phri.learning.artifacts import ArtifactError, save_json
+    from drake_phri.station.scenario import ScenarioError
 
     try:
-        policy = UCBPolicy.load(args.policy)
-    except ArtifactError as err:
+        scenario_path, scenario, meta = _inputs(args)
+        controllers = {"learned": LearnedPolicy(str(args.policy))}
+        for name in [b for b in args.baselines.split(",") if b]:
+            controllers[name] = parse_baseline(name)
+    except (ScenarioError, ArtifactError, EvaluateError, ValueError) as err:
         print(f"drake-phri evaluate: {err}", file=sys.stderr)
         return 2
-    meta = _policy_meta(args.policy)
-    scenario_path = args.scenario or meta.get("scenario_path") or "diagrams/sim_default.yaml"
-    try:
-        scenario = load_scenario(scenario_path)
-        check_policy_xi(args.policy, policy.xi, scenario.command_limits.max_velocity)
-    except (ScenarioError, ArtifactError) as err:
-        print(f"drake-phri evaluate: {err}", file=sys.stderr)
-        return 2
-    if (args.trials < 1 or args.seed < 0 or not math.isfinite(args.duration)
-            or not args.duration > args.step_time >= 0):
-        print(
-            "drake-phri evaluate: need --trials >= 1, --seed >= 0 and a finite "
-            f"--duration > --step-time >= 0, got --trials {args.trials} --seed {args.seed} "
-            f"--duration {args.duration} --step-time {args.step_time}",
-            file=sys.stderr,
-        )
-        return 2
-    try:
-        check_output_file(args.out, "--out")
-    except ValueError as err:
-        print(f"drake-phri evaluate: {err}", file=sys.stderr)
-        return 2
-    baselines = [b for b in args.baselines.split(",") if b]
-    for b in baselines:
-        if b not in BASELINES:
-            print(f"drake-phri evaluate: unknown baseline '{b}' (pd, passive)", file=sys.stderr)
-            return 2
     cost = QuadraticCost(meta.get("cost_weights", (1.0, 0.2, 0.0)))
-    controllers: dict[str, str | Policy] = {"learned": policy}
-    controllers.update({b: b for b in baselines})
     progress = None
     if not args.no_progress:
         from tqdm import tqdm
@@ -274,37 +195,41 @@ def main(args: argparse.Namespace) -> int:
     if saturation_summary:
         print(format_saturation_table(saturation_summary))
     if args.out:
-        save_json(
-            args.out,
-            "evaluation",
-            _finite_json(
-                {
-                    "policy": str(args.policy),
-                    "scenario": str(scenario_path),
-                    "seed": args.seed,
-                    "trials": [t.__dict__ for t in trials],
-                    "summary": summary,
-                    "arm_saturation": saturation_summary,
-                    "per_trial": {k: [m.as_dict() for m in v] for k, v in results.items()},
-                }
-            ),
-        )
+        from drake_phri.experiments.report import to_jsonable
+
+        save_json(args.out, "evaluation", to_jsonable({
+            "policy": str(args.policy),
+            "scenario": str(scenario_path),
+            "seed": args.seed,
+            "trials": [dataclasses.asdict(t) for t in trials],
+            "summary": summary,
+            "arm_saturation": saturation_summary,
+            "per_trial": {k: [m.as_dict() for m in v] for k, v in results.items()},
+        }))
     return 0
 
 
-def _policy_meta(path: str | Path) -> dict:
-    from drake_phri.learning.artifacts import load_npz
+def _inputs(args: argparse.Namespace) -> tuple[str, Scenario, dict]:
+    """(scenario path, scenario, the policy's metadata), every input checked before a
+    trial runs: the policy file and its xi against the scenario, the sizes, --out."""
+    import math
 
-    _, meta = load_npz(path, "policy")
-    return meta
+    from drake_phri.learning.artifacts import check_policy_xi, load_npz
+    from drake_phri.learning.policy import UCBPolicy
+    from drake_phri.outputs import check_output_file
+    from drake_phri.station.scenario import load_scenario
 
-
-def _finite_json(obj):
-    """nan/inf -> None (JSON has no nan)."""
-    if isinstance(obj, dict):
-        return {k: _finite_json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite_json(v) for v in obj]
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
+    policy = UCBPolicy.load(args.policy)
+    _, meta = load_npz(args.policy, "policy")
+    scenario_path = args.scenario or meta.get("scenario_path") or "diagrams/sim_default.yaml"
+    scenario = load_scenario(scenario_path)
+    check_policy_xi(args.policy, policy.xi, scenario.command_limits.max_velocity)
+    if (args.trials < 1 or args.seed < 0 or not math.isfinite(args.duration)
+            or not args.duration > args.step_time >= 0):
+        raise EvaluateError(
+            "need --trials >= 1, --seed >= 0 and a finite "
+            f"--duration > --step-time >= 0, got --trials {args.trials} --seed {args.seed} "
+            f"--duration {args.duration} --step-time {args.step_time}"
+        )
+    check_output_file(args.out, "--out")
+    return scenario_path, scenario, meta

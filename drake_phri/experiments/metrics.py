@@ -103,6 +103,14 @@ class StepMetrics:
         return asdict(self)
 
 
+def ball_position(log: dict) -> np.ndarray:
+    """d per logged period: the true ball position when logged (simulation), else the
+    measured one in s."""
+    if "true_ball_state" in log:
+        return np.asarray(log["true_ball_state"], dtype=float)[:, 0]
+    return np.asarray(log["s"], dtype=float)[:, 4]
+
+
 def step_metrics(
     log: dict,
     goal: float,
@@ -118,11 +126,7 @@ def step_metrics(
     from d at the first sample at or after t_step.
     """
     t = np.asarray(log["t"], dtype=float)
-    d = (
-        np.asarray(log["true_ball_state"], dtype=float)[:, 0]
-        if "true_ball_state" in log
-        else (np.asarray(log["s"], dtype=float)[:, 4])
-    )
+    d = ball_position(log)
     k0 = int(np.searchsorted(t, t_step))
     d_start = float(d[min(k0, len(d) - 1)])
     force = mean_force(log["human_force"]) if "human_force" in log else float("nan")

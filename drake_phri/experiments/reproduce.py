@@ -221,7 +221,7 @@ def run_trial(scenario: Scenario, controller: str, trial, scale: Scale,
     a policy .npz path. With `cache` (a .npz path) a log saved there by the same trial
     (same scenario, trial, sizes and policy file contents) is reused, else it is saved."""
     from drake_phri.experiments.closed_loop import build_closed_loop, simulate_closed_loop
-    from drake_phri.experiments.evaluate import trial_scenario
+    from drake_phri.experiments.trials import trial_scenario
     from drake_phri.learning import artifacts
     from drake_phri.learning.policy import UCBPolicy
     from drake_phri.systems.q_policy_system import QPolicySystem
@@ -336,7 +336,7 @@ def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> 
     from pydrake.systems.analysis import Simulator
 
     from drake_phri.experiments.closed_loop import build_closed_loop
-    from drake_phri.experiments.evaluate import trial_scenario
+    from drake_phri.experiments.trials import trial_scenario
     from drake_phri.experiments.viewer import attach_partner_figure, start_meshcat
     from drake_phri.learning.policy import UCBPolicy
     from drake_phri.systems.q_policy_system import QPolicySystem
@@ -364,7 +364,7 @@ def record_replay(scenario: Scenario, policy_path: str, trial, scale: Scale) -> 
 # ---------------------------------------------------------------------- trials
 def make_step_trials(n: int, goal_from: float, goal_to: float, seed: int) -> list:
     """n trials of the same goal step, differing in the human's and the vision's seeds."""
-    from drake_phri.experiments.evaluate import StepTrial
+    from drake_phri.experiments.trials import StepTrial
 
     trials = []
     for i in range(n):

@@ -21,11 +21,19 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_phri.experiments.controllers import (
+    BASELINES,
+    ConstantCommand,
+    PassiveController,
+    PdController,
+    controller_system,
+)
 from drake_phri.experiments.viewer import DEFAULT_HOST
 from drake_phri.learning.artifacts import atomic_write_bytes
 from drake_phri.systems import ports
 
-CONTROLLERS = ("passive", "pd", "constant")
+SimulateController = PdController | PassiveController | ConstantCommand
+CONTROLLERS = ("passive", "pd", "constant")  # --controller's names
 LOG_PORTS = (*ports.STATION_OUTPUTS, ports.TRUE_BALL_STATE)
 PROGRESS_STEP = 1.0  # s of simulated time between progress updates
 
@@ -43,72 +51,6 @@ class SimulationResult:
     @property
     def realtime_factor(self) -> float:
         return self.duration / self.wall_time if self.wall_time > 0 else float("inf")
-
-
-class ArmEffortRecorder:
-    """A Simulator monitor that records the arm's motor torques at every plant step.
-
-    Row j is the plant step from t_j = j time_step: "arm_effort_requested" (7, N m) the
-    joint controller's output it used, "arm_effort" (7, N m) the actuation the plant
-    applied (its net actuation, clamped at the URDF effort limits). arrays() adds
-    "arm_effort_limit" (7) and "arm_saturation" (7): per joint the fraction of the steps,
-    i.e. of the simulated time, with the applied torque at its limit
-    (arm_load.saturation_fraction). Joint order: models.ARM_JOINTS. Recording reads
-    outputs only; the simulation is the same with or without it.
-    """
-
-    def __init__(self, loop, time_step: float) -> None:
-        from drake_phri.station import models
-        from drake_phri.station.arm_load import arm_effort_limits
-
-        self._station = loop.station
-        self._plant = loop.station.GetSubsystemByName("plant")
-        self._controller = loop.station.GetSubsystemByName("joint_controller")
-        arm = self._plant.GetModelInstanceByName(models.ARM_MODEL)
-        self._applied = self._plant.get_net_actuation_output_port(arm)
-        self._requested = self._controller.get_output_port_control()
-        self.limits = arm_effort_limits(self._plant, arm)
-        self._h = float(time_step)
-        self._last_step = -1
-        self.t: list[float] = []
-        self.requested: list[np.ndarray] = []
-        self.applied: list[np.ndarray] = []
-
-    def attach(self, simulator) -> None:
-        """Installs the recorder as `simulator`'s monitor (before Initialize)."""
-        simulator.set_monitor(self)
-
-    def __call__(self, root_context):
-        from pydrake.systems.framework import EventStatus
-
-        t = root_context.get_time()
-        k = int(round(t / self._h))
-        # At t = k h the plant's step from k h is still to come (events at t are handled
-        # at the start of the next Simulator step): what its actuation input reads now is
-        # what that step uses, and its sampled net actuation is what step k - 1 applied.
-        if k > self._last_step and abs(t - k * self._h) <= 1e-6 * self._h:
-            controller_context = self._controller.GetMyContextFromRoot(root_context)
-            plant_context = self._plant.GetMyContextFromRoot(root_context)
-            if k >= 1:
-                self.applied.append(np.array(self._applied.Eval(plant_context)))
-            self.t.append(k * self._h)
-            self.requested.append(np.array(self._requested.Eval(controller_context)))
-            self._last_step = k
-        return EventStatus.Succeeded()
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """The recorded steps (those the plant took) and the per-joint saturation."""
-        from drake_phri.station.arm_load import saturation_fraction
-
-        n = len(self.applied)
-        applied = np.array(self.applied).reshape(n, len(self.limits))
-        return {
-            "arm_effort_t": np.array(self.t[:n]),
-            "arm_effort_requested": np.array(self.requested[:n]).reshape(n, len(self.limits)),
-            "arm_effort": applied,
-            "arm_effort_limit": self.limits.copy(),
-            "arm_saturation": saturation_fraction(applied, self.limits),
-        }
 
 
 def format_saturation(saturation: np.ndarray, requested: np.ndarray | None = None) -> str:
@@ -137,23 +79,34 @@ def parse_command(text: str) -> np.ndarray:
     return np.array(values)
 
 
+def simulate_controller(name: str, command: np.ndarray | None = None) -> SimulateController:
+    """The variant of `--controller` NAME (one of CONTROLLERS); 'constant' takes the
+    `--command` [x_dot, z_dot, theta_dot]."""
+    if name == "constant":
+        if command is None:
+            raise ValueError("controller 'constant' needs a command [x_dot, z_dot, theta_dot]")
+        return ConstantCommand(tuple(np.asarray(command, dtype=float).reshape(-1)))
+    if name not in BASELINES:
+        raise ValueError(f"controller '{name}' is not one of {', '.join(CONTROLLERS)}")
+    return BASELINES[name]
+
+
 def run_simulation(
     scenario,
-    controller: str = "passive",
+    controller: SimulateController | str = BASELINES["passive"],
     duration: float = 20.0,
     meshcat=None,
     record: str | Path | None = None,
     log: str | Path | None = None,
-    command: np.ndarray | None = None,
     realtime_rate: float = 0.0,
     goal_steps: list[list[float]] | None = None,
     progress: Callable[[float], object] | None = None,
 ) -> SimulationResult:
     """Simulates the closed loop under a controller for `duration` s.
 
-    controller: "passive" (PassiveRobot), "pd" (BallPDController) or "constant"
-      (`command`, clamped to scenario.command_limits by the SafetyFilter and the
-      station).
+    controller: PassiveController() (PassiveRobot), PdController() (BallPDController) or
+      ConstantCommand(velocity) (clamped to scenario.command_limits by the SafetyFilter
+      and the station); or the name of a baseline, 'passive' or 'pd'.
     meshcat: a pydrake Meshcat to draw in (None: none, unless `record` needs one); with a
       human partner it draws the partner's figure too (viewer.attach_partner_figure).
     record: path of a standalone HTML replay (Meshcat recording), written atomically.
@@ -169,28 +122,20 @@ def run_simulation(
     progress: called with the simulated seconds of each step of at most PROGRESS_STEP s
       (e.g. a tqdm bar's update); the simulation is the same with or without it.
     """
-    from pydrake.systems.primitives import ConstantVectorSource
-
+    from drake_phri.experiments.arm_effort import ArmEffortRecorder
     from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator, save_log
     from drake_phri.experiments.viewer import attach_partner_figure, start_meshcat
 
     if scenario.hardware:
         raise ValueError("simulate needs a simulated scenario (scenario.hardware is true)")
-    if controller not in CONTROLLERS:
-        raise ValueError(f"controller '{controller}' is not one of {', '.join(CONTROLLERS)}")
+    if isinstance(controller, str):
+        controller = simulate_controller(controller)
     if not duration > 0:
         raise ValueError(f"duration must be > 0, got {duration}")
-    system = controller
-    if controller == "constant":
-        if command is None:
-            raise ValueError("controller 'constant' needs a command [x_dot, z_dot, theta_dot]")
-        u = np.asarray(command, dtype=float).reshape(-1)
-        if u.shape != (3,):
-            raise ValueError(f"command needs 3 values, got {u.shape[0]}")
-        system = ConstantVectorSource(u)
     if record is not None and meshcat is None:
         meshcat = start_meshcat()
 
+    system = controller_system(controller, scenario)
     loop = build_closed_loop(scenario, system, goal_steps=goal_steps, meshcat=meshcat)
     simulator = make_simulator(loop, realtime_rate)
     effort = ArmEffortRecorder(loop, scenario.time_step)
@@ -202,6 +147,21 @@ def run_simulation(
         visualizer = loop.station.GetSubsystemByName("meshcat_visualizer")
         visualizer.StartRecording()
     simulator.Initialize()
+    wall = _advance(simulator, duration, progress)
+    result = _result(loop, simulator.get_context(), duration, wall)
+    result.log.update(effort.arrays())
+    if visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+        atomic_write_bytes(record, meshcat.StaticHtml().encode("utf-8"))
+    if log is not None:
+        save_log(result.log, log)
+    return result
+
+
+def _advance(simulator, duration: float, progress: Callable[[float], object] | None) -> float:
+    """Advances an initialized simulator to `duration` (in steps of PROGRESS_STEP s with
+    `progress`), then handles the decision at t = duration; returns the wall time (s)."""
     start = time.perf_counter()
     if progress is None:
         simulator.AdvanceTo(duration)
@@ -213,9 +173,11 @@ def run_simulation(
             progress(target - done)
             done = target
     simulator.AdvancePendingEvents()  # the decision at t = duration
-    wall = time.perf_counter() - start
+    return time.perf_counter() - start
 
-    context = simulator.get_context()
+
+def _result(loop, context, duration: float, wall: float) -> SimulationResult:
+    """The final station outputs (LOG_PORTS) and the closed-loop log at `context`."""
     station_context = loop.station.GetMyContextFromRoot(context)
     final = {
         name: np.array(loop.station.GetOutputPort(name).Eval(station_context))
@@ -223,13 +185,6 @@ def run_simulation(
     }
     result = SimulationResult(duration=duration, wall_time=wall, final=final)
     result.log = loop.log(context, events_done=True)
-    result.log.update(effort.arrays())
-    if visualizer is not None:
-        visualizer.StopRecording()
-        visualizer.PublishRecording()
-        atomic_write_bytes(record, meshcat.StaticHtml().encode("utf-8"))
-    if log is not None:
-        save_log(result.log, log)
     return result
 
 
@@ -274,26 +229,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import math
     import sys
 
-    from drake_phri.outputs import check_output_file
-    from drake_phri.station.scenario import ScenarioError, load_scenario
+    from drake_phri.station.scenario import ScenarioError
 
     try:
-        scenario = load_scenario(args.scenario)
-        command = parse_command(args.command) if args.command is not None else None
-        goal_steps = None
-        if args.goal_steps is not None:
-            from drake_phri.experiments.closed_loop import parse_goal_steps
-
-            goal_steps = parse_goal_steps(args.goal_steps)
-        if not (math.isfinite(args.duration) and args.duration > 0):
-            raise ValueError(f"--duration must be a finite number > 0 s, got {args.duration}")
-        check_output_file(args.record, "--record")
-        check_output_file(args.log, "--log")
-        if args.controller == "constant" and command is None:
-            raise ValueError("--controller constant needs --command 'x_dot,z_dot,theta_dot'")
+        scenario, controller, goal_steps = _inputs(args)
     except (ScenarioError, ValueError) as err:
         print(f"drake-phri simulate: {err}", file=sys.stderr)
         return 2
@@ -312,18 +253,9 @@ def main(args: argparse.Namespace) -> int:
     bar = tqdm(total=args.duration, unit="sim s", desc="simulate", disable=None,
                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
     try:
-        result = run_simulation(
-            scenario,
-            args.controller,
-            args.duration,
-            meshcat=meshcat,
-            record=args.record,
-            log=args.log,
-            command=command,
-            realtime_rate=rate,
-            goal_steps=goal_steps,
-            progress=bar.update,
-        )
+        result = run_simulation(scenario, controller, args.duration, meshcat=meshcat,
+                                record=args.record, log=args.log, realtime_rate=rate,
+                                goal_steps=goal_steps, progress=bar.update)
     except ValueError as err:
         print(f"drake-phri simulate: {err}", file=sys.stderr)
         return 2
@@ -344,3 +276,27 @@ def main(args: argparse.Namespace) -> int:
     if args.log:
         print(f"wrote {args.log}")
     return 0
+
+
+def _inputs(args: argparse.Namespace):
+    """(scenario, controller variant, goal steps or None) from the command line, every
+    input checked before the run."""
+    import math
+
+    from drake_phri.outputs import check_output_file
+    from drake_phri.station.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    command = parse_command(args.command) if args.command is not None else None
+    goal_steps = None
+    if args.goal_steps is not None:
+        from drake_phri.experiments.closed_loop import parse_goal_steps
+
+        goal_steps = parse_goal_steps(args.goal_steps)
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ValueError(f"--duration must be a finite number > 0 s, got {args.duration}")
+    check_output_file(args.record, "--record")
+    check_output_file(args.log, "--log")
+    if args.controller == "constant" and command is None:
+        raise ValueError("--controller constant needs --command 'x_dot,z_dot,theta_dot'")
+    return scenario, simulate_controller(args.controller, command), goal_steps

@@ -68,7 +68,7 @@ class PartnerFigureMonitor:
     sets the figure's context time to the simulation's and forces its publish: the
     figure is drawn from the same state as the visualizer's frame, and recorded at the
     same time. It reads outputs only. `then` (optional) is another monitor, called
-    first (e.g. simulate's ArmEffortRecorder); its status is returned.
+    first (e.g. arm_effort.ArmEffortRecorder); its status is returned.
     """
 
     def __init__(

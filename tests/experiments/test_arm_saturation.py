@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drake_phri import cli
+from drake_phri.experiments.controllers import PdController
 from drake_phri.experiments.evaluate import (
     StepTrial,
     evaluate_controllers,
@@ -66,7 +67,7 @@ def test_evaluate_collects_saturation_per_trial():
     sc = load_scenario("sim_equal_partner")
     trial = StepTrial(0, 0.3, 0.7, human_seed=1, vision_seed=1)
     saturation: dict = {}
-    evaluate_controllers(sc, {"pd": "pd"}, [trial], QuadraticCost(), 2.0, 0.5,
+    evaluate_controllers(sc, {"pd": PdController()}, [trial], QuadraticCost(), 2.0, 0.5,
                          saturation=saturation)
     (fractions,) = saturation["pd"]
     assert fractions.shape == (7,)
