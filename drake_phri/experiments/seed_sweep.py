@@ -30,16 +30,14 @@ logged control periods after the step (the log has one row per control period, s
 the mean of c(s) over them); force stop = the SafetyFilter latched a FORCE_STOP.
 
 Printed per scenario: a markdown table (one row per training seed) and verdict lines
-computed from the numbers (rules in `verdicts`).
+computed from the numbers (sweep_verdicts.py, rules in `verdicts`).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
-import math
 import os
 import sys
 from collections.abc import Sequence
@@ -47,6 +45,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from drake_phri.experiments.sweep_verdicts import scenario_markdown, seed_row, verdicts
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENARIO = ROOT / "diagrams" / "sim_equal_partner.yaml"
@@ -56,13 +56,6 @@ DURATION = 20.0  # s per trial
 STEP_TIME = 1.0  # s, when the goal steps
 RESULTS_FILE = "sweep_results.json"
 CACHE_KIND = "seed_sweep_job"
-
-# criteria (verdict lines)
-PD_MARGIN = 1.05  # learned median return at most 5 % above PD's
-MAX_OVERSHOOT = 10.0  # %
-SETTLED_SHARE = 0.9  # of the seeds: every trial settled
-BEATS_SHARE = 0.9  # of the seeds: learned beats init and passive by > 1 SE
-CURVE_SHARE = 0.8  # of the seeds: the learning curve falls
 
 
 class SweepError(ValueError):
@@ -78,32 +71,27 @@ def _quiet() -> None:
     logging.getLogger("drake_phri.safety").setLevel(logging.ERROR)
 
 
-def trial_record(m, log: dict, step_time: float = STEP_TIME) -> dict:
-    """One trial's numbers (see the module docstring) from its StepMetrics and log."""
-    from drake_phri.systems.safety_filter import SafetyStatus
-
-    periods = int(np.count_nonzero(np.asarray(log["t"]) >= step_time))
-    status = np.asarray(log["safety_status"])
+def trial_record(m) -> dict:
+    """One trial's numbers (see the module docstring) from its trials.TrialMetrics; the
+    keys of the cached JSON."""
     return {
-        "return": float(m.trial_return),
-        "settled": bool(np.isfinite(m.settled_within)),
-        "overshoot": float(m.overshoot),
-        "cost_per_period": float(m.trial_return) / max(periods, 1),
-        "force_stop": bool(np.any(status == SafetyStatus.FORCE_STOP)),
+        "return": float(m.step.trial_return),
+        "settled": bool(np.isfinite(m.step.settled_within)),
+        "overshoot": float(m.step.overshoot),
+        "cost_per_period": m.cost_per_period,
+        "force_stop": m.force_stop,
     }
 
 
 def evaluate(scenario, controller, n_trials: int, duration: float = DURATION) -> list[dict]:
-    """trial_record of one controller (a Policy, 'pd' or 'passive') per trial of
-    make_trials(n_trials, 0)."""
-    from drake_phri.experiments.evaluate import make_trials, run_step_trial
+    """trial_record of one controller (trials.Controller: a variant or a Policy) per trial
+    of make_trials(n_trials, 0) (trials.run_trials)."""
+    from drake_phri.experiments.trials import make_trials, run_trials
     from drake_phri.learning.costs import QuadraticCost
 
-    out = []
-    for trial in make_trials(n_trials, 0):
-        m, log = run_step_trial(scenario, controller, trial, QuadraticCost(), duration, STEP_TIME)
-        out.append(trial_record(m, log))
-    return out
+    results = run_trials(scenario, controller, make_trials(n_trials, 0), duration, STEP_TIME,
+                         QuadraticCost())
+    return [trial_record(r.metrics) for r in results]
 
 
 def training_config(config_path: str | None, seed: int):
@@ -119,8 +107,8 @@ def train_job(scenario_path: str, config_path: str | None, seed: int, iterations
     """Algorithm 1 at one seed in `folder` (resumed), then the initialised-only and every
     iteration's policy on the trials; the results are cached in folder/RESULTS_FILE."""
     _quiet()
+    from drake_phri.experiments.controllers import LearnedPolicy
     from drake_phri.experiments.train import TrainingRun
-    from drake_phri.learning.policy import UCBPolicy
     from drake_phri.station.scenario import load_scenario
 
     scenario = load_scenario(scenario_path)
@@ -131,8 +119,8 @@ def train_job(scenario_path: str, config_path: str | None, seed: int, iterations
     results = {
         "init": evaluate(scenario, state.initial_policy, n_trials, duration),
         "iterations": [
-            evaluate(scenario, UCBPolicy.load(out / f"iter_{k:03d}" / "policy.npz"), n_trials,
-                     duration)
+            evaluate(scenario, LearnedPolicy(str(out / f"iter_{k:03d}" / "policy.npz")),
+                     n_trials, duration)
             for k in range(iterations)
         ],
         "model_lqr": None,
@@ -161,9 +149,10 @@ def baseline_job(scenario_path: str, name: str, n_trials: int, duration: float, 
                  key: str) -> list[dict]:
     """One baseline ('pd' or 'passive') on the trials, cached in `path`."""
     _quiet()
+    from drake_phri.experiments.controllers import parse_baseline
     from drake_phri.station.scenario import load_scenario
 
-    results = evaluate(load_scenario(scenario_path), name, n_trials, duration)
+    results = evaluate(load_scenario(scenario_path), parse_baseline(name), n_trials, duration)
     _save_cache(Path(path), key, results)
     return results
 
@@ -171,17 +160,16 @@ def baseline_job(scenario_path: str, name: str, n_trials: int, duration: float, 
 # ---------------------------------------------------------------------- cache
 def job_key(**fields: Any) -> str:
     """SHA-256 of everything a job's results depend on (plus the package's code)."""
-    from drake_phri.experiments.reproduce import code_fingerprint
+    from drake_phri.experiments.cache_keys import content_key
 
-    body = {**fields, "code": code_fingerprint()}
-    return hashlib.sha256(json.dumps(body, sort_keys=True, default=str).encode()).hexdigest()
+    return content_key(fields)
 
 
 def _save_cache(path: Path, key: str, results: Any) -> None:
-    from drake_phri.experiments.report import _atomic_write_text, to_jsonable
+    from drake_phri.experiments.report_metrics import atomic_write_text, to_jsonable
 
     body = {"kind": CACHE_KIND, "key": key, "results": to_jsonable(results)}
-    _atomic_write_text(path, json.dumps(body, allow_nan=False) + "\n")
+    atomic_write_text(path, json.dumps(body, allow_nan=False) + "\n")
 
 
 def _load_cache(path: Path, key: str) -> Any | None:
@@ -208,7 +196,7 @@ def _nan_back(v: Any) -> Any:
 def plan(scenarios: Sequence[str], seeds: Sequence[int], trials: int, iterations: int,
          config: str | None, out: Path, duration: float) -> list[dict]:
     """One entry per job: {scenario, kind ('train' | baseline), seed, path, key, args}."""
-    from drake_phri.experiments.evaluate import make_trials
+    from drake_phri.experiments.trials import make_trials
     from drake_phri.learning.config import config_to_dict
     from drake_phri.station.scenario import load_scenario, scenario_to_dict
 
@@ -297,191 +285,16 @@ def sweep(scenarios: Sequence[str | Path] = (DEFAULT_SCENARIO,),
     for stem, sc in by_scenario.items():
         sc["rows"] = [seed_row(seed, r, sc["baselines"]) for seed, r in sc["seeds"].items()]
         sc["verdicts"] = verdicts(sc)
-        sc["table"] = scenario_markdown(stem, sc, config)
+        sc["table"] = scenario_markdown(stem, sc, config, STEP_TIME)
         parts.append(sc["table"])
     return {"scenarios": by_scenario, "markdown": "\n".join(parts),
             "jobs": {"total": len(planned), "cached": sum(c for _, c in results)}}
 
 
-# ---------------------------------------------------------------------- statistics
-def paired(other: Sequence[float], learned: Sequence[float]) -> tuple[float, float]:
-    """(mean, SE) of other - learned over the same trials; SE = std(ddof=1) / sqrt(n)
-    (0 for a single trial, whose difference is then compared with 0)."""
-    d = np.asarray(other, dtype=float) - np.asarray(learned, dtype=float)
-    se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
-    return float(d.mean()), se
-
-
-def beats(other: Sequence[float], learned: Sequence[float]) -> bool:
-    """learned is lower than other: the paired difference other - learned has mean > SE."""
-    mean, se = paired(other, learned)
-    return bool(mean > se)
-
-
-def curve_falls(costs: Sequence[Sequence[float]]) -> bool:
-    """For each k >= 1 the mean of costs[k] (per trial) is not above costs[k - 1]'s by more
-    than one SE of the paired difference."""
-    for k in range(1, len(costs)):
-        mean, se = paired(costs[k], costs[k - 1])
-        if mean > se:
-            return False
-    return True
-
-
-def curve_changes(costs: Sequence[Sequence[float]]) -> list[tuple[float, float]]:
-    """For each k >= 1: (mean, SE) of the paired change costs[k] - costs[k - 1] over the
-    trials, in % of costs[k - 1]'s mean (what curve_falls tests, with its size)."""
-    out = []
-    for k in range(1, len(costs)):
-        mean, se = paired(costs[k], costs[k - 1])
-        ref = float(np.mean(costs[k - 1]))
-        out.append((100.0 * mean / ref, 100.0 * se / ref) if ref else (math.nan, math.nan))
-    return out
-
-
-def _col(records: list[dict], key: str) -> np.ndarray:
-    return np.array([r[key] for r in records], dtype=float)
-
-
-def seed_row(seed: int, res: dict, baselines: dict[str, list[dict]]) -> dict:
-    """One table row: medians, settled, overshoot, the paired tests and the curve."""
-    learned, init = res["iterations"][-1], res["init"]
-    ret = _col(learned, "return")
-    costs = [_col(it, "cost_per_period") for it in res["iterations"]]
-    return {
-        "seed": int(seed),
-        "learned_median": float(np.median(ret)),
-        "init_median": float(np.median(_col(init, "return"))),
-        "pd_median": float(np.median(_col(baselines["pd"], "return"))),
-        "passive_median": float(np.median(_col(baselines["passive"], "return"))),
-        "model_lqr_median": (float(np.median(_col(res["model_lqr"], "return")))
-                             if res.get("model_lqr") else None),
-        "settled": int(sum(r["settled"] for r in learned)),
-        "n": len(learned),
-        "max_overshoot": float(np.nanmax(_col(learned, "overshoot"))),
-        "force_stops": int(sum(r["force_stop"] for r in learned + init)),
-        "beats_init": beats(_col(init, "return"), ret),
-        "beats_passive": beats(_col(baselines["passive"], "return"), ret),
-        "curve_falls": curve_falls(costs),
-        "curve": [float(c.mean()) for c in costs],
-        "curve_changes": curve_changes(costs),
-    }
-
-
-# ---------------------------------------------------------------------- verdicts
-def _verdict(key: str, holds: bool, text: str, **numbers: Any) -> dict:
-    return {"key": key, "holds": bool(holds), "text": f"({key}) {text}: "
-            + ("holds" if holds else "fails"), **numbers}
-
-
-def verdicts(sc: dict) -> list[dict]:
-    """The criteria on one scenario's numbers:
-    (a) the median over all seeds x trials of the learned return is at most 5 % above PD's
-        median (ratio <= 1.05; below PD is fine);
-    (b) seeds whose every learned trial settled >= 0.9 x seeds;
-    (c) the max learned overshoot over all seeds and trials <= 10 %;
-    (d) seeds where learned beats init and beats passive by > 1 SE >= 0.9 x seeds;
-    (e) seeds whose learning curve falls >= 0.8 x seeds;
-    and, for a scenario other than the equal partner: (f) every learned trial settled,
-    (g) the learned median is below passive's, (h) at most 5 % above PD's, or below PD's
-    when PD does not settle every trial."""
-    rows, base = sc["rows"], sc["baselines"]
-    n = len(rows)
-    learned = [r for res in sc["seeds"].values() for r in res["iterations"][-1]]
-    med = float(np.median(_col(learned, "return")))
-    pd_med = float(np.median(_col(base["pd"], "return")))
-    pa_med = float(np.median(_col(base["passive"], "return")))
-    ratio = med / pd_med if pd_med > 0 else float("inf")
-    max_os = max(r["max_overshoot"] for r in rows)
-
-    def seeds_where(key: str, k: int, share: float, what: str) -> dict:
-        return _verdict(key, k >= share * n - 1e-9, f"{what}: {k} of {n} (criterion >= "
-                        f"{share:g} x {n} = {share * n:g})", count=k, seeds=n)
-
-    out = [
-        _verdict("a", ratio <= PD_MARGIN, f"median learned return {med:.3f} vs PD's "
-                 f"{pd_med:.3f} over all seeds x trials: ratio {ratio:.3f} (criterion: at "
-                 f"most {PD_MARGIN:.2f}, i.e. within 5 % of PD or below)",
-                 learned_median=med, pd_median=pd_med, ratio=ratio),
-        seeds_where("b", sum(r["settled"] == r["n"] for r in rows), SETTLED_SHARE,
-                    "seeds where every learned trial settled"),
-        _verdict("c", max_os <= MAX_OVERSHOOT, f"max learned overshoot over all seeds "
-                 f"{max_os:.1f} % (criterion <= {MAX_OVERSHOOT:g} %)", max_overshoot=max_os),
-        seeds_where("d", sum(r["beats_init"] and r["beats_passive"] for r in rows),
-                    BEATS_SHARE, "seeds where learned beats init and passive by > 1 SE"),
-        seeds_where("e", sum(r["curve_falls"] for r in rows), CURVE_SHARE,
-                    "seeds whose learning curve falls"),
-    ]
-    if not sc["equal_partner"]:
-        out += _other_partner_verdicts(learned, base, med, pd_med, pa_med, ratio)
-    return out
-
-
-def _other_partner_verdicts(learned, base, med, pd_med, pa_med, ratio) -> list[dict]:
-    settled = sum(r["settled"] for r in learned)
-    pd_settles = all(r["settled"] for r in base["pd"])
-    out = [
-        _verdict("f", settled == len(learned), f"learned trials settled: {settled} of "
-                 f"{len(learned)} (criterion: all)", settled=settled, trials=len(learned)),
-        _verdict("g", med < pa_med, f"median learned return {med:.3f} below passive's "
-                 f"{pa_med:.3f}", passive_median=pa_med),
-    ]
-    if pd_settles:
-        out.append(_verdict("h", ratio <= PD_MARGIN, f"median learned return at most 5 % "
-                            f"above PD's (ratio {ratio:.3f}; PD settled every trial)"))
-    else:
-        n_pd = sum(r["settled"] for r in base["pd"])
-        out.append(_verdict("h", med < pd_med, f"median learned return {med:.3f} below PD's "
-                            f"{pd_med:.3f} (PD settled {n_pd} of {len(base['pd'])} trials)"))
-    return out
-
-
-# ---------------------------------------------------------------------- markdown
-TABLE_HEAD = ("| training seed | learned (final) | initialised-only | model LQR | PD | "
-              "passive | learned settled | learned max overshoot (%) | force stops | beats init | "
-              "beats passive | curve falls | learned cost per period by iteration | "
-              "change by iteration (% of the previous +- paired SE) |")
-
-
-def _yn(b: bool) -> str:
-    return "yes" if b else "no"
-
-
-def scenario_markdown(stem: str, sc: dict, config: str | None) -> str:
-    """The scenario's table and verdict lines."""
-    lines = [
-        f"### {stem} (`{sc['path']}`)", "",
-        f"{len(sc['rows'])} training seeds x {sc['trials']} trials (make_trials"
-        f"({sc['trials']}, 0), goal step at {STEP_TIME:g} s), {sc['iterations']} iterations, "
-        f"learning config `{config or 'defaults'}`. Returns: median over trials of the sum "
-        "of c(s_k) after the step (lower is better); model LQR: the LQR of the last "
-        "iteration's learned physics mean with Q's cost (learning/model_lqr.py, a baseline: "
-        "the same model and cost as Q, solved exactly); cost per period: mean over trials of "
-        "the mean c(s) after the step, per iteration's policy; force stops: learned + "
-        "initialised-only trials.", "",
-        TABLE_HEAD, "|" + "---|" * TABLE_HEAD.count(" | ") + "---|",
-    ]
-    for r in sc["rows"]:
-        lines.append(
-            f"| {r['seed']} | {r['learned_median']:.3f} | {r['init_median']:.3f} | "
-            + ("n/a" if r["model_lqr_median"] is None else f"{r['model_lqr_median']:.3f}")
-            + " | "
-            f"{r['pd_median']:.3f} | {r['passive_median']:.3f} | {r['settled']}/{r['n']} | "
-            f"{r['max_overshoot']:.1f} | {r['force_stops']} | {_yn(r['beats_init'])} | "
-            f"{_yn(r['beats_passive'])} | {_yn(r['curve_falls'])} | "
-            + " → ".join(f"{c:.4g}" for c in r["curve"]) + " | "
-            + (", ".join(f"{m:+.2f} +- {e:.2f}" for m, e in r["curve_changes"]) or "n/a")
-            + " |"
-        )
-    lines.append("")
-    lines += [f"- {v['text']}" for v in sc["verdicts"]]
-    return "\n".join(lines) + "\n"
-
-
 # ---------------------------------------------------------------------- CLI
 def main(argv: list[str] | None = None) -> int:
     from drake_phri.experiments.cluster import ClusterError, check_backend
-    from drake_phri.experiments.report import _atomic_write_text
+    from drake_phri.experiments.report_metrics import atomic_write_text
     from drake_phri.experiments.train import TrainingError
     from drake_phri.learning.artifacts import ArtifactError
     from drake_phri.station.scenario import ScenarioError
@@ -523,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(result["markdown"])
     if args.markdown:
-        _atomic_write_text(Path(args.markdown), result["markdown"])
+        atomic_write_text(Path(args.markdown), result["markdown"])
     return 0
 
 

@@ -14,8 +14,10 @@ import pytest
 from matplotlib.image import imread
 from scipy import stats
 
+from drake_phri.experiments import claims as cl
 from drake_phri.experiments import figures
 from drake_phri.experiments import report as rep
+from drake_phri.experiments import report_metrics as rm
 from drake_phri.experiments.forward_model_eval import (
     GAUSSIAN_COVERAGE,
     calibration,
@@ -24,13 +26,10 @@ from drake_phri.experiments.forward_model_eval import (
     prediction_metrics,
     smse,
 )
-from drake_phri.experiments.reproduce import (
-    SCALES,
-    force_statistics,
-    goal_step_of,
-    make_step_trials,
-    trial_metrics,
-)
+from drake_phri.experiments.paper_experiments import force_statistics
+from drake_phri.experiments.reproduce_config import SCALES, goal_step_of
+from drake_phri.experiments.trials import make_step_trials, trial_metrics
+from drake_phri.learning.costs import PAPER_WEIGHTS, QuadraticCost
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
 from drake_phri.learning.vectors import MODELLED
@@ -190,27 +189,34 @@ def test_trial_metrics_on_a_hand_made_log():
     status[7:] = 4  # FORCE_STOP from t = 1.75 s
     log = {"t": t, "s": s, "true_ball_state": np.column_stack([d, 0 * d]),
            "safety_status": status}
-    scale = dataclasses.replace(SCALES["smoke"], step_time=0.75)
     trial = make_step_trials(1, 0.3, 0.7, 0)[0]
-    m = trial_metrics(log, trial, scale)
-    assert m["overshoot"] == pytest.approx(25.0)  # 0.1 beyond a 0.4 step
-    assert m["settling_time"] == pytest.approx(2.0 - 0.75)  # inside 0.7 +- 0.02 from t = 2
-    assert m["safety_stop_time"] == pytest.approx(1.75)
+    cost = QuadraticCost(PAPER_WEIGHTS)
+    m = trial_metrics(log, trial, 0.75, cost)
+    assert m.overshoot == pytest.approx(25.0)  # 0.1 beyond a 0.4 step
+    assert m.settling_time == pytest.approx(2.0 - 0.75)  # inside 0.7 +- 0.02 from t = 2
+    assert m.safety_stop_time == pytest.approx(1.75)
+    assert m.force_stop is True and m.periods_after_step == 9  # t = 0.75 .. 2.75
+    assert m.cost_per_period == pytest.approx(m.step.trial_return / 9)
     status[:] = 1  # CLAMPED is not a stop
-    assert math.isnan(trial_metrics(log, trial, scale)["safety_stop_time"])
+    m = trial_metrics(log, trial, 0.75, cost)
+    assert math.isnan(m.safety_stop_time) and m.force_stop is False
     # the ball drifted to 0.5 before the step: overshoot still of the nominal 0.4 step
     d[:4] = 0.5
     log["true_ball_state"] = np.column_stack([d, 0 * d])
-    m = trial_metrics(log, trial, scale)
-    assert m["overshoot"] == pytest.approx(25.0)
-    assert m["overshoot_measured_start"] == pytest.approx(50.0)  # 0.1 of 0.2
-    assert m["reached_goal"] is True
+    m = trial_metrics(log, trial, 0.75, cost)
+    assert m.overshoot == pytest.approx(25.0)
+    assert m.step.overshoot == pytest.approx(50.0)  # measured start: 0.1 of 0.2
+    assert m.reached_goal is True
     # a ball that never gets within 5 % of the step of the goal has no overshoot
     d[:] = np.linspace(0.3, 0.67, 12)
     log["true_ball_state"] = np.column_stack([d, 0 * d])
-    m = trial_metrics(log, trial, scale)
-    assert m["reached_goal"] is False and math.isnan(m["overshoot"])
-    assert math.isnan(m["settling_time"])
+    m = trial_metrics(log, trial, 0.75, cost)
+    assert m.reached_goal is False and math.isnan(m.overshoot)
+    assert math.isnan(m.settling_time)
+    # without the true ball state (a hardware log) d is the measured one in s: the first d
+    del log["true_ball_state"]
+    m = trial_metrics(log, trial, 0.75, cost)
+    assert m.reached_goal is True and m.overshoot == pytest.approx(25.0)
 
 
 def test_scales_grow():
@@ -226,82 +232,84 @@ def test_scales_grow():
 
 # ---------------------------------------------------------------------- summaries and claims
 def test_summary_and_compare():
-    s = rep.summary([1.0, 2.0, np.nan, 3.0])
+    s = cl.summary([1.0, 2.0, np.nan, 3.0])
     assert s["mean"] == 2.0 and s["std"] == pytest.approx(1.0) and s["n"] == 3
     assert s["n_missing"] == 1 and s["values"][2] is None
-    assert rep.summary([np.nan])["mean"] is None
-    lo, hi = rep.summary([1.0, 1.2, 0.8]), rep.summary([5.0, 5.2, 4.8])
-    assert rep.compare_lower(lo, hi)["lower"] is True
-    assert rep.compare_lower(hi, lo)["lower"] is False
-    close = rep.summary([1.1, 1.3, 0.9])  # 0.1 lower, SE about 0.16: not clearly lower
-    assert rep.compare_lower(lo, close)["lower"] is False
+    assert cl.summary([np.nan])["mean"] is None
+    lo, hi = cl.summary([1.0, 1.2, 0.8]), cl.summary([5.0, 5.2, 4.8])
+    assert cl.compare_lower(lo, hi)["lower"] is True
+    assert cl.compare_lower(hi, lo)["lower"] is False
+    close = cl.summary([1.1, 1.3, 0.9])  # 0.1 lower, SE about 0.16: not clearly lower
+    assert cl.compare_lower(lo, close)["lower"] is False
     # deterministic runs (SE 0): a real difference counts, rounding noise does not
-    same = rep.summary([2.0, 2.0])
-    assert rep.compare_lower(rep.summary([1.9, 1.9]), same)["lower"] is True
-    assert rep.compare_lower(rep.summary([2.0 - 1e-14] * 2), same)["lower"] is False
+    same = cl.summary([2.0, 2.0])
+    assert cl.compare_lower(cl.summary([1.9, 1.9]), same)["lower"] is True
+    assert cl.compare_lower(cl.summary([2.0 - 1e-14] * 2), same)["lower"] is False
 
 
 def test_std_lower_uses_the_standard_error_of_a_std():
     # n = 10: SE of a std ~ std / sqrt(18); 0.5 vs 1.0 -> diff 0.5 > SE 0.26
-    assert rep.std_lower(0.5, 10, 1.0, 10)["lower"] is True
-    assert rep.std_lower(0.9, 10, 1.0, 10)["lower"] is False  # within the noise
-    assert rep.std_lower(0.5, 1, 1.0, 1)["lower"] is False  # one trial: no std to compare
-    assert rep.std_lower(1e-15, 10, 2e-15, 10)["lower"] is False  # rounding noise
-    se = rep.std_lower(0.5, 10, 1.0, 10)["se"]
+    assert cl.std_lower(0.5, 10, 1.0, 10)["lower"] is True
+    assert cl.std_lower(0.9, 10, 1.0, 10)["lower"] is False  # within the noise
+    assert cl.std_lower(0.5, 1, 1.0, 1)["lower"] is False  # one trial: no std to compare
+    assert cl.std_lower(1e-15, 10, 2e-15, 10)["lower"] is False  # rounding noise
+    se = cl.std_lower(0.5, 10, 1.0, 10)["se"]
     assert se == pytest.approx(math.sqrt(0.25 / 18 + 1.0 / 18))
 
 
 def _step(overshoots):
-    return {k: rep.summary(overshoots if k == "overshoot" else [1.0] * len(overshoots))
+    return {k: cl.summary(overshoots if k == "overshoot" else [1.0] * len(overshoots))
             for k in rep.STEP_METRICS}
 
 
 def test_overshoot_claim_follows_the_numbers():
     good = {"initial_q": _step([30, 35, 25]), "trained_q": _step([5, 6, 4])}
-    assert rep.overshoot_claim(good)["verdict"] == rep.REPRODUCED
+    assert cl.overshoot_claim(good)["verdict"] == cl.REPRODUCED
     worse = {"initial_q": _step([5, 6, 4]), "trained_q": _step([30, 35, 25])}
-    c = rep.overshoot_claim(worse)
-    assert c["verdict"] == rep.NOT_REPRODUCED and "MORE" in c["why"]
+    c = cl.overshoot_claim(worse)
+    assert c["verdict"] == cl.NOT_REPRODUCED and "MORE" in c["why"]
     noisy = {"initial_q": _step([10, 30, 20]), "trained_q": _step([25, 5, 15])}
-    c = rep.overshoot_claim(noisy)
-    assert c["verdict"] == rep.NOT_REPRODUCED and "within" in c["why"]
+    c = cl.overshoot_claim(noisy)
+    assert c["verdict"] == cl.NOT_REPRODUCED and "within" in c["why"]
     stopped = {"initial_q": {**_step([30, 35, 25]),
                              "safety_stops": {"count": 2, "trials": 3, "first_times": []}},
                "trained_q": _step([5, 6, 4])}
-    c = rep.overshoot_claim(stopped)
-    assert c["verdict"] == rep.REPRODUCED and "initial_q: 2 of 3" in c["why"]
+    c = cl.overshoot_claim(stopped)
+    assert c["verdict"] == cl.REPRODUCED and "initial_q: 2 of 3" in c["why"]
     missing = {"initial_q": _step([np.nan]), "trained_q": _step([5.0])}
-    assert rep.overshoot_claim(missing)["verdict"] == rep.NOT_MEASURABLE
+    assert cl.overshoot_claim(missing)["verdict"] == cl.NOT_MEASURABLE
     # 0 % because the trained Q never got there is no improvement
     unreached = {"initial_q": _step([30, 35, 25]), "trained_q": _step([np.nan, np.nan, 0.0])}
-    c = rep.overshoot_claim(unreached)
-    assert c["verdict"] == rep.NOT_MEASURABLE and "trained_q in 1 of 3" in c["why"]
-    assert rep.overshoot_claim({})["verdict"] == rep.NOT_MEASURABLE
+    c = cl.overshoot_claim(unreached)
+    assert c["verdict"] == cl.NOT_MEASURABLE and "trained_q in 1 of 3" in c["why"]
+    assert cl.overshoot_claim({})["verdict"] == cl.NOT_MEASURABLE
 
 
 def _variant(trial_means, std):
-    s = rep.summary(trial_means)
+    s = cl.summary(trial_means)
     return {"mean": s["mean"], "std": std, "trial_means": s, "start": 0.0, "middle": 0.0,
-            "end": 0.0, "weights": [1.0, 0.2, 0.0], "human_force": rep.summary([1.0])}
+            "end": 0.0, "weights": [1.0, 0.2, 0.0], "human_force": cl.summary([1.0])}
 
 
 @pytest.mark.parametrize(
     "with_means, with_std, verdict",
     [
-        ([5.0, 5.1, 4.9], 0.1, rep.REPRODUCED),
-        ([5.0, 5.1, 4.9], 0.5, rep.PARTLY),  # lower mean, larger spread
-        ([7.0, 7.1, 6.9], 0.1, rep.PARTLY),  # same mean, smaller spread
-        ([7.5, 7.6, 7.4], 0.5, rep.NOT_REPRODUCED),
+        ([5.0, 5.1, 4.9], 0.1, cl.REPRODUCED),
+        ([5.0, 5.1, 4.9], 0.5, cl.PARTLY),  # lower mean, larger spread
+        ([7.0, 7.1, 6.9], 0.1, cl.PARTLY),  # same mean, smaller spread
+        ([7.5, 7.6, 7.4], 0.5, cl.NOT_REPRODUCED),
     ],
 )
 def test_force_claim_follows_the_numbers(with_means, with_std, verdict):
     variants = {"without_force_term": _variant([7.0, 7.1, 6.9], 0.3),
                 "with_force_term": _variant(with_means, with_std)}
-    assert rep.force_claim(variants)["verdict"] == verdict
+    assert cl.force_claim(variants)["verdict"] == verdict
 
 
-def synthetic_metrics(trained_overshoot, with_force_means, with_force_std=0.1) -> dict:
-    """A complete metrics dict (every METRIC_KEYS entry) with chosen claim outcomes."""
+def synthetic_metrics(trained_overshoot, with_force_means, with_force_std=0.1
+                      ) -> rm.ReportMetrics:
+    """Complete metrics (every required key, built from a metrics.json-like dict) with
+    chosen claim outcomes."""
     names = ["x", "z", "theta", "d", "d_dot", "tau"]
     dims = {n: {"smse": 0.1, "nlpd": -1.0, "within_1_sigma": 0.7, "within_2_sigma": 0.95}
             for n in names}
@@ -330,18 +338,19 @@ def synthetic_metrics(trained_overshoot, with_force_means, with_force_std=0.1) -
         "learning_curve": {"runs": {"without_force_term": {"data_seconds": [0, 10],
                                                            "task_cost": [0.3, 0.1]}}},
     }
-    m["claims"] = rep.evaluate_claims(m)
-    m["config_comparison"] = rep.compare_configs(m)
-    return m
+    policies, variants = m["step_response"]["policies"], m["interaction_force"]["variants"]
+    m["claims"] = dataclasses.asdict(cl.evaluate_claims(policies, variants))
+    m["config_comparison"] = dataclasses.asdict(cl.compare_configs(policies))
+    return rm.ReportMetrics.from_json(m)
 
 
 def test_report_reports_a_claim_that_does_not_reproduce():
     ok = rep.render_report(synthetic_metrics([5, 6, 4], [5.0, 5.1, 4.9]))
     bad = rep.render_report(synthetic_metrics([40, 45, 50], [7.5, 7.6, 7.4], 0.5))
-    assert ok.count(f"**{rep.REPRODUCED}**") == 4  # table + section line, both claims
+    assert ok.count(f"**{cl.REPRODUCED}**") == 4  # table + section line, both claims
     # the paper preset's trained Q overshoots as much as its initialised-only Q
-    assert ok.count(f"**{rep.NOT_REPRODUCED}**") == 2
-    assert bad.count(f"**{rep.NOT_REPRODUCED}**") == 6
+    assert ok.count(f"**{cl.NOT_REPRODUCED}**") == 2
+    assert bad.count(f"**{cl.NOT_REPRODUCED}**") == 6
     assert "overshoots MORE" in bad
     assert "| overshoot improves with iterative Q training (Algorithm 1 vs initialised-only Q)" \
         ", paper preset config | **not reproduced** |" in ok
@@ -358,27 +367,34 @@ def test_report_reports_a_claim_that_does_not_reproduce():
 
 def test_report_and_metrics_files(tmp_path):
     m = synthetic_metrics([5, 6, 4], [5.0, 5.1, 4.9])
-    m["forward_model"]["dims"]["x"]["smse"] = float("nan")  # -> null in JSON, n/a in report
-    rep.write_metrics(tmp_path / "metrics.json", m)
+    m.forward_model.dims["x"]["smse"] = float("nan")  # -> null in JSON, n/a in report
+    rm.write_metrics(tmp_path / "metrics.json", m)
     back = json.loads((tmp_path / "metrics.json").read_text())
     assert back["forward_model"]["dims"]["x"]["smse"] is None
     assert back["ard"]["inverse_lengthscales"][0][0] == pytest.approx(1.1)
-    assert rep.missing_keys(back) == []
+    assert list(back) == ["forward_model", "ard", "human_behaviour", "step_response",
+                          "interaction_force", "learning_curve", "claims",
+                          "config_comparison", "replay", "run"]
+    loaded = rm.load_metrics(tmp_path / "metrics.json")
+    assert loaded.to_json() == back  # the file round-trips
     path = rep.write_report(tmp_path, m)
     assert "| x | n/a |" in path.read_text()
     assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temporaries
-    del m["ard"]["most_relevant"], m["learning_curve"]
-    assert rep.missing_keys(m) == ["ard.most_relevant", "learning_curve"]
-    with pytest.raises(ValueError, match="ard.most_relevant"):
-        rep.render_report(m)
+    del back["ard"]["most_relevant"], back["learning_curve"]
+    back["run"]["unknown_key"] = 1  # keys of other versions are left out
+    with pytest.raises(rm.MetricsError, match="metrics lack ard.most_relevant, learning_curve$"):
+        rm.ReportMetrics.from_json(back)
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(rm.MetricsError, match="bad.json"):
+        rm.load_metrics(tmp_path / "bad.json")
 
 
 def test_to_jsonable():
-    out = rep.to_jsonable({"a": np.float32(1.5), "b": np.arange(3), "c": (np.nan, np.inf),
+    out = rm.to_jsonable({"a": np.float32(1.5), "b": np.arange(3), "c": (np.nan, np.inf),
                            "d": np.bool_(True), "e": None})
     assert out == {"a": 1.5, "b": [0, 1, 2], "c": [None, None], "d": True, "e": None}
     with pytest.raises(TypeError, match="object"):
-        rep.to_jsonable({"x": object()})
+        rm.to_jsonable({"x": object()})
 
 
 # ---------------------------------------------------------------------- figures
@@ -429,24 +445,24 @@ def test_figure_input_errors(tmp_path):
 # ---------------------------------------------------------------------- default vs paper preset
 def test_paired_lower_uses_the_paired_difference():
     # default 1.0, 2.0, 3.0 vs preset 1.2, 2.3, 3.1: differences 0.2, 0.3, 0.1, SE 0.0577
-    cmp = rep.paired_lower([1.0, 2.0, 3.0], [1.2, 2.3, 3.1])
+    cmp = cl.paired_lower([1.0, 2.0, 3.0], [1.2, 2.3, 3.1])
     assert cmp["lower"] is True and cmp["n"] == 3
     assert cmp["difference"] == pytest.approx(0.2)
     assert cmp["se"] == pytest.approx(0.1 / math.sqrt(3))
     # the unpaired SE (about 0.6) would call the same numbers no difference
-    assert rep.compare_lower(rep.summary([1.0, 2.0, 3.0]),
-                             rep.summary([1.2, 2.3, 3.1]))["lower"] is False
-    assert rep.paired_lower([1.2, 2.3, 3.1], [1.0, 2.0, 3.0])["lower"] is False
-    assert rep.paired_lower([1.0, 2.0], [1.0, 2.0])["lower"] is False  # identical
-    nan = rep.paired_lower([1.0, None, 3.0], [1.5, 2.0, 3.5])  # trial 1 dropped
+    assert cl.compare_lower(cl.summary([1.0, 2.0, 3.0]),
+                             cl.summary([1.2, 2.3, 3.1]))["lower"] is False
+    assert cl.paired_lower([1.2, 2.3, 3.1], [1.0, 2.0, 3.0])["lower"] is False
+    assert cl.paired_lower([1.0, 2.0], [1.0, 2.0])["lower"] is False  # identical
+    nan = cl.paired_lower([1.0, None, 3.0], [1.5, 2.0, 3.5])  # trial 1 dropped
     assert nan["n"] == 2 and nan["difference"] == pytest.approx(0.5) and nan["lower"] is True
-    assert rep.paired_lower([None], [1.0])["lower"] is None
+    assert cl.paired_lower([None], [1.0])["lower"] is None
     with pytest.raises(ValueError, match="same trials"):
-        rep.paired_lower([1.0], [1.0, 2.0])
+        cl.paired_lower([1.0], [1.0, 2.0])
 
 
 def _returns(values):
-    return {"return": rep.summary(values)}
+    return {"return": cl.summary(values)}
 
 
 @pytest.mark.parametrize(
@@ -458,74 +474,93 @@ def _returns(values):
     ],
 )
 def test_config_comparison_follows_the_numbers(default, preset, answer, preset_lower):
-    c = rep.config_comparison({"trained_q": _returns(default),
+    c = cl.config_comparison({"trained_q": _returns(default),
                                "preset_trained_q": _returns(preset)})
     assert c["answer"] == answer and c["preset_lower"] is preset_lower
     assert f"mean return {np.mean(default):.4g} (default) vs {np.mean(preset):.4g}" in c["why"]
     assert ("the paper preset's return is the lower one" in c["why"]) is preset_lower
-    assert rep.config_comparison({"trained_q": _returns(default)})["answer"] == \
-        rep.NOT_MEASURABLE
+    assert cl.config_comparison({"trained_q": _returns(default)})["answer"] == \
+        cl.NOT_MEASURABLE
     short = {"trained_q": _returns(default), "preset_trained_q": _returns(preset[:2])}
-    assert rep.config_comparison(short)["answer"] == rep.NOT_MEASURABLE
+    assert cl.config_comparison(short)["answer"] == cl.NOT_MEASURABLE
 
 
 def test_preset_overshoot_claim_and_report_lines():
     m = synthetic_metrics([5, 6, 4], [5.0, 5.1, 4.9])
-    m["step_response"]["policies"]["preset_trained_q"] = _step([5, 6, 4])
-    m["step_response"]["policies"]["preset_trained_q"]["return"] = rep.summary([0.5, 0.6, 0.7])
-    m["claims"] = rep.evaluate_claims(m)
-    m["config_comparison"] = rep.compare_configs(m)
-    preset = m["claims"]["overshoot_improves_with_training_paper_preset"]
-    assert preset["verdict"] == rep.REPRODUCED and preset["claim"].endswith(rep.PRESET_LABEL)
-    c = m["config_comparison"]["default_vs_preset"]
+    policies = m.step_response.policies
+    policies["preset_trained_q"] = _step([5, 6, 4])
+    policies["preset_trained_q"]["return"] = cl.summary([0.5, 0.6, 0.7])
+    m.claims = cl.evaluate_claims(policies, m.interaction_force.variants)
+    m.config_comparison = cl.compare_configs(policies)
+    preset = m.claims.overshoot_improves_with_training_paper_preset
+    assert preset["verdict"] == cl.REPRODUCED and preset["claim"].endswith(cl.PRESET_LABEL)
+    c = m.config_comparison.default_vs_preset
     assert c["answer"] == "no" and c["preset_lower"] is True  # 0.6 vs 1.0, SE 0.058
-    m["run"]["preset"] = {"path": "diagrams/learning_paper.yaml",
-                          "differs_from_default": {"gamma": [0.2, 0.5]}}
+    m.run.preset = {"path": "diagrams/learning_paper.yaml",
+                    "differs_from_default": {"gamma": [0.2, 0.5]}}
     text = rep.render_report(m)
     assert "Claim (overshoot improves with training, paper preset): **reproduced**" in text
     assert "the paper preset `diagrams/learning_paper.yaml`" in text
     assert "gamma = 0.5 (default 0.2)" in text
     assert "| preset_trained_q | " in text and "| preset_initial_q | " in text
-    del m["config_comparison"]
-    assert rep.missing_keys(m) == ["config_comparison"]
+    data = m.to_json()
+    del data["config_comparison"]
+    with pytest.raises(rm.MetricsError, match="metrics lack config_comparison$"):
+        rm.ReportMetrics.from_json(data)
 
 
 def test_trial_plan_runs_both_configs_on_the_same_trials(tmp_path):
-    from drake_phri.experiments.reproduce import (
+    from drake_phri.experiments.controllers import LearnedPolicy, PdController
+    from drake_phri.experiments.reproduce_config import (
         FINAL_POLICY,
         POLICIES,
         PRESET_VARIANT,
         RUNS,
-        trial_plan,
     )
+    from drake_phri.experiments.reproduce_schedule import run_of, trial_plan
 
     scale = SCALES["demo"]
     controllers, counts = trial_plan(tmp_path, scale)
     assert set(POLICIES) <= set(controllers) and set(FINAL_POLICY.values()) <= set(controllers)
-    assert controllers["preset_trained_q"] == str(tmp_path / PRESET_VARIANT / "policy.npz")
-    assert controllers["preset_initial_q"] == str(tmp_path / PRESET_VARIANT / "policy_init.npz")
+    assert controllers["preset_trained_q"] == LearnedPolicy(
+        str(tmp_path / PRESET_VARIANT / "policy.npz"))
+    assert controllers["preset_initial_q"] == LearnedPolicy(
+        str(tmp_path / PRESET_VARIANT / "policy_init.npz"))
+    assert controllers["pd"] == PdController()
+    assert run_of(controllers["pd"], tmp_path) is None
+    assert run_of(controllers["preset_trained_q"], tmp_path) == PRESET_VARIANT
     for p in POLICIES:
         assert counts[p] >= scale.step_trials
     for run in RUNS:
         for k in range(scale.iterations - 1):
-            assert controllers[f"{run}_iter_{k}"].endswith(f"{run}/iter_{k:03d}/policy.npz")
+            assert controllers[f"{run}_iter_{k}"].path.endswith(
+                f"{run}/iter_{k:03d}/policy.npz")
     assert len(counts) == 7 + len(RUNS) * (scale.iterations - 1)
 
 
 def test_preset_config_gets_the_scale_sizes_on_top(tmp_path):
-    from drake_phri.experiments.reproduce import _learning_config, preset_differences
-    from drake_phri.experiments.train import TrainingError
-    from drake_phri.learning.costs import PAPER_WEIGHTS
+    from drake_phri.experiments.reproduce_config import preset_differences, run_config
+    from drake_phri.experiments.train import TrainingError, load_training_config
+    from drake_phri.learning.config import config_from_dict, config_to_dict
 
     preset = tmp_path / "preset.yaml"
     preset.write_text("gamma: 0.5\nsamples_per_iteration: 999\ncost_weights: [2.0, 0, 0]\n")
     scale = SCALES["smoke"]
-    config, _ = _learning_config(scale, PAPER_WEIGHTS, 3, str(preset))
+    config, _ = run_config(scale, PAPER_WEIGHTS, 3, str(preset))
+    # the same config as the file's dict with the sizes on top
+    base = config_to_dict(load_training_config(str(preset))[0])
+    merged = {**base, "seed": 3, "samples_per_iteration": scale.samples_per_iteration,
+              "cost_weights": list(PAPER_WEIGHTS), "episodes": scale.episodes,
+              "horizon": scale.horizon,
+              "forward_model": {**base["forward_model"],
+                                "max_fit_points": scale.max_fit_points}}
+    assert json.dumps(config_to_dict(config)) == json.dumps(
+        config_to_dict(config_from_dict(merged)))
     assert config.gamma == 0.5 and config.seed == 3
     assert config.samples_per_iteration == scale.samples_per_iteration
     assert config.forward_model.max_fit_points == scale.max_fit_points
     assert tuple(config.cost_weights) == PAPER_WEIGHTS
-    default, collection = _learning_config(scale, PAPER_WEIGHTS, 3)
+    default, collection = run_config(scale, PAPER_WEIGHTS, 3)
     assert collection is None and default.gamma != 0.5
     assert preset_differences(scale, 3, str(preset)) == {"gamma": [default.gamma, 0.5]}
     with pytest.raises(TrainingError, match="not found"):

@@ -2,6 +2,7 @@
 references them and states the verdicts computed from metrics.json, the paper preset's run
 beside the default config's; a rerun resumes the training artifacts."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -11,8 +12,16 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
+from drake_phri.experiments import claims as cl
 from drake_phri.experiments import report as rep
-from drake_phri.experiments.reproduce import POLICIES, PRESET_VARIANT, RUNS, SCALES, VARIANTS
+from drake_phri.experiments import report_metrics as rm
+from drake_phri.experiments.reproduce_config import (
+    POLICIES,
+    PRESET_VARIANT,
+    RUNS,
+    SCALES,
+    VARIANTS,
+)
 
 SMOKE = SCALES["smoke"]
 
@@ -39,7 +48,7 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
         img = imread(out / name)
         assert img.shape[0] > 200 and float(img[..., :3].std()) > 0.01, name
     metrics = json.loads((out / "metrics.json").read_text())
-    assert rep.missing_keys(metrics) == []
+    loaded = rm.ReportMetrics.from_json(metrics)  # every required key is there
     text = (out / "report.md").read_text()
     for name in rep.FIGURES.values():
         assert f"]({name})" in text
@@ -54,15 +63,16 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
     assert len(hand.times) > 10
 
     # the verdicts in the report are the ones computed from the numbers in metrics.json
-    recomputed = rep.evaluate_claims(metrics)
-    assert set(metrics["claims"]) == set(rep.METRIC_KEYS["claims"])
+    policies = loaded.step_response.policies
+    recomputed = cl.evaluate_claims(policies, loaded.interaction_force.variants)
+    assert set(metrics["claims"]) == {f.name for f in dataclasses.fields(rm.Claims)}
     for key, claim in metrics["claims"].items():
-        assert claim["verdict"] == recomputed[key]["verdict"]
+        assert claim["verdict"] == getattr(recomputed, key)["verdict"]
         assert f"| {claim['claim']} | **{claim['verdict']}** |" in text
     # default config vs paper preset: computed from the same trials' returns
     comparison = metrics["config_comparison"]["default_vs_preset"]
-    assert comparison == rep.compare_configs(metrics)["default_vs_preset"]
-    assert comparison["answer"] in ("yes", "no", rep.NOT_MEASURABLE)
+    assert comparison == cl.compare_configs(policies).default_vs_preset
+    assert comparison["answer"] in ("yes", "no", cl.NOT_MEASURABLE)
     assert f"{comparison['question']}: **{comparison['answer']}**" in text
     assert metrics["run"]["preset"]["path"].endswith("learning_paper.yaml")
 
@@ -135,14 +145,14 @@ def test_bad_scenario_is_a_clear_error(tmp_path):
 def test_jobs_run_on_the_joblib_backend_in_force():
     from joblib import delayed, parallel_config
 
-    from drake_phri.experiments.reproduce import _parallel
+    from drake_phri.experiments.reproduce_schedule import parallel
 
     def jobs():
         return [delayed(os.getpid)() for _ in range(4)]
 
-    assert os.getpid() not in _parallel(jobs(), 2, False, "x")  # default: loky processes
+    assert os.getpid() not in parallel(jobs(), 2, False, "x")  # default: loky processes
     with parallel_config(backend="threading"):  # what a Dask/Ray user does with theirs
-        assert set(_parallel(jobs(), 2, False, "x")) == {os.getpid()}
+        assert set(parallel(jobs(), 2, False, "x")) == {os.getpid()}
 
 
 def test_missing_preset_is_a_clear_error(tmp_path):

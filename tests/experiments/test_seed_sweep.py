@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from drake_phri.experiments import seed_sweep as ss
+from drake_phri.experiments import sweep_verdicts as sv
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "diagrams" / "sim_equal_partner.yaml"
@@ -24,20 +25,20 @@ SEEDS, TRIALS, ITERATIONS, DURATION = [0, 1], 2, 2, 6.0
 
 # ---------------------------------------------------------------------- hand-made numbers
 def test_paired_difference_and_its_standard_error():
-    mean, se = ss.paired([3.0, 5.0, 4.0], [1.0, 2.0, 3.0])  # differences 2, 3, 1
+    mean, se = sv.paired([3.0, 5.0, 4.0], [1.0, 2.0, 3.0])  # differences 2, 3, 1
     assert mean == pytest.approx(2.0) and se == pytest.approx(1.0 / math.sqrt(3))
-    assert ss.beats([3.0, 5.0, 4.0], [1.0, 2.0, 3.0])
-    assert not ss.beats([1.0, 2.0, 3.0], [3.0, 5.0, 4.0])  # learned is worse
-    assert not ss.beats([1.1, 0.95], [1.0, 1.0])  # mean 0.025 < SE 0.075
-    assert not ss.beats([1.0, 2.0], [1.0, 2.0])  # identical: no difference
-    assert ss.paired([2.0], [1.0]) == (1.0, 0.0)  # one trial: compared with 0
+    assert sv.beats([3.0, 5.0, 4.0], [1.0, 2.0, 3.0])
+    assert not sv.beats([1.0, 2.0, 3.0], [3.0, 5.0, 4.0])  # learned is worse
+    assert not sv.beats([1.1, 0.95], [1.0, 1.0])  # mean 0.025 < SE 0.075
+    assert not sv.beats([1.0, 2.0], [1.0, 2.0])  # identical: no difference
+    assert sv.paired([2.0], [1.0]) == (1.0, 0.0)  # one trial: compared with 0
 
 
 def test_curve_falls_unless_an_iteration_is_clearly_worse():
-    assert ss.curve_falls([[0.3, 0.4]])  # one iteration: nothing to compare
+    assert sv.curve_falls([[0.3, 0.4]])  # one iteration: nothing to compare
     first, second = [0.3, 0.4, 0.5], [0.2, 0.3, 0.4]
-    assert ss.curve_falls([first, second, [0.21, 0.29, 0.41]])  # k = 2: within one SE
-    assert not ss.curve_falls([first, second, [0.4, 0.5, 0.6]])  # k = 2 is worse
+    assert sv.curve_falls([first, second, [0.21, 0.29, 0.41]])  # k = 2: within one SE
+    assert not sv.curve_falls([first, second, [0.4, 0.5, 0.6]])  # k = 2 is worse
 
 
 def _rec(ret, settled=True, overshoot=1.0, stop=False):
@@ -62,8 +63,8 @@ def _scenario(equal: bool, pd_settles: bool = True) -> dict:
             "passive": [_rec(3.0), _rec(3.0), _rec(3.0)]}
     sc = {"path": "x.yaml", "trials": 3, "iterations": 2, "equal_partner": equal,
           "seeds": seeds, "baselines": base}
-    sc["rows"] = [ss.seed_row(s, r, base) for s, r in seeds.items()]
-    sc["verdicts"] = ss.verdicts(sc)
+    sc["rows"] = [sv.seed_row(s, r, base) for s, r in seeds.items()]
+    sc["verdicts"] = sv.verdicts(sc)
     return sc
 
 
@@ -89,7 +90,7 @@ def test_rows_and_verdicts_follow_the_numbers():
     assert not v["c"]["holds"]  # 12 % > 10 %
     assert v["d"]["count"] == 1 and not v["d"]["holds"]
     assert v["e"]["count"] == 1 and v["e"]["text"].endswith("fails")  # 1 < 0.8 x 2
-    text = ss.scenario_markdown("x", sc, None)
+    text = sv.scenario_markdown("x", sc, None, 1.0)
     assert "| 0 | 1.050 | 2.100 | 0.950 | 1.000 | 3.000 | 3/3 | 1.0 | 0 | yes | yes | yes | " \
            "0.155 → 0.105 | -32.26 +- 0.00 |" in text
     assert "| 1 | 1.500 | 1.100 | n/a | 1.000 |" in text
@@ -153,10 +154,10 @@ def test_tiny_sweep_table_and_computed_verdicts(swept):
         assert all(len(it) == TRIALS for it in res["iterations"])
     assert set(sc["baselines"]) == {"pd", "passive"}
     text = result["markdown"]
-    assert ss.TABLE_HEAD in text
+    assert sv.TABLE_HEAD in text
     for row in sc["rows"]:
         cells = _row_cells(text, row["seed"])
-        assert len(cells) == ss.TABLE_HEAD.count("|") - 1
+        assert len(cells) == sv.TABLE_HEAD.count("|") - 1
         res = sc["seeds"][row["seed"]]
         learned = [r["return"] for r in res["iterations"][-1]]
         assert float(cells[1]) == pytest.approx(np.median(learned), abs=6e-4)
