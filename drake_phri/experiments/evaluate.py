@@ -37,14 +37,9 @@ class EvaluateError(ValueError):
     """The evaluation cannot start with these inputs; the message says why."""
 
 
-def run_step_trial(
-    base: Scenario,
-    controller: Controller | str,
-    trial: StepTrial,
-    cost: QuadraticCost,
-    duration: float = 20.0,
-    step_time: float = 1.0,
-) -> tuple[StepMetrics, dict]:
+def run_step_trial(base: Scenario, controller: Controller | str, trial: StepTrial,
+                   cost: QuadraticCost, duration: float = 20.0,
+                   step_time: float = 1.0) -> tuple[StepMetrics, dict]:
     """One trial (trials.run_trial) of a controller variant, a learning Policy, or a
     controller's command-line form ('pd', 'passive', a policy .npz path); returns its
     StepMetrics and log (with the arm's torques on a simulated station)."""
@@ -195,7 +190,7 @@ def main(args: argparse.Namespace) -> int:
     if saturation_summary:
         print(format_saturation_table(saturation_summary))
     if args.out:
-        from drake_phri.experiments.report import to_jsonable
+        from drake_phri.experiments.report_metrics import to_jsonable
 
         save_json(args.out, "evaluation", to_jsonable({
             "policy": str(args.policy),

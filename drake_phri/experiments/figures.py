@@ -47,6 +47,19 @@ def _finish_grid(fig: Figure, axes, used: int, title: str, legend_loc: str, path
     return save_figure(fig, path)
 
 
+def _finish(fig: Figure, ax, xlabel: str, ylabel: str, legend_size: int, set_title, title: str,
+            path) -> Path:
+    """Labels `ax`, draws its grid and legend, titles the figure (`set_title`: the axes'
+    set_title or the figure's suptitle) and saves it."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=legend_size)
+    set_title(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 def _array(name: str, a, ndim: int) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     if a.ndim != ndim:
@@ -158,13 +171,7 @@ def human_behaviour(
              label=f"push/pull (z_dot = {z_dot[i0]:.2g})")
     ax2.plot(z_dot, tau[:, j0], color="tab:blue", marker="s", ms=3,
              label=f"lift/lower (x_dot = {x_dot[j0]:.2g})")
-    ax2.set_xlabel("action (m/s)")
-    ax2.set_ylabel("predicted tau (N m)")
-    ax2.grid(alpha=0.3)
-    ax2.legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    return save_figure(fig, path)
+    return _finish(fig, ax2, "action (m/s)", "predicted tau (N m)", 8, fig.suptitle, title, path)
 
 
 def step_responses(
@@ -233,13 +240,7 @@ def interaction_force(
         c = COLORS[k % len(COLORS)]
         ax.fill_between(t, mean - std, mean + std, color=c, alpha=0.2, lw=0)
         ax.plot(t, mean, color=c, lw=1.4, label=name)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title)
-    fig.tight_layout()
-    return save_figure(fig, path)
+    return _finish(fig, ax, "t (s)", ylabel, 8, ax.set_title, title, path)
 
 
 def learning_curve(
@@ -280,10 +281,4 @@ def learning_curve(
         if y is not None and np.isfinite(y):
             ax.plot([x], [y], marker=POINT_MARKERS[k % len(POINT_MARKERS)], ms=11, ls="none",
                     color="black", label=name)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    ax.set_title(title)
-    fig.tight_layout()
-    return save_figure(fig, path)
+    return _finish(fig, ax, xlabel, ylabel, 7, ax.set_title, title, path)
