@@ -159,7 +159,7 @@ def _comparison_line(metrics: ReportMetrics) -> str:
 
 def _claims_section(metrics: ReportMetrics) -> list[str]:
     L = ["## The paper's claims against this run\n", *_head("claim", "verdict", "why")]
-    for c in _plain_fields(metrics.claims):
+    for c in _values(metrics.claims):
         L.append(_row(c["claim"], f"**{c['verdict']}**", c.get("why", "")))
     L.append("")
     L.append(
@@ -332,7 +332,7 @@ def _replay_section(metrics: ReportMetrics) -> list[str]:
             "the trained policy (open it in a browser).\n"]
 
 
-def _plain_fields(section: Any) -> list:
+def _values(section: Any) -> list:
     """A section dataclass's field values, in order."""
     return [getattr(section, f.name) for f in dataclasses.fields(section)]
 

@@ -149,9 +149,10 @@ def curve_section(out: Path, by_policy: dict, train_root: Path, scale: Scale,
 
 
 def run_section(options: Options, scenario: Scenario, trained: dict[str, TrainedRun],
-                b: TrialSet, train_root: Path, **times: Any) -> RunSection:
-    """The description of the inputs and what was reused; `times`: preset, wall_time_s,
-    n_jobs, timings_s."""
+                b: TrialSet, train_root: Path, preset: dict, wall_time_s: float, n_jobs: int,
+                timings_s: dict) -> RunSection:
+    """The description of the inputs, what was reused, the paper preset's differences
+    and the times (s)."""
     scale = options.scale
     return RunSection(
         scale=scale.name,
@@ -167,7 +168,10 @@ def run_section(options: Options, scenario: Scenario, trained: dict[str, Trained
         cached_trials=b.cached,
         artifacts={"training": str(train_root), "trials": str(b.dir)},
         versions=_versions(),
-        **times,
+        preset=preset,
+        wall_time_s=wall_time_s,
+        n_jobs=n_jobs,
+        timings_s=timings_s,
     )
 
 

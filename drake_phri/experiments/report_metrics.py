@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -176,11 +177,10 @@ class ReportMetrics:
 
 
 _SECTIONS: dict[str, type] = {
-    "forward_model": ForwardModelSection, "ard": ArdSection,
-    "human_behaviour": HumanBehaviourSection, "step_response": StepResponseSection,
-    "interaction_force": InteractionForceSection, "learning_curve": LearningCurveSection,
-    "claims": Claims, "config_comparison": ConfigComparison, "run": RunSection,
+    name: tp for name, tp in typing.get_type_hints(ReportMetrics).items()
+    if dataclasses.is_dataclass(tp)
 }
+"""The sections of ReportMetrics by name (every field but `replay`)."""
 
 
 def required_keys(cls: type) -> list[str]:

@@ -46,12 +46,12 @@ from typing import Any
 
 import numpy as np
 
+from drake_phri.experiments.controllers import BASELINES, Baseline
 from drake_phri.experiments.sweep_verdicts import scenario_markdown, seed_row, verdicts
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENARIO = ROOT / "diagrams" / "sim_equal_partner.yaml"
 EQUAL_PARTNER = "sim_equal_partner"
-BASELINES = ("pd", "passive")
 DURATION = 20.0  # s per trial
 STEP_TIME = 1.0  # s, when the goal steps
 RESULTS_FILE = "sweep_results.json"
@@ -145,14 +145,13 @@ def model_lqr_policy(state, config):
                                      config.ucb.search.pivot_arm, config.ucb.search.hold_gain)
 
 
-def baseline_job(scenario_path: str, name: str, n_trials: int, duration: float, path: str,
-                 key: str) -> list[dict]:
-    """One baseline ('pd' or 'passive') on the trials, cached in `path`."""
+def baseline_job(scenario_path: str, baseline: Baseline, n_trials: int, duration: float,
+                 path: str, key: str) -> list[dict]:
+    """One baseline on the trials, cached in `path`."""
     _quiet()
-    from drake_phri.experiments.controllers import parse_baseline
     from drake_phri.station.scenario import load_scenario
 
-    results = evaluate(load_scenario(scenario_path), parse_baseline(name), n_trials, duration)
+    results = evaluate(load_scenario(scenario_path), baseline, n_trials, duration)
     _save_cache(Path(path), key, results)
     return results
 
@@ -218,12 +217,12 @@ def plan(scenarios: Sequence[str], seeds: Sequence[int], trials: int, iterations
                          "path": folder / RESULTS_FILE, "key": key,
                          "args": (train_job, str(path), config, int(seed), iterations, trials,
                                   duration, str(folder), key)})
-        for name in BASELINES:
+        for name, baseline in BASELINES.items():
             file = out / stem / f"baseline_{name}.json"
             key = job_key(kind=name, scenario=sc, **common)
             jobs.append({"scenario": stem, "kind": name, "seed": None, "path": file,
-                         "key": key, "args": (baseline_job, str(path), name, trials, duration,
-                                              str(file), key)})
+                         "key": key, "args": (baseline_job, str(path), baseline, trials,
+                                              duration, str(file), key)})
     return jobs
 
 
