@@ -1,8 +1,14 @@
 """Settings of the simulated partner and the ball vision (plain dataclasses, no pydrake).
 
-They are sections of the scenario (station/scenario.py: `human:` and `vision:`) and the
-constructor arguments of HumanPartner and BallVisionEstimator; they live here so that the
-systems do not import the station (the package's dependency direction).
+They are sections of the scenario (station/scenario_schema.py: `human:` and `vision:`)
+and the constructor arguments of HumanPartner and BallVisionEstimator; they live here so
+that the systems do not import the station (the package's dependency direction).
+
+A choice among kinds (the partner's role, the vision's velocity estimator) is a
+union of small dataclasses, each holding the parameters only its kind uses, as
+Drake's examples/hardware_sim types its drivers; in YAML the kind is a tag:
+`role: !EqualPartner {}`, `velocity_estimator: !KalmanFilter {acceleration_std: 0.3}`.
+An untagged mapping is the first kind (NoPartner, FiniteDifference).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the field types.
@@ -10,20 +16,57 @@ from dataclasses import dataclass, field
 
 
 @dataclass
+class NoPartner:
+    """No simulated partner: the fixture (scenario.fixture) may hold the far end."""
+
+
+@dataclass
+class EqualPartner:
+    """Shares the ball task: half the leader's gains (alone, beside a PassiveRobot, it
+    brings the ball within +-0.05 of the goal in about 7 s)."""
+
+    kp: float = 0.175  # rad of tilt of its end per unit of d - d*
+    kd: float = 0.175  # rad per unit of d_dot (s)
+
+
+@dataclass
+class LeaderPartner:
+    """Can do the ball task alone (with the PassiveRobot, 0.3 -> 0.7 within +-0.05 in
+    about 3 s)."""
+
+    kp: float = 0.35  # rad of tilt of its end per unit of d - d*
+    kd: float = 0.35  # rad per unit of d_dot (s)
+
+
+@dataclass
+class FollowerPartner:
+    """Only holds the plank (no ball control); its horizontal reference yields to the
+    plank's grip point."""
+
+    follow_time_constant: float = 0.5  # s
+
+
+@dataclass
+class PassivePartner:
+    """Only holds the plank, at its start pose (no ball control)."""
+
+
+PartnerRole = NoPartner | EqualPartner | LeaderPartner | FollowerPartner | PassivePartner
+
+
+@dataclass
 class HumanPartnerConfig:
     """The simulated human partner holding the plank's far end with both hands."""
 
-    role: str = "none"  # none | equal | leader | follower | passive
+    role: PartnerRole = field(default_factory=NoPartner)
     stiffness: float = 600.0  # N/m, two-handed grip, per translational axis
     damping: float = 40.0  # N s/m
     rotational_stiffness: float = 20.0  # N m/rad
     # N m s/rad; applied explicitly (held over a plant step): above about
-    # 0.5 it destabilises the plank's low-inertia roll at time_step 0.01
+    # 0.5 it destabilises the plank's low-inertia roll at plant_config.time_step 0.01
     rotational_damping: float = 0.5
     delay: float = 0.2  # s, latency of the human's ball-vision loop
     noise_std: float = 0.01  # scaled d units, noise of what the human sees
-    kp: float = 0.0  # 0 = the role's default gain
-    kd: float = 0.0  # 0 = the role's default gain
     max_tilt: float = 0.15  # rad, the human's own tilt limit
     # [t_start, t_end] intervals (s) during which the human does not see the ball.
     look_away: list[list[float]] = field(default_factory=list)
@@ -31,13 +74,33 @@ class HumanPartnerConfig:
     velocity_noise_std: float = 0.03  # 1/s, noise of the d_dot the human sees
     update_period: float = 0.01  # s, the human's internal loop (delay line, reaching)
     reach_time: float = 0.4  # s, 95 % time of the critically damped (smooth) reaching
-    follow_time_constant: float = 0.5  # s, follower: horizontal reference yields to the plank
     # Share of the plank + ball weight the hands carry as a feed-forward force. 0: the arm's
     # inverse-dynamics model already carries the whole plank (and the ball at its centre),
     # so an extra feed-forward has no load to balance and lifts the hands by about
-    # support / K (0.5 lifted them 9 mm, which moved the equal partner's rest point 0.05
-    # off the goal); the impedance carries whatever load does reach the hands.
+    # support / K (docs/baselines.md); the impedance carries whatever load reaches them.
     weight_support: float = 0.0
+
+
+@dataclass
+class FiniteDifference:
+    """d_dot = smoothing * previous + (1 - smoothing) * the finite difference of the last
+    two valid samples (smoothing 0 = the raw finite difference); d the noisy sample."""
+
+    smoothing: float = 0.0  # in [0, 1)
+
+
+@dataclass
+class KalmanFilter:
+    """A constant-velocity Kalman filter on [d, d_dot] that reports its filtered [d, d_dot]:
+    white acceleration noise of std acceleration_std held over each sample interval,
+    measurement noise the vision's noise_std, initial d_dot variance
+    initial_velocity_std^2."""
+
+    acceleration_std: float = 0.5  # 1/s^2 (scaled d units)
+    initial_velocity_std: float = 0.5  # 1/s
+
+
+VelocityEstimator = FiniteDifference | KalmanFilter
 
 
 @dataclass
@@ -54,17 +117,8 @@ class VisionConfig:
     # s, age of the newest image at a control tick: besides t = 0 the camera samples at
     # t = k period - latency, so a decision at k period sees an image `latency` old.
     latency: float = 0.02
-    # d_dot = smoothing * previous + (1 - smoothing) * finite difference of the last two
-    # valid samples (0 = raw finite difference).
-    velocity_smoothing: float = 0.0
     # s, a dropout holds the last estimate at most this long, then reports NaN (no
     # estimate; the controllers then stop), like the hardware's lcm.ball_timeout
     hold_time: float = 0.75
-    # How d_dot (and d) are estimated from the noisy samples: "finite_difference" (the
-    # default, above) or "kalman": a constant-velocity Kalman filter on [d, d_dot] that
-    # reports its filtered [d, d_dot]; white acceleration noise of std
-    # kalman_acceleration_std (1/s^2, scaled d units) held over each sample interval,
-    # measurement noise noise_std, initial d_dot variance kalman_initial_velocity_std^2.
-    velocity_estimator: str = "finite_difference"
-    kalman_acceleration_std: float = 0.5  # 1/s^2
-    kalman_initial_velocity_std: float = 0.5  # 1/s
+    # How d_dot (and d) are estimated from the noisy samples.
+    velocity_estimator: VelocityEstimator = field(default_factory=FiniteDifference)

@@ -14,27 +14,53 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from drake_phri.systems.configs import HumanPartnerConfig
-
-# Default ball-controller gains per role: tilt of the human's end (rad) per unit of
-# d - d* and per unit of d_dot (1/s). `leader` can do the task alone; `equal` shares
-# it (half the leader's gains); `follower` and `passive` only hold the plank.
-ROLE_GAINS: dict[str, tuple[float, float]] = {
-    "leader": (0.35, 0.35),
-    "equal": (0.175, 0.175),
-    "follower": (0.0, 0.0),
-    "passive": (0.0, 0.0),
-}
+from drake_phri.systems.configs import (
+    EqualPartner,
+    FollowerPartner,
+    HumanPartnerConfig,
+    LeaderPartner,
+    PartnerRole,
+    PassivePartner,
+)
 
 
-def role_gains(config: HumanPartnerConfig) -> tuple[float, float]:
-    """(kp, kd) of the human's ball controller: the config's, or the role's default for 0."""
-    if config.role not in ROLE_GAINS:
-        raise ValueError(
-            f"HumanPartner: human.role '{config.role}' is not one of {', '.join(ROLE_GAINS)}"
-        )
-    kp_default, kd_default = ROLE_GAINS[config.role]
-    return (config.kp or kp_default, config.kd or kd_default)
+def role_gains(role: PartnerRole) -> tuple[float, float]:
+    """(kp, kd) of the human's ball controller: the role's (0, 0 for a role that does not
+    control the ball); ValueError for NoPartner or anything not a partner role."""
+    if isinstance(role, (EqualPartner, LeaderPartner)):
+        return role.kp, role.kd
+    if isinstance(role, (FollowerPartner, PassivePartner)):
+        return 0.0, 0.0
+    raise ValueError(
+        "HumanPartner: human.role must be EqualPartner, LeaderPartner, FollowerPartner or "
+        f"PassivePartner (systems/configs.py), got {role!r}"
+    )
+
+
+def check_partner_config(config: HumanPartnerConfig) -> None:
+    """ValueError naming the human.* setting that HumanPartner cannot run with."""
+    role_gains(config.role)
+    if not config.update_period > 0 or config.delay < 0:
+        raise ValueError("HumanPartner: need human.update_period > 0 and human.delay >= 0")
+    if not config.reach_time > 0:
+        raise ValueError("HumanPartner: human.reach_time must be > 0")
+    if isinstance(config.role, FollowerPartner) and not config.role.follow_time_constant > 0:
+        raise ValueError("HumanPartner: human.role.follow_time_constant must be > 0")
+    if config.seed < 0:
+        raise ValueError(f"HumanPartner: human.seed must be >= 0, got {config.seed}")
+    for i, interval in enumerate(config.look_away):
+        if len(interval) != 2 or interval[1] < interval[0]:
+            raise ValueError(f"HumanPartner: look_away[{i}] needs [t_start, t_end]")
+
+
+def reaching_filter(reach_time: float, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, b) of the reaching filter h'' = w^2 (h* - h) - 2 w h' over one period (exact
+    zero-order-hold discretisation): [h, h_dot] <- A [h, h_dot] + b h*."""
+    w = 4.744 / reach_time  # critically damped: 95 % of a step after reach_time
+    a = np.array([[0.0, 1.0], [-(w**2), -2.0 * w]])
+    b = np.array([[0.0], [w**2]])
+    m = scipy.linalg.expm(np.block([[a, b], [np.zeros((1, 3))]]) * period)
+    return m[:2, :2], m[:2, 2]
 
 
 class HumanPartner(LeafSystem):
@@ -67,8 +93,10 @@ class HumanPartner(LeafSystem):
       - the hand's height offset L sin(phi) is reached through a critically damped
         second-order filter (95 % after config.reach_time s), a smooth stand-in
         for minimum-jerk reaching; the reference pitch follows the tilt;
-      - holds its horizontal position (role follower: the horizontal reference
-        yields to the plank with time constant follow_time_constant).
+      - holds its horizontal position (FollowerPartner: the horizontal reference
+        yields to the plank with time constant role.follow_time_constant).
+    kp, kd are the role's (role_gains: EqualPartner's, LeaderPartner's; 0 for the
+    FollowerPartner and the PassivePartner).
     Noise of update k comes from numpy.random.default_rng([seed, k]). A
     non-finite pose or velocity gives a zero force (never an exception).
     """
@@ -79,25 +107,17 @@ class HumanPartner(LeafSystem):
         plank_body_index: BodyIndex | int,
         X_BG: RigidTransform,
         X_WG_start: RigidTransform,
+        goal_steps: Sequence[Sequence[float]] = ((0.0, 0.5),),
         plank_travel: float = 1.0,
         support_force: float = 0.0,
-        goal_steps: Sequence[Sequence[float]] = ((0.0, 0.5),),
     ) -> None:
         super().__init__()
-        self.kp, self.kd = role_gains(config)
-        if not config.update_period > 0 or config.delay < 0:
-            raise ValueError("HumanPartner: need human.update_period > 0 and human.delay >= 0")
-        if not config.reach_time > 0 or not config.follow_time_constant > 0:
-            raise ValueError("HumanPartner: human.reach_time, follow_time_constant must be > 0")
-        if config.seed < 0:
-            raise ValueError(f"HumanPartner: human.seed must be >= 0, got {config.seed}")
+        check_partner_config(config)
         if not plank_travel > 0:
             raise ValueError(f"HumanPartner: plank_travel must be > 0, got {plank_travel}")
-        for i, interval in enumerate(config.look_away):
-            if len(interval) != 2 or interval[1] < interval[0]:
-                raise ValueError(f"HumanPartner: look_away[{i}] needs [t_start, t_end]")
         if not goal_steps or any(len(step) != 2 for step in goal_steps):
             raise ValueError(f"HumanPartner: goal_steps needs [[t, d*], ...], got {goal_steps}")
+        self.kp, self.kd = role_gains(config.role)
         self._goal_steps = [(float(t), float(g)) for t, g in goal_steps]
         self.config = config
         self.body_index = BodyIndex(int(plank_body_index))
@@ -112,13 +132,11 @@ class HumanPartner(LeafSystem):
         self._p0 = np.array(self.X_WG_start.translation())
         self._R0 = self.X_WG_start.rotation()
         self._look_away = [(float(t0), float(t1)) for t0, t1 in config.look_away]
-
-        # Reaching filter h'' = w^2 (h* - h) - 2 w h', exact zero-order-hold discretisation.
-        w = 4.744 / config.reach_time  # critically damped: 95 % of a step after reach_time
-        a = np.array([[0.0, 1.0], [-(w**2), -2.0 * w]])
-        b = np.array([[0.0], [w**2]])
-        m = scipy.linalg.expm(np.block([[a, b], [np.zeros((1, 3))]]) * config.update_period)
-        self._reach_a, self._reach_b = m[:2, :2], m[:2, 2]
+        # The follower's horizontal time constant (None: the hand holds its x).
+        self._follow_time = None
+        if isinstance(config.role, FollowerPartner):
+            self._follow_time = config.role.follow_time_constant
+        self._reach_a, self._reach_b = reaching_filter(config.reach_time, config.update_period)
 
         self._body_poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()])
@@ -138,7 +156,9 @@ class HumanPartner(LeafSystem):
         self._target = self.DeclareDiscreteState(self._reference(0.0, 0.0, p0[0], 0.0))
         self._count = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(config.update_period, 0.0, self._update)
+        self._declare_outputs()
 
+    def _declare_outputs(self) -> None:
         # The plant reads spatial_force once per plant step: the force is computed there
         # (one Python call per step) and the wrench output is read from its cache.
         force_tickets = {
@@ -201,10 +221,10 @@ class HumanPartner(LeafSystem):
         h, h_dot, x_ref, _ = state.get_value(self._hand)
         h, h_dot = self._reach_a @ np.array([h, h_dot]) + self._reach_b * target
         x_ref_dot = 0.0
-        if cfg.role == "follower":
+        if self._follow_time is not None:
             x_grip = self._grip_position(context)[0]
             if np.isfinite(x_grip):
-                x_ref_dot = (x_grip - x_ref) / cfg.follow_time_constant
+                x_ref_dot = (x_grip - x_ref) / self._follow_time
                 x_ref += cfg.update_period * x_ref_dot
         hand = discrete_state.get_mutable_value(self._hand)
         hand[0], hand[1], hand[2], hand[3] = h, h_dot, x_ref, x_ref_dot

@@ -6,8 +6,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_phri.station.scenario import VisionConfig
 from drake_phri.systems.ball_vision import BallVisionEstimator
+from drake_phri.systems.configs import FiniteDifference, KalmanFilter, VisionConfig
 
 
 class _Steps(LeafSystem):
@@ -83,7 +83,8 @@ def test_reproducible_and_independent_of_evaluations():
 
 
 def test_sample_times_and_exact_velocity_without_noise():
-    config = VisionConfig(noise_std=0.0, velocity_smoothing=0.0, latency=0.02)
+    raw = FiniteDifference(smoothing=0.0)
+    config = VisionConfig(noise_std=0.0, latency=0.02, velocity_estimator=raw)
     out = _run(config, _Ramp(0.2, 0.1), 6)
     sample_times = np.array([0.0] + [k * 0.25 - 0.02 for k in range(1, 6)])
     np.testing.assert_allclose(out[:, 0], 0.2 + 0.1 * sample_times, atol=1e-12)
@@ -92,7 +93,7 @@ def test_sample_times_and_exact_velocity_without_noise():
 
 
 def test_smoothed_velocity_converges_to_the_ramp_speed():
-    config = VisionConfig(noise_std=0.0, velocity_smoothing=0.5)
+    config = VisionConfig(noise_std=0.0, velocity_estimator=FiniteDifference(smoothing=0.5))
     out = _run(config, _Ramp(0.1, 0.05), 20)
     # The smoothed estimate after k finite differences: v (1 - 0.5^k) (it starts at 0).
     k = np.arange(20)
@@ -181,9 +182,7 @@ def test_kalman_matches_an_independent_recursion_with_dropouts():
         dropout_probability=0.25,
         seed=5,
         hold_time=1e9,
-        velocity_estimator="kalman",
-        kalman_acceleration_std=s_a,
-        kalman_initial_velocity_std=s_v,
+        velocity_estimator=KalmanFilter(acceleration_std=s_a, initial_velocity_std=s_v),
     )
     z = _run(raw, _Ramp(0.2, 0.01), n)  # the same noise draws: the raw samples
     out = _run(kalman, _Ramp(0.2, 0.01), n)
@@ -198,7 +197,7 @@ def test_kalman_covariance_reaches_the_riccati_steady_state():
     import scipy.linalg
 
     sigma, s_a, T = 0.01, 0.2, 0.25
-    config = VisionConfig(noise_std=sigma, velocity_estimator="kalman", kalman_acceleration_std=s_a)
+    config = VisionConfig(noise_std=sigma, velocity_estimator=KalmanFilter(acceleration_std=s_a))
     builder = DiagramBuilder()
     source = builder.AddSystem(ConstantVectorSource([0.5, 0.0]))
     vision = builder.AddSystem(BallVisionEstimator(config))
@@ -219,7 +218,7 @@ def test_kalman_covariance_reaches_the_riccati_steady_state():
 
 def test_kalman_velocity_is_less_noisy_than_the_finite_difference_and_tracks_a_ramp():
     n, sigma = 400, 0.01
-    kalman = dict(velocity_estimator="kalman", kalman_acceleration_std=0.2)
+    kalman = dict(velocity_estimator=KalmanFilter(acceleration_std=0.2))
     fd = _run(VisionConfig(noise_std=sigma, seed=4), ConstantVectorSource([0.5, 0.0]), n)
     kf = _run(VisionConfig(noise_std=sigma, seed=4, **kalman), ConstantVectorSource([0.5, 0.0]), n)
     # Finite difference: std sqrt(2) sigma / period; the filter averages over several samples.
@@ -229,8 +228,13 @@ def test_kalman_velocity_is_less_noisy_than_the_finite_difference_and_tracks_a_r
     np.testing.assert_allclose(ramp[-1, :2], [0.1 + 0.05 * (39 * 0.25 - 0.02), 0.05], atol=1e-4)
 
 
-def test_kalman_bad_config_names_the_field():
-    with pytest.raises(ValueError, match="velocity_estimator"):
-        BallVisionEstimator(VisionConfig(velocity_estimator="median"))
-    with pytest.raises(ValueError, match="kalman_acceleration_std"):
-        BallVisionEstimator(VisionConfig(velocity_estimator="kalman", kalman_acceleration_std=-1))
+def test_a_bad_estimator_names_the_field():
+    with pytest.raises(ValueError, match="velocity_estimator must be a FiniteDifference or a "):
+        BallVisionEstimator(VisionConfig(velocity_estimator="kalman"))
+    with pytest.raises(ValueError, match="velocity_estimator.acceleration_std"):
+        BallVisionEstimator(VisionConfig(velocity_estimator=KalmanFilter(acceleration_std=-1)))
+    with pytest.raises(ValueError, match="velocity_estimator.smoothing"):
+        BallVisionEstimator(VisionConfig(velocity_estimator=FiniteDifference(smoothing=1.0)))
+    with pytest.raises(ValueError, match="needs noise_std > 0 or"):
+        BallVisionEstimator(VisionConfig(noise_std=0.0, velocity_estimator=KalmanFilter(
+            initial_velocity_std=0.0)))

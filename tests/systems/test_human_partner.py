@@ -11,7 +11,14 @@ from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_phri.station.scenario import HumanPartnerConfig
+from drake_phri.systems.configs import (
+    EqualPartner,
+    FollowerPartner,
+    HumanPartnerConfig,
+    LeaderPartner,
+    NoPartner,
+    PassivePartner,
+)
 from drake_phri.systems.human_partner import HumanPartner, role_gains
 
 BODY = 2  # plank body index in the fixed inputs below
@@ -20,8 +27,8 @@ X_WB0 = RigidTransform([1.0, 0.0, 1.0])
 X_WG0 = X_WB0 @ X_BG
 
 
-def _partner(role="equal", **changes):
-    config = dataclasses.replace(HumanPartnerConfig(role=role), **changes)
+def _partner(role=None, **changes):
+    config = dataclasses.replace(HumanPartnerConfig(role=role or EqualPartner()), **changes)
     return HumanPartner(config, BODY, X_BG, X_WG0, plank_travel=1.0, support_force=0.0)
 
 
@@ -41,7 +48,7 @@ def _step(partner, context, n):
 
 
 def test_translational_impedance_closed_form():
-    partner = _partner("passive")
+    partner = _partner(PassivePartner())
     context = partner.CreateDefaultContext()
     dp = np.array([0.01, -0.02, 0.03])
     v = np.array([0.1, 0.2, -0.3])
@@ -61,7 +68,7 @@ def test_translational_impedance_closed_form():
 
 
 def test_rotational_impedance_and_grip_point_velocity():
-    partner = _partner("passive")
+    partner = _partner(PassivePartner())
     context = partner.CreateDefaultContext()
     angle, w = 0.05, np.array([0.0, 0.3, 0.0])
     # Turn the plank about the grip G by `angle` about world x; spin it about y.
@@ -84,7 +91,7 @@ def test_rotational_impedance_and_grip_point_velocity():
 
 
 def test_support_force_is_added_upward():
-    config = HumanPartnerConfig(role="passive")
+    config = HumanPartnerConfig(role=PassivePartner())
     partner = HumanPartner(config, BODY, X_BG, X_WG0, support_force=5.0)
     context = partner.CreateDefaultContext()
     _fix(partner, context)
@@ -93,7 +100,7 @@ def test_support_force_is_added_upward():
 
 @pytest.mark.parametrize("d, sign", [(0.8, 1.0), (0.2, -1.0)])
 def test_ball_controller_sign_delay_and_steady_tilt(d, sign):
-    partner = _partner("equal", noise_std=0.0, velocity_noise_std=0.0)
+    partner = _partner(EqualPartner(), noise_std=0.0, velocity_noise_std=0.0)
     context = partner.CreateDefaultContext()
     _fix(partner, context, ball=(d, 0.0), goal=0.5)
     delay_steps = int(round(0.2 / 0.01))
@@ -103,7 +110,7 @@ def test_ball_controller_sign_delay_and_steady_tilt(d, sign):
     )
     _step(partner, context, 300)
     x_ref, z_ref, tilt = partner.GetOutputPort("reference").Eval(context)
-    kp, _ = role_gains(partner.config)
+    kp, _ = role_gains(partner.config.role)
     expected_tilt = np.clip(kp * (d - 0.5), -0.15, 0.15)
     assert np.sign(tilt) == sign  # beyond the goal: raise the human's end (d decreases)
     assert tilt == pytest.approx(expected_tilt, rel=1e-6)
@@ -114,7 +121,9 @@ def test_ball_controller_sign_delay_and_steady_tilt(d, sign):
 
 
 def test_tilt_limit_and_look_away_relaxes_to_level():
-    partner = _partner("leader", noise_std=0.0, velocity_noise_std=0.0, look_away=[[3.0, 100.0]])
+    partner = _partner(
+        LeaderPartner(), noise_std=0.0, velocity_noise_std=0.0, look_away=[[3.0, 100.0]]
+    )
     context = partner.CreateDefaultContext()
     _fix(partner, context, ball=(1.0, 1.0), goal=0.0)
     _step(partner, context, 290)  # t = 2.9 s
@@ -126,20 +135,43 @@ def test_tilt_limit_and_look_away_relaxes_to_level():
 def test_passive_never_moves_and_follower_yields_horizontally():
     displaced = RigidTransform(X_WB0.translation() + [0.05, 0.0, 0.0])
     forces = {}
-    for role in ("passive", "follower"):
+    for role in (PassivePartner(), FollowerPartner()):
         partner = _partner(role)
         context = partner.CreateDefaultContext()
         _fix(partner, context, X_WB=displaced, ball=(0.9, 0.0), goal=0.1)
         _step(partner, context, 500)  # 5 s = 10 follower time constants
-        forces[role] = partner.GetOutputPort("wrench").Eval(context)[3:]
+        forces[type(role).__name__] = partner.GetOutputPort("wrench").Eval(context)[3:]
         assert partner.GetOutputPort("reference").Eval(context)[2] == 0.0
-    np.testing.assert_allclose(forces["passive"], [-600.0 * 0.05, 0.0, 0.0], atol=1e-9)
-    assert abs(forces["follower"][0]) < 600.0 * 0.05 * np.exp(-9)
+    np.testing.assert_allclose(forces["PassivePartner"], [-600.0 * 0.05, 0.0, 0.0], atol=1e-9)
+    assert abs(forces["FollowerPartner"][0]) < 600.0 * 0.05 * np.exp(-9)
+
+
+def test_the_follower_yields_with_its_own_time_constant():
+    """x_ref moves toward the grip by period / tau of the gap per update (explicit Euler)."""
+    displaced = RigidTransform(X_WB0.translation() + [0.05, 0.0, 0.0])
+    for tau in (0.2, 1.0):
+        partner = _partner(FollowerPartner(follow_time_constant=tau))
+        context = partner.CreateDefaultContext()
+        _fix(partner, context, X_WB=displaced)
+        _step(partner, context, 10)
+        x_ref = partner.GetOutputPort("reference").Eval(context)[0]
+        x0 = X_WG0.translation()[0]
+        expected = x0 + 0.05 * (1.0 - (1.0 - 0.01 / tau) ** 10)
+        assert x_ref == pytest.approx(expected, rel=1e-12)
+
+
+def test_the_roles_own_gains_and_an_explicit_gain():
+    assert role_gains(EqualPartner()) == (0.175, 0.175)
+    assert role_gains(LeaderPartner()) == (0.35, 0.35)
+    assert role_gains(FollowerPartner()) == role_gains(PassivePartner()) == (0.0, 0.0)
+    assert role_gains(EqualPartner(kp=0.3)) == (0.3, 0.175)
+    partner = _partner(LeaderPartner(kp=0.1, kd=0.2))
+    assert (partner.kp, partner.kd) == (0.1, 0.2)
 
 
 def test_seeded_noise_is_reproducible():
     def run(seed):
-        partner = _partner("equal", seed=seed)
+        partner = _partner(EqualPartner(), seed=seed)
         context = partner.CreateDefaultContext()
         _fix(partner, context, ball=(0.55, 0.0), goal=0.5)
         _step(partner, context, 60)
@@ -150,7 +182,7 @@ def test_seeded_noise_is_reproducible():
 
 
 def test_nan_inputs_never_raise():
-    partner = _partner("equal")
+    partner = _partner(EqualPartner())
     context = partner.CreateDefaultContext()
     _fix(partner, context, ball=(np.nan, 0.0), goal=np.nan)
     _step(partner, context, 50)
@@ -164,9 +196,16 @@ def test_nan_inputs_never_raise():
     np.testing.assert_array_equal(force.F_Bq_W.translational(), np.zeros(3))
 
 
-def test_bad_role_is_named():
-    with pytest.raises(ValueError, match="role 'boss'"):
-        _partner("boss")
+@pytest.mark.parametrize("role", [NoPartner(), "equal", None])
+def test_a_role_that_is_no_partner_kind_is_named(role):
+    config = HumanPartnerConfig(role=role)
+    with pytest.raises(ValueError, match=r"human.role must be EqualPartner, LeaderPartner"):
+        HumanPartner(config, BODY, X_BG, X_WG0)
+
+
+def test_a_bad_follow_time_constant_is_named():
+    with pytest.raises(ValueError, match="human.role.follow_time_constant"):
+        _partner(FollowerPartner(follow_time_constant=0.0))
 
 
 def test_holds_a_free_body_against_gravity_in_a_multibody_plant():
@@ -180,7 +219,7 @@ def test_holds_a_free_body_against_gravity_in_a_multibody_plant():
     X_BG_center = RigidTransform()
     X_WG = RigidTransform([1.0, 0.0, 1.0])
     partner = builder.AddSystem(
-        HumanPartner(HumanPartnerConfig(role="passive"), body.index(), X_BG_center, X_WG)
+        HumanPartner(HumanPartnerConfig(role=PassivePartner()), body.index(), X_BG_center, X_WG)
     )
     builder.Connect(plant.get_body_poses_output_port(), partner.GetInputPort("body_poses"))
     builder.Connect(
@@ -204,7 +243,7 @@ def test_holds_a_free_body_against_gravity_in_a_multibody_plant():
 
 
 def test_unconnected_goal_follows_the_goal_steps():
-    config = HumanPartnerConfig(role="equal", noise_std=0.0, velocity_noise_std=0.0)
+    config = HumanPartnerConfig(role=EqualPartner(), noise_std=0.0, velocity_noise_std=0.0)
     partner = HumanPartner(config, BODY, X_BG, X_WG0, goal_steps=[[0.0, 0.5], [1.0, 0.9]])
     context = partner.CreateDefaultContext()  # goal left unconnected
     poses = [RigidTransform()] * BODY + [X_WB0]
@@ -216,6 +255,6 @@ def test_unconnected_goal_follows_the_goal_steps():
     _step(partner, context, 90)  # t = 0.9 s: goal 0.5, the ball is beyond it
     assert partner.GetOutputPort("reference").Eval(context)[2] > 0.0
     _step(partner, context, 400)  # goal 0.9 since t = 1: the ball is short of it
-    kp, _ = role_gains(config)
+    kp, _ = role_gains(config.role)
     tilt = partner.GetOutputPort("reference").Eval(context)[2]
     assert tilt == pytest.approx(kp * (0.7 - 0.9), rel=1e-6)
