@@ -22,11 +22,11 @@ lcm:
 safety:
   max_wrist_force: 60.0
 # What the emulator simulates (ignored by run-hardware): the human partner holds the
-# far end with equal role; the vision samples the ball at 4 Hz.
+# far end as an equal partner; the vision samples the ball at 4 Hz.
 fixture:
   enabled: false
 human:
-  role: equal
+  role: !EqualPartner {}
 vision:
   period: 0.25
   noise_std: 0.01

@@ -4,7 +4,7 @@
 name: sim_delay_partner
 control_period: 0.25
 human:
-  role: equal
+  role: !EqualPartner {}
   delay: 0.4
   seed: 4
 vision:

@@ -4,7 +4,7 @@
 name: sim_equal_partner
 control_period: 0.25
 human:
-  role: equal
+  role: !EqualPartner {}
   seed: 1
 vision:
   noise_std: 0.01

@@ -3,7 +3,7 @@
 name: sim_look_away
 control_period: 0.25
 human:
-  role: equal
+  role: !EqualPartner {}
   seed: 3
   look_away: [[8.0, 25.0]]
 vision:

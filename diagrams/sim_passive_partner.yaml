@@ -3,7 +3,7 @@
 name: sim_passive_partner
 control_period: 0.25
 human:
-  role: passive
+  role: !PassivePartner {}
   seed: 2
 vision:
   seed: 2

@@ -72,7 +72,7 @@ def test_scenario_names_resolve_against_the_package_diagrams(tmp_path, monkeypat
     for name in ("diagrams/sim_default.yaml", "sim_default.yaml", "sim_default"):
         assert resolve_scenario_path(name) == DIAGRAMS_DIR / "sim_default.yaml"
         assert load_scenario(name).name == "sim_default"
-    assert load_scenario("sim_equal_partner").human.role == "equal"
+    assert type(load_scenario("sim_equal_partner").human.role).__name__ == "EqualPartner"
     # A file in the current folder wins over the package's of the same name.
     (tmp_path / "sim_default.yaml").write_text("name: local\n")
     assert load_scenario("sim_default.yaml").name == "local"

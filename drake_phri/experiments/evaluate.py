@@ -92,7 +92,7 @@ def run_step_trial(
         raise ValueError(f"duration must be > 0 s, got {duration}")
     # closed_loop.simulate_closed_loop's steps, with the effort recorder as monitor.
     simulator = make_simulator(loop)
-    effort = None if sc.hardware else ArmEffortRecorder(loop, sc.time_step)
+    effort = None if sc.hardware else ArmEffortRecorder(loop, sc.plant_config.time_step)
     if effort is not None:
         effort.attach(simulator)
     simulator.Initialize()

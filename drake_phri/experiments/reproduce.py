@@ -900,8 +900,8 @@ def _setup_summary(sc: Scenario) -> dict[str, Any]:
     """The scenario numbers a reader needs to judge the results."""
     h, v = sc.human, sc.vision
     return {
-        "human": {"role": h.role, "stiffness_N_per_m": h.stiffness, "damping_Ns_per_m": h.damping,
-                  "delay_s": h.delay, "noise_std": h.noise_std},
+        "human": {"role": type(h.role).__name__, "stiffness_N_per_m": h.stiffness,
+                  "damping_Ns_per_m": h.damping, "delay_s": h.delay, "noise_std": h.noise_std},
         "vision": {"period_s": v.period, "noise_std": v.noise_std,
                    "dropout_probability": v.dropout_probability},
         "control_period_s": sc.control_period,

@@ -193,7 +193,7 @@ def run_simulation(
 
     loop = build_closed_loop(scenario, system, goal_steps=goal_steps, meshcat=meshcat)
     simulator = make_simulator(loop, realtime_rate)
-    effort = ArmEffortRecorder(loop, scenario.time_step)
+    effort = ArmEffortRecorder(loop, scenario.plant_config.time_step)
     effort.attach(simulator)
     if meshcat is not None:  # the partner's figure, drawn beside the visualizer
         attach_partner_figure(simulator, loop, meshcat, then=effort)

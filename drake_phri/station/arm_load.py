@@ -22,7 +22,8 @@ import dataclasses
 import numpy as np
 
 from drake_phri.station import models
-from drake_phri.station.scenario import Scenario
+from drake_phri.station.scenario_schema import Scenario
+from drake_phri.systems.configs import NoPartner
 
 # |tau| >= (1 - SATURATION_TOLERANCE) * limit counts as at the limit (the plant clamps
 # the actuation exactly at the limit).
@@ -65,7 +66,7 @@ def static_arm_torque(
     from pydrake.multibody.tree import JacobianWrtVariable
     from pydrake.systems.framework import DiagramBuilder
 
-    from drake_phri.station.sim_station import add_plant_and_models, human_active, make_arm_plant
+    from drake_phri.station.sim_plant import add_plant_and_models, human_active, make_arm_plant
 
     sim = add_plant_and_models(DiagramBuilder(), scenario)
     plant = sim.plant
@@ -103,8 +104,8 @@ def static_load(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     these bound it wherever the ball rolls); and the effort limits (N m)."""
     key = (
         dataclasses.astuple(scenario.plank), dataclasses.astuple(scenario.ball),
-        tuple(scenario.arm.initial_q), scenario.arm.torso_lift, scenario.time_step,
-        scenario.human.role != "none", scenario.human.weight_support,
+        tuple(scenario.arm.initial_q), scenario.arm.torso_lift, scenario.plant_config.time_step,
+        isinstance(scenario.human.role, NoPartner), scenario.human.weight_support,
     )
     if key not in _STATIC_LOAD_CACHE:
         lo, hi = models.ball_travel_limits(scenario.plank, scenario.ball)

@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.tree import BodyIndex
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from drake_phri.systems import ports
 
@@ -27,11 +27,13 @@ class EndEffectorPoseSensor(LeafSystem):
     def __init__(self, body_index: BodyIndex) -> None:
         super().__init__()
         self._index = int(body_index)
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self.DeclareVectorOutputPort(ports.EE_POSE, 3, self._calc)
+        self._body_poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()])
+        )
+        self.DeclareVectorOutputPort(ports.EE_POSE, 3, self._calc_pose)
 
-    def _calc(self, context, output) -> None:
-        X = self.get_input_port(0).Eval(context)[self._index]
+    def _calc_pose(self, context: Context, output: BasicVector) -> None:
+        X = self._body_poses.Eval(context)[self._index]
         p = X.translation()
         theta = RollPitchYaw(X.rotation()).pitch_angle()
         output.SetFromVector(np.array([p[0], p[2], theta]))

@@ -8,7 +8,7 @@ from pydrake.systems.framework import LeafSystem
 
 
 class FixtureAnchor(LeafSystem):
-    """The desired state of the fixture's carriage joints (see sim_station.add_fixture_model).
+    """The desired state of the fixture's carriage joints (see sim_plant.add_fixture_model).
 
     The anchor is where the plank's far end F would be if the robot's grip were exactly
     at the commanded pose (the arm controller's desired tool pose, i.e. forward

@@ -21,7 +21,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem, Outpu
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_phri.station.scenario import Scenario
+from drake_phri.station.scenario_schema import Scenario
 from drake_phri.systems import ports
 from drake_phri.systems.ball_pd_controller import BallPDController
 from drake_phri.systems.passive_robot import PassiveRobot
@@ -89,7 +89,7 @@ def make_safety_filter(scenario: Scenario) -> SafetyFilter:
     if scenario.hardware:
         update_period = 1.0 / scenario.lcm.command_rate
     else:
-        update_period = scenario.time_step
+        update_period = scenario.plant_config.time_step
     return SafetyFilter(
         max_velocity=scenario.command_limits.max_velocity,
         control_period=scenario.control_period,

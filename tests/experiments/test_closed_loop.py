@@ -16,6 +16,7 @@ from drake_phri.experiments.closed_loop import (
 )
 from drake_phri.station.scenario import HumanPartnerConfig, Scenario, VisionConfig
 from drake_phri.systems.ball_pd_controller import BallPDController
+from drake_phri.systems.configs import EqualPartner, PassivePartner
 
 GOAL, BAND, START = 0.7, 0.05, 0.3
 DURATION = 12.0  # the goal is new at t = 0; reaching it by 10 s leaves >= 2 s of staying
@@ -23,6 +24,7 @@ DURATION = 12.0  # the goal is new at t = 0; reaching it by 10 s leaves >= 2 s o
 
 def _scenario(role: str, seed: int = 1, **human) -> Scenario:
     scenario = Scenario()
+    role = {"equal": EqualPartner(), "passive": PassivePartner()}[role]
     scenario.human = dataclasses.replace(HumanPartnerConfig(role=role, seed=seed), **human)
     scenario.vision = VisionConfig(noise_std=0.01, seed=seed)
     scenario.ball = dataclasses.replace(scenario.ball, initial_d=START)

@@ -9,6 +9,7 @@ import pytest
 from drake_phri.experiments.evaluate import StepTrial, run_step_trial
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.station.scenario import load_scenario
+from drake_phri.systems.configs import EqualPartner, LeaderPartner
 
 DIAGRAMS = Path(__file__).resolve().parents[2] / "diagrams"
 SCENARIOS = sorted(DIAGRAMS.glob("sim_*.yaml")) + [DIAGRAMS / "hardware_pr2.yaml"]
@@ -25,8 +26,8 @@ def test_delay_and_leader_partners_are_the_equal_partner_with_one_change():
     equal = load_scenario(DIAGRAMS / "sim_equal_partner.yaml")
     delay = load_scenario(DIAGRAMS / "sim_delay_partner.yaml")
     leader = load_scenario(DIAGRAMS / "sim_leader_partner.yaml")
-    assert (delay.human.role, delay.human.delay) == ("equal", 0.4)
-    assert (leader.human.role, leader.human.delay) == ("leader", equal.human.delay)
+    assert (delay.human.role, delay.human.delay) == (EqualPartner(), 0.4)
+    assert (leader.human.role, leader.human.delay) == (LeaderPartner(), equal.human.delay)
     seeds = {(s.human.seed, s.vision.seed) for s in (equal, delay, leader)}
     assert len(seeds) == 3  # each its own noise
     for sc in (delay, leader):

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-import yaml
+from pydrake.common.yaml import yaml_dump, yaml_load_data
 
 from drake_phri import cli
 from drake_phri.hardware import emulator, runner
@@ -60,7 +60,19 @@ CASES = [
      r"key 'lcm.silence_timeout': must be a finite number, got inf", ALL),
     ("control_period", float("inf"), r"key 'control_period': must be a finite number", ALL),
     ("control_period", 30.0, r"key 'control_period': must be in \(0, 1\] s, got 30", ALL),
-    ("time_step", 0.0, r"key 'time_step': must be in \(0, control_period\]", ALL),
+    ("plant_config.time_step", 0.0,
+     r"key 'plant_config.time_step': must be in \(0, control_period\]", ALL),
+    ("plant_config.time_step", 0.5, r"key 'plant_config.time_step': must be in", ALL),
+    ("plant_config.time_step", float("inf"),
+     r"key 'plant_config.time_step': must be a finite number, got inf", ALL),
+    ("plant_config.discrete_contact_approximation", "tamsi",
+     r"key 'plant_config.discrete_contact_approximation': must be sap \(the ball's rolling "
+     r"coupler constraint .* got 'tamsi'", ALL),
+    ("time_step", 0.01, r"key 'time_step': is now plant_config.time_step", ALL),
+    ("human.role", "equal", r"key 'human.role': must be a tagged mapping, one of !NoPartner, "
+     r".*\(e.g. `role: !EqualPartner \{\}`\), got str 'equal'", ALL),
+    ("vision.velocity_estimator", "kalman", r"key 'vision.velocity_estimator': must be a tagged "
+     r"mapping, .*\(e.g. `velocity_estimator: !KalmanFilter \{\}`\)", ALL),
     ("goal_steps", [[float("nan"), 0.5]],
      r"key 'goal_steps\[0\]\[0\]': must be a finite number, got nan", ALL),
     ("goal_steps", [[0.0, 1.5]], r"key 'goal_steps\[0\]': needs \[t, d_star\] with d_star", ALL),
@@ -83,10 +95,10 @@ def _set(data: dict, key: str, value) -> None:
 
 
 def _bad_file(tmp_path: Path, key: str, value) -> Path:
-    data = yaml.safe_load(HARDWARE.read_text())
+    data = yaml_load_data(HARDWARE.read_text())  # keeps a tag (!EqualPartner) as "_tag"
     _set(data, key, value)
     path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(data))
+    path.write_text(yaml_dump(data))
     return path
 
 
@@ -142,7 +154,7 @@ def test_the_shipped_hardware_scenario_passes_the_same_checks(tmp_path):
     from drake_phri.hardware.hardware_station import load_hardware_scenario
 
     path = tmp_path / "good.yaml"
-    path.write_text(yaml.safe_dump(yaml.safe_load(HARDWARE.read_text())))
+    path.write_text(yaml_dump(yaml_load_data(HARDWARE.read_text())))
     assert load_hardware_scenario(path).lcm.url == "udpm://239.241.129.92:20185?ttl=0"
 
 

@@ -85,7 +85,7 @@ def write(tmp_path, name: str, text: str):
 
 
 def test_warning_fires_for_a_1_5_m_plank(tmp_path):
-    text = "human:\n  role: equal\nplank:\n  length: 1.5\n  mass: 1.5\n"
+    text = "human:\n  role: !EqualPartner {}\nplank:\n  length: 1.5\n  mass: 1.5\n"
     path = write(tmp_path, "long.yaml", text)
     with pytest.warns(StaticLoadWarning, match=r"l_wrist_flex_joint .* 1[0-9]\.[0-9] N m") as rec:
         load_scenario(path)

@@ -10,6 +10,7 @@ from drake_phri.station import models
 from drake_phri.station.arm_load import static_arm_torque
 from drake_phri.station.scenario import load_scenario
 from drake_phri.station.sim_station import make_sim_station
+from drake_phri.systems.configs import PassivePartner
 
 G = 9.81
 WRIST_TO_GRIP = 0.0356 + 0.18  # m, wrist flex axis to the tool frame along the hand
@@ -20,7 +21,7 @@ def hold_still(weight_support: float, duration: float = 1.5):
     """A passive partner (holds its start pose), zero command; returns the scenario, the
     arm's applied torques (N m), the partner's force (N, world) and its grip's rise (m)."""
     sc = load_scenario("sim_equal_partner")
-    sc.human.role = "passive"
+    sc.human.role = PassivePartner()
     sc.human.weight_support = weight_support
     sc.human.noise_std = sc.human.velocity_noise_std = 0.0
     # The ball at the plank's centre, where the joint controller's model of it is: its

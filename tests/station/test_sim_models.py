@@ -11,7 +11,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from drake_phri.station import models
 from drake_phri.station.scenario import BallConfig, PlankConfig, Scenario
-from drake_phri.station.sim_station import NOMINAL_ARM_Q, make_arm_plant
+from drake_phri.station.sim_plant import NOMINAL_ARM_Q, make_arm_plant
 
 # From ../shared/reference/PR2_AND_TASK_FACTS.md: (lower, upper) rad, None = continuous.
 PR2_LIMITS = {
@@ -46,6 +46,22 @@ def test_model_files_refer_to_no_remote_package():
 
 def test_plank_sdf_file_is_the_generated_default():
     assert models.PLANK_SDF.read_text() == models.plank_and_ball_sdf(PlankConfig(), BallConfig())
+
+
+def test_the_ball_starts_at_initial_d_within_its_travel():
+    plank = PlankConfig(length=1.2)
+    lo, hi = models.ball_travel_limits(plank, BallConfig())
+    assert models.ball_start(plank, BallConfig(initial_d=0.3)) == pytest.approx(0.36)
+    assert models.ball_start(plank, BallConfig(initial_d=0.0)) == lo == 0.01 + 0.03
+    assert models.ball_start(plank, BallConfig(initial_d=1.0)) == hi
+
+
+def test_the_plank_inertia_is_a_solid_box_of_its_size():
+    ixx, iyy, izz = models.plank_inertia(PlankConfig(length=1.2, width=0.3, thickness=0.02,
+                                                     mass=2.0))
+    assert (ixx, iyy, izz) == pytest.approx(
+        (2.0 * (0.09 + 0.0004) / 12, 2.0 * (1.44 + 0.0004) / 12, 2.0 * (1.44 + 0.09) / 12)
+    )
 
 
 def test_scene_parses_with_only_the_drake_phri_package():

@@ -5,23 +5,20 @@ at the plank's end. The plank and ball are the station's own model and coupler."
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_phri.station import models
 from drake_phri.station.scenario import Scenario
-from drake_phri.station.sim_station import add_ball_coupler, set_default_ball_position
+from drake_phri.station.sim_plant import add_ball_coupler, set_default_ball_position
 
 G = 9.81
 
 
 def tilted_plank(scenario: Scenario, alpha: float):
     builder = DiagramBuilder()
-    config = MultibodyPlantConfig(
-        time_step=scenario.time_step, discrete_contact_approximation="sap"
-    )
-    plant, _ = AddMultibodyPlant(config, builder)
+    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
     sdf = models.plank_and_ball_sdf(scenario.plank, scenario.ball)
     (plank,) = models.make_parser(plant).AddModelsFromString(sdf, "sdf")
     # Pitch alpha about +Y: the far end (d = 1) goes down by L sin(alpha).

@@ -11,6 +11,7 @@ from drake_phri.hardware.make_station import make_station
 from drake_phri.station import models
 from drake_phri.station.scenario import Scenario, ScenarioError, load_scenario
 from drake_phri.station.sim_station import make_sim_station
+from drake_phri.systems.configs import EqualPartner, NoPartner
 
 DEFAULT_YAML = "diagrams/sim_default.yaml"
 
@@ -92,16 +93,17 @@ def test_fixture_holds_the_far_end_and_yields_to_commands():
     v = window_velocities(out["t"], out["ee_pose"], start=0.5, window=1.0)[0]
     assert np.all(np.abs(v - command) <= 0.05 * np.abs(command)), v
     # No fixture when a human partner holds the far end.
-    scenario.human.role = "equal"
+    scenario.human.role = EqualPartner()
     assert not make_sim_station(scenario).HasSubsystemNamed("fixture")
 
 
 def test_default_scenario_loads():
     scenario = load_scenario(DEFAULT_YAML)
     assert scenario.name == "sim_default"
-    assert scenario.time_step == Scenario().time_step
+    assert scenario.plant_config.time_step == Scenario().plant_config.time_step == 0.01
+    assert scenario.plant_config.discrete_contact_approximation == "sap"
     assert scenario.plank == Scenario().plank and scenario.arm == Scenario().arm
-    assert scenario.fixture.enabled and scenario.human.role == "none"
+    assert scenario.fixture.enabled and scenario.human.role == NoPartner()
 
 
 def test_a_mistyped_key_is_named(tmp_path):
@@ -115,8 +117,8 @@ def test_a_mistyped_key_is_named(tmp_path):
     path.write_text("safety:\n  max_wrist_force: -5\n")
     with pytest.raises(ScenarioError, match="safety.max_wrist_force"):
         load_scenario(path)
-    path.write_text("vision:\n  velocity_estimator: kalmann\n")
-    with pytest.raises(ScenarioError, match="vision.velocity_estimator"):
+    path.write_text("vision:\n  velocity_estimator: !Kalmann {}\n")
+    with pytest.raises(ScenarioError, match="vision.velocity_estimator': !Kalmann is not one of"):
         load_scenario(path)
     path.write_text("lcm:\n  max_wrist_force: 60\n")  # moved to safety:
     with pytest.raises(ScenarioError, match="max_wrist_force"):
@@ -125,7 +127,7 @@ def test_a_mistyped_key_is_named(tmp_path):
 
 @pytest.mark.parametrize("text,message", [
     ("name: x\ncontrol_period: [1\n", r"YAML syntax error at line 3, column 1"),
-    ("name: a\ntime_step: 0.01\nname: b\n", r"line 3: key 'name' repeated \(first at line 1\)"),
+    ("name: a\nhardware: false\nname: b\n", r"line 3: key 'name' repeated \(first at line 1\)"),
     ("plank:\n  length: 1.0\n  length: 2.0\n", r"line 3: key 'length' repeated"),
     ("- 1\n- 2\n", r"must hold a mapping"),
     ("command_limits:\n  max_velocity: [0.1, .inf, 0.2]\n",
