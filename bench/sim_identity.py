@@ -27,6 +27,7 @@ os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
 
 from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator  # noqa: E402
 from drake_phri.station.scenario import load_scenario  # noqa: E402
+from drake_phri.systems import ports  # noqa: E402
 
 CONTROLLERS = ("pd", "passive")
 
@@ -39,9 +40,9 @@ def run(scenario_path: str, controller: str, duration: float) -> dict[str, np.nd
     simulator.Initialize()
     context = simulator.get_context()
     station_context = loop.station.GetMyContextFromRoot(context)
-    plant_state = loop.station.GetOutputPort("sim_plant_state")
-    human_wrench = loop.station.GetOutputPort("sim_human_wrench")
-    step = scenario.time_step
+    plant_state = loop.station.GetOutputPort(ports.SIM_PLANT_STATE)
+    human_wrench = loop.station.GetOutputPort(ports.SIM_HUMAN_WRENCH)
+    step = scenario.plant_config.time_step
     states, wrenches = [], []
     for k in range(1, int(round(duration / step)) + 1):
         simulator.AdvanceTo(k * step)

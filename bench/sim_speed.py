@@ -6,7 +6,7 @@ Rows (each the median wall time of --repeats runs; diagram build time not counte
                     controllers, no Python systems (the peer)
   station, no fixture   make_sim_station, fixture off, constant command
   station (default)     make_sim_station(sim_default.yaml): fixture on, constant command
-  station, dt 0.002     the default station at the old 2 ms plant step
+  station, dt 0.002     the default station at a 2 ms plant step
   full closed loop      build_closed_loop(sim_equal_partner.yaml, "pd"): station + human
                         partner + vision + SensorimotorState + PD + SafetyFilter + logger,
                         goal step 0.3 -> 0.7 (the diagram that training and trials run)
@@ -39,7 +39,9 @@ from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 
 from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator  # noqa: E402
 from drake_phri.station.scenario import Scenario, load_scenario  # noqa: E402
-from drake_phri.station.sim_station import add_plant_and_models, make_sim_station  # noqa: E402
+from drake_phri.station.sim_plant import add_plant_and_models  # noqa: E402
+from drake_phri.station.sim_station import make_sim_station  # noqa: E402
+from drake_phri.systems import ports  # noqa: E402
 
 # x +0.08 m, z -0.04 m, theta +0.2 rad over 20 s: stays in the arm's workspace.
 COMMAND = np.array([0.004, -0.002, 0.01])
@@ -68,7 +70,7 @@ def station(scenario: Scenario):
     diagram = make_sim_station(scenario)
 
     def prepare(context):
-        diagram.GetInputPort("ee_velocity_command").FixValue(context, COMMAND)
+        diagram.GetInputPort(ports.EE_VELOCITY_COMMAND).FixValue(context, COMMAND)
 
     return diagram, prepare
 
@@ -170,7 +172,7 @@ def main() -> None:
     no_fixture = copy.deepcopy(default)
     no_fixture.fixture.enabled = False
     fine_step = copy.deepcopy(default)
-    fine_step.time_step = 0.002
+    fine_step.plant_config.time_step = 0.002
     rows = [
         ("bare plant (peer)", bare_plant, default),
         ("station, no fixture", station, no_fixture),
@@ -179,7 +181,7 @@ def main() -> None:
         ("full closed loop", closed_loop, load_scenario(args.loop_scenario)),
     ]
     print(
-        f"simulated {args.duration:g} s, plant step {default.time_step:g} s, "
+        f"simulated {args.duration:g} s, plant step {default.plant_config.time_step:g} s, "
         f"diff IK {default.arm.diff_ik_period:g} s, median of {args.repeats}, "
         f"command {COMMAND.tolist()}"
     )
