@@ -153,6 +153,17 @@ class Scenario:
     # holds from t = 0.
     goal_steps: list[list[float]] = field(default_factory=lambda: [[0.0, 0.5]])
 
+    def __getstate__(self) -> dict:
+        """For pickle (the process pools of reproduce and the seed sweep): the plant
+        config, a pydrake struct that does not pickle, as a mapping of its fields."""
+        state = dict(self.__dict__)
+        fields = schema_fields(MultibodyPlantConfig)
+        state["plant_config"] = {name: getattr(self.plant_config, name) for name in fields}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state, plant_config=MultibodyPlantConfig(**state["plant_config"]))
+
 
 class ScenarioError(ValueError):
     """A scenario file or value is wrong; the message names the file and key."""

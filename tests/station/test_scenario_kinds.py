@@ -4,6 +4,7 @@ loads with its own parameters, an old or bad form is one ScenarioError naming th
 and a scenario survives save_scenario / load_scenario and scenario_to_dict."""
 
 import json
+import pickle
 
 import pytest
 
@@ -151,6 +152,17 @@ def test_save_and_load_keep_every_kind(tmp_path):
     assert again.vision.velocity_estimator == scenario.vision.velocity_estimator
     assert again.plant_config.time_step == 0.005
     assert scenario_to_dict(again) == scenario_to_dict(scenario)
+
+
+def test_a_scenario_pickles_with_its_plant_config():
+    """The process pools of reproduce and the seed sweep send scenarios to their workers;
+    pydrake's MultibodyPlantConfig alone does not pickle."""
+    scenario = load_scenario("sim_leader_partner")
+    scenario.plant_config.time_step = 0.005
+    again = pickle.loads(pickle.dumps(scenario))
+    assert scenario_to_dict(again) == scenario_to_dict(scenario)
+    assert again.plant_config.time_step == 0.005 and again.human.role == LeaderPartner()
+    assert scenario.plant_config.time_step == 0.005  # the original is left as it was
 
 
 def test_scenario_to_dict_is_plain_json_with_each_kind_tagged():
