@@ -44,6 +44,7 @@ from drake_phri.experiments.reproduce_config import (
 from drake_phri.experiments.reproduce_jobs import TrainedRun
 from drake_phri.experiments.reproduce_schedule import TrialSet
 from drake_phri.station.scenario import Scenario
+from drake_phri.systems.configs import role_name
 
 
 def model_sections(out: Path, task_dir: Path, scale: Scale, seed: int, scenario: Scenario
@@ -179,8 +180,8 @@ def _setup_summary(sc: Scenario) -> dict[str, Any]:
     """The scenario numbers a reader needs to judge the results."""
     h, v = sc.human, sc.vision
     return {
-        "human": {"role": h.role, "stiffness_N_per_m": h.stiffness, "damping_Ns_per_m": h.damping,
-                  "delay_s": h.delay, "noise_std": h.noise_std},
+        "human": {"role": role_name(h.role), "stiffness_N_per_m": h.stiffness,
+                  "damping_Ns_per_m": h.damping, "delay_s": h.delay, "noise_std": h.noise_std},
         "vision": {"period_s": v.period, "noise_std": v.noise_std,
                    "dropout_probability": v.dropout_probability},
         "control_period_s": sc.control_period,

@@ -20,8 +20,8 @@ Output folder (every file written atomically; .npz with allow_pickle=False + JSO
 derive from the config's seed and the iteration number, so a resumed run ends with the
 same artifacts as an uninterrupted one.
 
-The training scenario needs a partner that shares the task: a scenario with human.role
-`equal` (e.g. diagrams/sim_equal_partner.yaml); the robot-alone default works too.
+The training scenario needs a partner that shares the task: a scenario whose human.role is
+`!EqualPartner` (e.g. diagrams/sim_equal_partner.yaml); the robot-alone default works too.
 """
 
 from __future__ import annotations

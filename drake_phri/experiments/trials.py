@@ -157,7 +157,7 @@ def run_trial(base: Scenario, controller: Controller, trial: StepTrial, duration
     simulator = make_simulator(loop)
     effort = None
     if record_effort and not sc.hardware:
-        effort = ArmEffortRecorder(loop, sc.time_step)
+        effort = ArmEffortRecorder(loop, sc.plant_config.time_step)
         effort.attach(simulator)
     simulator.Initialize()
     simulator.AdvanceTo(duration)

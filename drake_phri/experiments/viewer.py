@@ -47,7 +47,7 @@ def make_partner_figure(
 ) -> PartnerFigure | None:
     """A PartnerFigure (systems/partner_figure.py) drawing the sim station's human partner
     at its grip (the HumanPartner "human_partner": its plank body and grip frame), or None
-    when the station has no partner (scenario.human.role none, or the hardware station)."""
+    when the station has no partner (scenario.human.role NoPartner, or the hardware station)."""
     from drake_phri.systems.partner_figure import PartnerFigure
 
     if not station.HasSubsystemNamed("human_partner"):

@@ -45,6 +45,7 @@ from drake_phri.hardware.lcm_raw import RawLcmHistorySerializer
 from drake_phri.hardware.status_sender import PhriStatusSender
 from drake_phri.station.scenario import Scenario, ScenarioError
 from drake_phri.systems import ports
+from drake_phri.systems.configs import role_name
 
 STATION_NAME = "sim_station"
 COMMAND_RECEIVER_NAME = "command_receiver"
@@ -171,7 +172,7 @@ def main(args: argparse.Namespace) -> int:
     simulator.set_target_realtime_rate(args.realtime_rate)
     _stop_on_sigterm()
     print(
-        f"emulate-robot: simulating '{scenario.name}' (human: {scenario.human.role}) on "
+        f"emulate-robot: simulating '{scenario.name}' (human: {role_name(scenario.human.role)}) on "
         f"{scenario.lcm.url}; status on {scenario.lcm.status_channel}, commands on "
         f"{scenario.lcm.command_channel}",
         flush=True,
