@@ -1,29 +1,33 @@
 """Gaussian processes in pure NumPy/SciPy (no pydrake).
 
-GaussianProcess: SE-ARD regression with learned noise, marginal-likelihood fitting,
-gradients, uncertain-input moments and O(N^2) incremental data.
+GaussianProcess: SE-ARD regression with learned noise, marginal-likelihood fitting
+(likelihood.py), gradients, uncertain-input moments (uncertain.py), O(N^2) incremental data
+(incremental.py), in its own coordinates (coordinates.py); Posterior: a fitted GP's frozen
+posterior (posterior.py).
 """
 
-from .gaussian_process import (
-    GaussianProcess,
-    HyperparameterBoundWarning,
-    NotFittedError,
-    order_of_magnitude,
-)
+from .coordinates import Coordinates, scaled_coordinates, standardised_coordinates
+from .gaussian_process import GaussianProcess, NotFittedError
 from .kernels import se_ard_kernel, se_ard_kernel_gradient, se_ard_kernel_input_gradient
+from .likelihood import HyperparameterBoundWarning, order_of_magnitude
 from .linalg import JITTER_LADDER, CholeskyError
+from .posterior import Posterior
 from .uncertain import expected_mean_and_gradient, predict_uncertain_multi
 
 __all__ = [
     "JITTER_LADDER",
     "CholeskyError",
+    "Coordinates",
     "GaussianProcess",
     "HyperparameterBoundWarning",
     "NotFittedError",
+    "Posterior",
     "expected_mean_and_gradient",
     "order_of_magnitude",
     "predict_uncertain_multi",
+    "scaled_coordinates",
     "se_ard_kernel",
     "se_ard_kernel_gradient",
     "se_ard_kernel_input_gradient",
+    "standardised_coordinates",
 ]

@@ -14,7 +14,7 @@ from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 
 from drake_phri.gp import GaussianProcess, HyperparameterBoundWarning, order_of_magnitude
-from drake_phri.gp.gaussian_process import (
+from drake_phri.gp.likelihood import (
     DEFAULT_LENGTHSCALE_BOUNDS,
     DEFAULT_NOISE_STD_BOUNDS,
     DEFAULT_SIGNAL_STD_BOUNDS,

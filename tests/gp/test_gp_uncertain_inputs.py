@@ -32,6 +32,10 @@ def make_gps():
     return [fixed_gp(X, Y[:, e], *HYPER[e]) for e in range(3)]
 
 
+def posteriors(gps):
+    return [gp.posterior() for gp in gps]
+
+
 def covariances():
     rng = np.random.default_rng(12)
     A = 0.5 * rng.normal(size=(5, 5))
@@ -56,7 +60,7 @@ def mc_check(estimate, terms, name):
 def test_multi_output_moments_against_monte_carlo(which):
     gps = make_gps()
     S = covariances()[which]
-    mean, cov, cross = predict_uncertain_multi(gps, MU, S)
+    mean, cov, cross = predict_uncertain_multi(posteriors(gps), MU, S)
     assert mean.shape == (3,) and cov.shape == (3, 3) and cross.shape == (5, 3)
     np.testing.assert_allclose(cov, cov.T, rtol=0, atol=1e-14)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
@@ -90,7 +94,7 @@ def test_multi_output_moments_against_monte_carlo(which):
 
 def test_zero_input_covariance_equals_point_prediction():
     gps = make_gps()
-    mean, cov, cross = predict_uncertain_multi(gps, MU, np.zeros((5, 5)))
+    mean, cov, cross = predict_uncertain_multi(posteriors(gps), MU, np.zeros((5, 5)))
     for a, gp in enumerate(gps):
         m, s = gp.predict(MU[None], return_std=True)
         assert mean[a] == pytest.approx(m[0], rel=1e-12)
@@ -103,8 +107,8 @@ def test_zero_input_covariance_equals_point_prediction():
 def test_include_noise_adds_noise_variance():
     gps = make_gps()
     S = covariances()["full"]
-    _, cov = predict_uncertain_multi(gps, MU, S)[:2]
-    _, cov_n = predict_uncertain_multi(gps, MU, S, include_noise=True)[:2]
+    _, cov = predict_uncertain_multi(posteriors(gps), MU, S)[:2]
+    _, cov_n = predict_uncertain_multi(posteriors(gps), MU, S, include_noise=True)[:2]
     np.testing.assert_allclose(np.diag(cov_n - cov), [gp.noise_std_**2 for gp in gps], rtol=1e-9)
     m, v = gps[0].predict_uncertain(MU, S, include_noise=True)
     assert v == pytest.approx(cov_n[0, 0], rel=1e-12)
@@ -114,7 +118,7 @@ def test_gps_must_share_training_inputs():
     gps = make_gps()
     X, y = smooth_data(40, 5, seed=99)
     other = fixed_gp(X, y, *HYPER[0])
-    with pytest.raises(ValueError, match=r"gps\[1\]\.X_train_ differs"):
-        predict_uncertain_multi([gps[0], other], MU, np.eye(5))
+    with pytest.raises(ValueError, match=r"posteriors\[1\]\.X differs"):
+        predict_uncertain_multi(posteriors([gps[0], other]), MU, np.eye(5))
     with pytest.raises(ValueError, match="at least one"):
         predict_uncertain_multi([], MU, np.eye(5))
