@@ -2,48 +2,31 @@
 over one control period from the 10-vector [s, a], each on top of a physics mean.
 
 Physics mean (`mean: physics`, the default; `zero` is the paper's zero-mean GPs): a linear
-function m_j(s, a) = W_j [1, s, a] of the inputs the physics says each change depends on,
-its weights fitted by least squares on all data; the GPs model what it leaves (the
-residual). Measured (docs/learning.md): from 160 samples the GPs alone had the wrong sign
-of d theta / d a at 2 of 4 test states; the ball itself is simple and almost linear.
-  - d_dot: the ball rolls down the pitch, d_ddot = c (theta - theta_level), so with the
-    measured (finite-difference) d_dot its change over a period is c T theta + b: one
-    slope c (`roll_gain`) and an offset, fitted;
-  - d: fixed kinematics, change = T d_dot + T * (d_dot's mean change): the second
-    difference of the measured d is T times the change of the measured d_dot (a fitted
-    slope on d_dot would be biased low by the vision noise in it, errors in variables);
-  - x, z, theta: the commanded velocity times a fitted gain (the arm's response), plus a
-    linear response to the entry itself and to [delta_d, d_dot] (the partner moves the
-    plank in answer to the ball), on [1, a_j, p_j, delta_d, d_dot], fitted on the
-    identification data alone (Algorithm 1's open-loop exploration; ForwardModel.fit);
-  - tau: [1, tau, d_dot] (the ball's weight moves along the plank);
-  fitted on the transitions that stay clear of the plank's end stops (where the ball is
-  blocked, d_ddot = 0 whatever the pitch; the GPs see those).
+function of the inputs the physics says each change depends on, fitted by least squares
+(physics_mean.py); the GPs model what it leaves (the residual).
 
 The Q update plans on the physics model: the physics mean with the GPs' noise variance
 (predict(..., residual_mean=False, planning=True); q.plan_on_physics_mean), its pose rows
-the command's response alone (`planning_weights`: the partner's answer to the ball is late,
-not immediate as the 7-D state makes it look). Why the noise variance and not
-the GPs' predictive variance: the latent part grows away from the data, so E[c(s')] grew
-with the distance of s' from the data, and Q's fitted gains fell below those of the LQR of
-the same physics mean and cost (delta_d gain 0.15 against 0.25 at one training seed, 0.09
-against 0.18 at another; with a variance the same at every input they agree to 2 %,
-docs/learning.md). The residual is mostly the partner's
-answer to the ball, which comes 0.2 s (vision) + 0.4 s (reaching) late, longer than a
-control period: in the 7-D state it looks immediate, and policies planned through the
-GPs' mean left the ball to the partner (fitted delta_d gains near 0; one iteration at
-training seeds 0-3, returns 0.71, 1.82, 7.06, 0.68 through the GPs' mean, 0.67, 0.72,
-4.47, 0.69 through the physics mean; PD 0.60; docs/learning.md). The GPs still predict
-the data (fig 1, the ForwardModelSystem) and give the next state's uncertainty.
+the command's response alone (physics_mean.planning_weights). Why the noise variance and
+not the GPs' predictive variance: the latent part grows away from the data, so E[c(s')]
+would grow with the distance of s' from the data and bias Q's gains low against the LQR
+of the same physics mean and cost. Why not the GPs' mean: the residual is mostly the
+partner's answer to the ball, which comes 0.2 s (vision) + 0.4 s (reaching) late, longer
+than a control period; in the 7-D state it looks immediate, and a policy planned through
+it leaves the ball to the partner (both measured: docs/learning.md, "planning model").
+The GPs still predict the data (fig 1, the ForwardModelSystem) and give the next state's
+uncertainty.
 
-Conditioning: each GP works in standardised coordinates. Inputs are shifted and scaled by
-the per-column mean and std of the training inputs, targets (the residuals) by their own
-mean and std; predictions are mapped back. Far from the data a GP predicts the physics
-mean plus the data's average residual.
+Conditioning: each GP works in standardised coordinates, which it owns
+(gp.standardised_coordinates): inputs shifted and scaled by the per-column mean and std of
+the training inputs, targets (the residuals) by their mean and std, the statistics over all
+six outputs' data at once. Far from the data a GP predicts the physics mean plus the data's
+average residual.
 
 Hyperparameters are learned by marginal likelihood, on a seeded random subset of at most
 `max_fit_points` transitions when there are more (the posterior always uses all data);
-`warm_start` starts the optimiser from the previous fit's hyperparameters.
+`warm_start` starts the optimiser from the previous fit's hyperparameters (as numbers in
+the GPs' coordinates).
 
 The next-state prediction for a deterministic [s, a] is Gaussian with mean s + E[change]
 and a covariance that is diagonal over the six modelled entries (independent GPs; the
@@ -59,9 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_phri.gp import GaussianProcess
+from drake_phri.gp import Coordinates, GaussianProcess, standardised_coordinates
 from drake_phri.learning import artifacts
 from drake_phri.learning.data import Transitions
+from drake_phri.learning.physics_mean import ROW, fit_physics_mean, planning_weights
 from drake_phri.learning.vectors import (
     ACTION_DIM,
     D_DOT,
@@ -69,14 +53,9 @@ from drake_phri.learning.vectors import (
     DELTA_D,
     INPUT_DIM,
     MODELLED,
-    POSE_INDICES,
     STATE_DIM,
-    TAU,
     THETA,
     D,
-    X,
-    Z,
-    rolling_freely,
 )
 
 KIND = "forward_model"
@@ -102,80 +81,6 @@ class ForwardModelConfig:
 
 
 MEANS = ("physics", "zero")
-
-# The physics mean's inputs per modelled entry (indices into [s, a]); the constant is
-# always there. d has none of its own: its change is fixed kinematics (module docstring).
-_A = STATE_DIM  # index of x_dot in [s, a]
-_MEAN_INPUTS: dict[int, tuple[int, ...]] = {
-    X: (_A + 0, X, DELTA_D, D_DOT),  # x: x_dot, x, delta_d, d_dot
-    Z: (_A + 1, Z, DELTA_D, D_DOT),  # z: z_dot, z, delta_d, d_dot
-    THETA: (_A + 2, THETA, DELTA_D, D_DOT),  # theta: theta_dot, theta, delta_d, d_dot
-    D_DOT: (THETA,),  # d_dot: c T theta
-    TAU: (TAU, D_DOT),  # tau
-}
-_ROW = {j: MODELLED.index(j) for j in MODELLED}
-
-
-def _safe_std(a: np.ndarray) -> np.ndarray:
-    s = a.std(axis=0)
-    return np.where(s > 1e-9, s, 1.0)
-
-
-def fit_physics_mean(
-    X: np.ndarray, dY: np.ndarray, period: float, previous_theta: np.ndarray | None = None,
-    pose_rows: np.ndarray | None = None,
-) -> np.ndarray:
-    """W (6, 11): the physics mean's weights over [1, s, a] (module docstring), by least
-    squares of the changes dY (N, 6) on the inputs X (N, 10), on the transitions whose
-    ball rolls freely at both ends of the period (vectors.rolling_freely; all of them if
-    fewer than 10 do).
-
-    previous_theta (N,): each row's pitch one period earlier (nan where unknown,
-    Transitions.previous_states). Given, the roll gain c is an instrumental-variable fit
-    with it as the instrument, on the rows that have one (at least 10 and correlated with
-    the pitch by at least 0.5, else least squares).
-    Why: in closed loop the pitch is the policy's answer to the measured ball, so theta_k
-    carries the vision noise e_{k-1} that the target (the second difference of the
-    measured d) also carries, with the opposite sign: least squares on the trained
-    policy's data fits c 20-40 % low (docs/learning.md), and each iteration's model was
-    further off than the last. theta_{k-1} was set before e_{k-1} was drawn.
-
-    pose_rows (N,) bool: the rows the pose rows (x, z, theta: the arm's and the partner's
-    response) are fitted on, the identification data (ForwardModel.fit); all rows if None
-    or if fewer than 10 of them roll freely."""
-    free = rolling_freely(X[:, D]) & rolling_freely(X[:, D] + dY[:, _ROW[D]])
-    if free.sum() < 10:
-        free = np.ones(X.shape[0], dtype=bool)
-    instrument = None if previous_theta is None else np.asarray(previous_theta, dtype=float)
-    pose = np.ones(X.shape[0], dtype=bool) if pose_rows is None else np.asarray(pose_rows, bool)
-    if pose.shape != (X.shape[0],):
-        raise ValueError(f"pose_rows must have shape ({X.shape[0]},), got {pose.shape}")
-    pose = pose[free] if (pose & free).sum() >= 10 else np.ones(int(free.sum()), dtype=bool)
-    X, dY = X[free], dY[free]
-    n = X.shape[0]
-    F = np.hstack([np.ones((n, 1)), X])
-    W = np.zeros((len(MODELLED), 1 + INPUT_DIM))
-    for entry, inputs in _MEAN_INPUTS.items():
-        cols = [0] + [1 + i for i in inputs]
-        rows = pose if entry in POSE_INDICES else slice(None)  # the identification data
-        A = F[rows][:, cols]
-        scale = _safe_std(A)
-        scale[0] = 1.0
-        w, *_ = np.linalg.lstsq(A / scale, dY[rows, _ROW[entry]], rcond=None)
-        W[_ROW[entry], cols] = w / scale
-    if instrument is not None:
-        z = instrument[free]
-        has = np.isfinite(z)
-        # a weak instrument (|corr(theta_{k-1}, theta_k)| < 0.5) would only add variance
-        if has.sum() >= 10 and abs(np.corrcoef(z[has], X[has, THETA])[0, 1]) >= 0.5:
-            Zi = np.column_stack([np.ones(has.sum()), z[has]])
-            Xi = np.column_stack([np.ones(has.sum()), X[has, THETA]])
-            w = np.linalg.lstsq(Zi.T @ Xi, Zi.T @ dY[has, _ROW[D_DOT]], rcond=None)[0]
-            W[_ROW[D_DOT], [0, 1 + THETA]] = w
-    # d: change = T d_dot + T * (d_dot's mean change)
-    W[_ROW[D]] = period * W[_ROW[D_DOT]]
-    W[_ROW[D], 1 + D_DOT] += period
-    return W
 
 
 class ForwardModel:
@@ -233,14 +138,11 @@ class ForwardModel:
                 X, dY, self.config.control_period, data.previous_states()[:, THETA], pose_rows
             )
         R = dY - self.physics_mean(X)
-        self.x_mean, self.x_std = X.mean(axis=0), _safe_std(X)
-        self.y_mean, self.y_std = R.mean(axis=0), _safe_std(R)
-        Z = (X - self.x_mean) / self.x_std
-        Yz = (R - self.y_mean) / self.y_std
+        coordinates = standardised_coordinates(X, R)
         rng = np.random.default_rng(seed)
         n = len(data)
         m = min(n, int(self.config.max_fit_points))
-        subset = np.sort(rng.choice(n, size=m, replace=False)) if m < n else np.arange(n)
+        subset = np.sort(rng.choice(n, size=m, replace=False)) if m < n else None
         old = self.gps if (self.config.warm_start and len(self.gps) == len(MODELLED)) else None
         gps = []
         outputs = range(len(MODELLED))
@@ -250,9 +152,7 @@ class ForwardModel:
             gp = self._new_gp(j, seed)
             if old is not None:
                 gp.set_hyperparameters(old[j].lengthscales_, old[j].signal_std_, old[j].noise_std_)
-            gp.fit(Z[subset], Yz[subset, j])
-            if m < n:
-                gp.set_data(Z, Yz[:, j])
+            gp.fit(X, R[:, j], coordinates[j], fit_rows=subset)
             gps.append(gp)
         self.gps = gps
         self.X_raw, self.dY_raw = X.copy(), dY.copy()
@@ -271,23 +171,9 @@ class ForwardModel:
 
     @property
     def planning_weights(self) -> np.ndarray:
-        """The physics mean's weights (6, 11) that the Q update and the model LQR plan with:
-        each pose row (x, z, theta) keeps its constant and its command's gain (the arm's own
-        response) and drops its terms in the pose and the ball's state. Why: the arm is a
-        velocity-commanded servo whose pose holds without a command; what those terms fit
-        is the partner's answer to the ball, 0.2 s (vision) + 0.4 s (reaching) late, and
-        the arm's late share of the previous command, both longer than a control period
-        but immediate in the 7-D state. A plan that counted on them left the damping to the
-        partner and overshot on the equal partner unless its cost weighed d_dot heavily,
-        which cost return where the partner does not help (docs/learning.md). The rows are
-        still fitted with those terms, so that the command's gain is not biased by them."""
-        W = self.mean_weights.copy()
-        for entry in POSE_INDICES:
-            command = 1 + _MEAN_INPUTS[entry][0]
-            keep = W[_ROW[entry], [0, command]]
-            W[_ROW[entry]] = 0.0
-            W[_ROW[entry], [0, command]] = keep
-        return W
+        """The physics mean's weights (6, 11) that the Q update and the model LQR plan with
+        (physics_mean.planning_weights)."""
+        return planning_weights(self.mean_weights)
 
     @property
     def roll_gain(self) -> float:
@@ -295,7 +181,7 @@ class ForwardModel:
         physics mean's d_dot slope (nan for mean: zero)."""
         if self.config.mean != "physics":
             return float("nan")
-        return float(self.mean_weights[_ROW[D_DOT], 1 + THETA] / self.config.control_period)
+        return float(self.mean_weights[ROW[D_DOT], 1 + THETA] / self.config.control_period)
 
     # ------------------------------------------------------------------ prediction
     def predict_change(
@@ -320,17 +206,16 @@ class ForwardModel:
                 f"got {S.shape} and {A.shape}"
             )
         X = np.hstack([S, A])
-        Z = (X - self.x_mean) / self.x_std
         mean = self.physics_mean(X, planning)
         var = np.empty_like(mean)
         for j, gp in enumerate(self.gps):
             if residual_mean:
-                m, s = gp.predict(Z, return_std=True, include_noise=self.config.include_noise)
-                mean[:, j] += self.y_mean[j] + self.y_std[j] * m
-                var[:, j] = (self.y_std[j] * s) ** 2
+                m, s = gp.predict(X, return_std=True, include_noise=self.config.include_noise)
+                mean[:, j] += m
+                var[:, j] = s**2
             else:
-                mean[:, j] += self.y_mean[j]
-                var[:, j] = (self.y_std[j] * gp.noise_std_) ** 2
+                mean[:, j] += gp.prior_mean
+                var[:, j] = gp.data_noise_std() ** 2
         return mean, var
 
     def predict_batch(
@@ -380,14 +265,15 @@ class ForwardModel:
     def to_arrays(self) -> dict[str, np.ndarray]:
         if not self.is_fitted:
             raise RuntimeError("ForwardModel is not fitted")
+        coordinates = [gp.coordinates_ for gp in self.gps]  # the GPs' standardisation
         return {
             "X": self.X_raw,
             "dY": self.dY_raw,
             "mean_weights": self.mean_weights,
-            "x_mean": self.x_mean,
-            "x_std": self.x_std,
-            "y_mean": self.y_mean,
-            "y_std": self.y_std,
+            "x_mean": coordinates[0].x_offset,
+            "x_std": coordinates[0].x_scale,
+            "y_mean": np.array([c.y_offset for c in coordinates]),
+            "y_std": np.array([c.y_scale for c in coordinates]),
             "lengthscales": np.array([gp.lengthscales_ for gp in self.gps]),
             "signal_std": np.array([gp.signal_std_ for gp in self.gps]),
             "noise_std": np.array([gp.noise_std_ for gp in self.gps]),
@@ -420,18 +306,29 @@ class ForwardModel:
         if W.shape != (n_out, 1 + INPUT_DIM) or not np.all(np.isfinite(W)):
             raise ValueError(f"array 'mean_weights' must be finite ({n_out}, {1 + INPUT_DIM})")
         fm.mean_weights = W
-        fm.x_mean, fm.x_std = arrays["x_mean"], arrays["x_std"]
-        fm.y_mean, fm.y_std = arrays["y_mean"], arrays["y_std"]
+        coordinates = _saved_coordinates(arrays, n_out)
         ls = arrays["lengthscales"]
-        if ls.shape != (n_out, INPUT_DIM) or fm.x_mean.shape != (INPUT_DIM,):
+        if ls.shape != (n_out, INPUT_DIM):
             raise ValueError(f"array 'lengthscales' must be ({n_out}, {INPUT_DIM}), got {ls.shape}")
-        Z = (X - fm.x_mean) / fm.x_std
-        Yz = (dY - fm.physics_mean(X) - fm.y_mean) / fm.y_std
+        R = dY - fm.physics_mean(X)
         for j in range(n_out):
             gp = fm._new_gp(j, seed)
             gp.set_hyperparameters(
                 ls[j], float(arrays["signal_std"][j]), float(arrays["noise_std"][j])
             )
-            gp.set_data(Z, Yz[:, j])
+            gp.set_data(X, R[:, j], coordinates[j])
             fm.gps.append(gp)
         return fm
+
+
+def _saved_coordinates(arrays: dict, n_out: int) -> list[Coordinates]:
+    """The GPs' standardisation from a saved model's x_mean, x_std (10,), y_mean, y_std (6,);
+    ValueError naming a bad array."""
+    x_mean, x_std = np.asarray(arrays["x_mean"], float), np.asarray(arrays["x_std"], float)
+    y_mean, y_std = np.asarray(arrays["y_mean"], float), np.asarray(arrays["y_std"], float)
+    for name, a, n in (("x_mean", x_mean, INPUT_DIM), ("x_std", x_std, INPUT_DIM),
+                       ("y_mean", y_mean, n_out), ("y_std", y_std, n_out)):
+        if a.shape != (n,):
+            raise ValueError(f"array {name!r} must have shape ({n},), got {a.shape}")
+    return [Coordinates(x_std, float(s), x_mean, float(m))
+            for m, s in zip(y_mean, y_std, strict=True)]

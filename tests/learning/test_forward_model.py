@@ -154,9 +154,9 @@ def _closed_loop_ball(c: float, n: int, seed: int, lag: float = 0.0) -> Transiti
 def test_roll_gain_from_closed_loop_data_is_not_biased_by_the_feedback():
     """On the trained policy's own data the pitch answers the measured ball, whose noise
     the target carries too: least squares fits c far low; the instrumental-variable fit
-    (the previous pitch as the instrument, forward_model.fit_physics_mean) gets it within
+    (the previous pitch as the instrument, physics_mean.fit_physics_mean) gets it within
     10 % at each of 3 seeds."""
-    from drake_phri.learning.forward_model import fit_physics_mean
+    from drake_phri.learning.physics_mean import fit_physics_mean
     from drake_phri.learning.vectors import THETA
 
     c = 7.0
@@ -185,7 +185,7 @@ def test_previous_states_follow_the_episode_and_skip_gaps():
 
 def test_a_weak_instrument_falls_back_to_least_squares():
     """An instrument uncorrelated with the pitch (noise) leaves the least-squares fit."""
-    from drake_phri.learning.forward_model import fit_physics_mean
+    from drake_phri.learning.physics_mean import fit_physics_mean
     from drake_phri.learning.vectors import THETA
 
     data = _closed_loop_ball(7.0, 200, 0)
@@ -203,7 +203,7 @@ def test_pose_rows_come_from_the_identification_rows_and_the_ball_from_all():
     of the first n rows alone (open-loop excitation), the ball's rows that of all rows;
     a closed-loop batch from a lagging arm (which the 7-D state does not show) then leaves
     the pitch row as it was."""
-    from drake_phri.learning.forward_model import fit_physics_mean
+    from drake_phri.learning.physics_mean import fit_physics_mean
     from drake_phri.learning.vectors import D_DOT, POSE_INDICES, THETA
 
     open_loop = toy_data(160, seed=3)
