@@ -28,48 +28,44 @@ lowers the posterior variance), so a UCB that penalises uncertainty stays conser
 The dropped points are those least correlated with every action at this state.
 
 Gradients with respect to a are analytic: de_i/da_j = e_i (A_ij - a_j) / l_j^2.
-All inputs here are in the GP's own (scaled) coordinates.
+
+The slice is built from the GP's frozen posterior (gp.Posterior, the action in the last
+ACTION_DIM inputs) and works in the GP's coordinates: the state and the actions are given
+in data units and mapped by the posterior's coordinates, gradients are with respect to the
+data-unit action, and the values m, E[m] and sigma are in the GP's target coordinates (its
+t, before the target map; the Q model's search objective is in these units, q_model.py).
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import cholesky
 from scipy.linalg.lapack import dtrtri
 
+from drake_phri.gp import Posterior
 from drake_phri.learning.vectors import ACTION_DIM
 
 
-@dataclass
-class SEARDModel:
-    """What the action search needs from a fitted zero-mean SE-ARD GP (scaled inputs)."""
-
-    X: np.ndarray  # (N, D) training inputs, action in the last ACTION_DIM columns
-    alpha: np.ndarray  # (N,) (K + noise_var I)^-1 y
-    lengthscales: np.ndarray  # (D,)
-    signal_std: float
-    noise_var: float = 0.0  # sn^2 (+ the jitter the GP added), for the variance
-
-
 class ActionSlice:
-    """m, E[m] and optionally sigma of a GP as functions of the action a (K, 3)."""
+    """m, E[m] and optionally sigma of a GP as functions of the action a (K, 3), for the
+    state s = state_mean (ns,) or s ~ N(state_mean, state_cov) (data units)."""
 
     def __init__(
         self,
-        model: SEARDModel,
+        posterior: Posterior,
         state_mean: np.ndarray,
         state_cov: np.ndarray | None = None,
         with_variance: bool = False,
         prune: float = 1e-12,
         max_variance_points: int = 256,
     ) -> None:
-        X = model.X
+        X = posterior.X
         ns = X.shape[1] - ACTION_DIM
-        ls = np.asarray(model.lengthscales, dtype=float)
-        sf2 = float(model.signal_std) ** 2
-        mu = np.asarray(state_mean, dtype=float).reshape(ns)
+        ls = np.asarray(posterior.lengthscales, dtype=float)
+        sf2 = float(posterior.signal_std) ** 2
+        state = posterior.coordinates.columns(slice(0, ns))
+        self.action_coordinates = posterior.coordinates.columns(slice(ns, None))
+        mu = state.to_inputs(np.asarray(state_mean, dtype=float).reshape(ns))
         R = X[:, :ns] - mu  # (N, ns)
         if state_cov is None:
             quad = np.sum((R / ls[:ns]) ** 2, axis=1)
@@ -77,7 +73,7 @@ class ActionSlice:
         else:
             if with_variance:
                 raise ValueError("the variance is only available for a fixed state (no state_cov)")
-            S = np.asarray(state_cov, dtype=float).reshape(ns, ns)
+            S = state.to_input_cov(np.asarray(state_cov, dtype=float).reshape(ns, ns))
             M = S + np.diag(ls[:ns] ** 2)
             Lc = np.linalg.cholesky(M)
             Y = np.linalg.solve(Lc, R.T)  # (ns, N)
@@ -91,7 +87,7 @@ class ActionSlice:
         self.inv_l2 = 1.0 / ls[ns:] ** 2
         self.A = np.ascontiguousarray(X[keep, ns:])  # (N', 3)
         self.A2 = np.sum(self.A * self.A * self.inv_l2, axis=1)
-        self.w = np.asarray(model.alpha, dtype=float)[keep] * u[keep]
+        self.w = np.asarray(posterior.alpha, dtype=float)[keep] * u[keep]
         self.sf2 = sf2
         self.L_inv = None
         self.n_variance = 0
@@ -102,7 +98,7 @@ class ActionSlice:
             XV = X[V] / ls
             sq = np.sum(XV * XV, axis=1)
             K = sf2 * np.exp(-0.5 * np.maximum(sq[:, None] + sq[None, :] - 2.0 * XV @ XV.T, 0.0))
-            K[np.diag_indices_from(K)] += model.noise_var
+            K[np.diag_indices_from(K)] += posterior.noise_var
             L = cholesky(K, lower=True, check_finite=False)
             self.L_inv, info = dtrtri(L, lower=1)
             if info != 0:
@@ -118,24 +114,27 @@ class ActionSlice:
         quad = A2[None, :] - 2.0 * (al @ A.T) + np.sum(a * al, axis=1)[:, None]
         return np.exp(-0.5 * np.maximum(quad, 0.0))
 
+    def _actions(self, a: np.ndarray) -> np.ndarray:
+        """Data-unit actions (K, 3) in the GP's coordinates."""
+        return self.action_coordinates.to_inputs(np.atleast_2d(np.asarray(a, dtype=float)))
+
     def mean(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """m(a) (K,) (or E[m](a) when built with state_cov) and dm/da (K, 3)."""
-        a = np.atleast_2d(np.asarray(a, dtype=float))
-        we = self._e(a, self.A, self.A2) * self.w
+        z = self._actions(a)
+        we = self._e(z, self.A, self.A2) * self.w
         m = we.sum(axis=1)
-        # dm/da_j = sum_i w_i e_i (A_ij - a_j) / l_j^2
-        g = (we @ self.A - m[:, None] * a) * self.inv_l2
-        return m, g
+        # dm/dz_j = sum_i w_i e_i (A_ij - z_j) / l_j^2
+        g = (we @ self.A - m[:, None] * z) * self.inv_l2
+        return m, self.action_coordinates.input_gradient(g)
 
-    def mean_std(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """m (K,), sigma (K,), dm/da (K, 3), dsigma/da (K, 3); needs with_variance=True."""
+    def _mean_std(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """m, sigma and their gradients with respect to the GP's action coordinates z."""
         if self.L_inv is None:
             raise ValueError("built without the variance (with_variance=False)")
-        a = np.atleast_2d(np.asarray(a, dtype=float))
-        we = self._e(a, self.A, self.A2) * self.w
+        we = self._e(z, self.A, self.A2) * self.w
         m = we.sum(axis=1)
-        gm = (we @ self.A - m[:, None] * a) * self.inv_l2
-        k = self._e(a, self.AV, self.AV2) * self.uV  # k(x, X_V) (K, M)
+        gm = (we @ self.A - m[:, None] * z) * self.inv_l2
+        k = self._e(z, self.AV, self.AV2) * self.uV  # k(x, X_V) (K, M)
         v = k @ self.L_inv.T  # (L^-1 k)^T, (K, M)
         beta = v @ self.L_inv  # (K^-1 k)^T
         P = beta * k
@@ -143,7 +142,18 @@ class ActionSlice:
         var = self.sf2 - p
         var_floor = 1e-12 * self.sf2
         sigma = np.sqrt(np.maximum(var, var_floor))
-        # dvar/da_j = -2 sum_i (K^-1 k)_i k_i (A_ij - a_j) / l_j^2
-        gvar = -2.0 * (P @ self.AV - p[:, None] * a) * self.inv_l2
+        # dvar/dz_j = -2 sum_i (K^-1 k)_i k_i (A_ij - z_j) / l_j^2
+        gvar = -2.0 * (P @ self.AV - p[:, None] * z) * self.inv_l2
         gs = np.where((var > var_floor)[:, None], gvar / (2.0 * sigma[:, None]), 0.0)
         return m, sigma, gm, gs
+
+    def mean_std(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """m (K,), sigma (K,), dm/da (K, 3), dsigma/da (K, 3); needs with_variance=True."""
+        m, sigma, gm, gs = self._mean_std(self._actions(a))
+        c = self.action_coordinates
+        return m, sigma, c.input_gradient(gm), c.input_gradient(gs)
+
+    def ucb(self, a: np.ndarray, delta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """m (K,), sigma (K,) and d(m - delta sigma)/da (K, 3); needs with_variance=True."""
+        m, sigma, gm, gs = self._mean_std(self._actions(a))
+        return m, sigma, self.action_coordinates.input_gradient(gm - delta * gs)

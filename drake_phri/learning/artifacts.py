@@ -10,7 +10,8 @@ and the header's checksum; a corrupted, truncated, edited or foreign file fails 
 ArtifactError that names the file and what was wrong. The content of a policy (and the
 Q-model arrays of a Q-function) is checked as well, since a file edited with its checksums
 recomputed passes the checksums: every array's shape, dtype, finiteness and range, and
-every setting's type and range (check_policy_content), one line naming the field. Nothing
+every setting's type and range (q_arrays.check_q_model_content,
+ucb_settings.check_policy_content), one line naming the field. Nothing
 is unpickled, so loading never executes code. JSON files carry the same format/version/kind
 and a checksum. Files are written atomically: a temporary file in the same folder, fsync,
 os.replace.
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import zipfile
 from collections.abc import Mapping
@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from drake_phri.learning.vectors import INPUT_DIM
+from drake_phri.learning.q_arrays import check_q_model_content
+from drake_phri.learning.ucb_settings import check_policy_content
 
 FORMAT = "drake_phri-artifact"
 VERSION = 3  # 3: physics mean of the forward model, quadratic mean and cost of Q
@@ -148,8 +149,7 @@ def load_npz(path: str | Path, kind: str) -> tuple[dict[str, np.ndarray], dict]:
             )
         if a.dtype.kind not in _ALLOWED_KINDS:
             raise ArtifactError(f"{path}: array {name!r} has non-numeric dtype {a.dtype}")
-    if kind in _CONTENT_CHECKS:
-        _CONTENT_CHECKS[kind](path, data, header["meta"])
+    _check_content(path, kind, data, header["meta"])
     return data, header["meta"]
 
 
@@ -201,110 +201,25 @@ def _check_header(path: Path, header: Any, kind: str) -> None:
         raise ArtifactError(f"{path}: header 'meta' is not an object")
 
 
-# ------------------------------------------------------------------ policy content
-# Every finite value of a Q model is within +-MAX_MAGNITUDE and every scale within
-# [MIN_SCALE, MAX_MAGNITUDE]: trained models stay within 1e3 (Z up to about 320 scaled
-# units, scales 2e-4 to 100), and beyond these bounds the kernel and the quadratic mean
-# overflow or divide to inf in the middle of a decision.
-MAX_MAGNITUDE = 1e6
-MIN_SCALE = 1e-9
-
-# name -> (shape: ints, or "N" / "k" shared between arrays; "float" or "int"; rule)
-# rule: "finite" (|v| <= MAX_MAGNITUDE), "scale" (in [MIN_SCALE, MAX_MAGNITUDE]), "column"
-# (input columns, strictly increasing in [0, 10)).
-Q_MODEL_ARRAYS: dict[str, tuple[tuple, str, str]] = {
-    "Z": (("N", INPUT_DIM), "float", "finite"),
-    "y": (("N",), "float", "finite"),
-    "input_scale": ((INPUT_DIM,), "float", "scale"),
-    "target_scale": ((), "float", "scale"),
-    "lengthscales": ((INPUT_DIM,), "float", "scale"),
-    "signal_std": ((), "float", "scale"),
-    "noise_std": ((), "float", "scale"),
-    "mean_cols": (("k",), "int", "column"),
-    "mean_mu": (("k",), "float", "finite"),
-    "mean_sd": (("k",), "float", "scale"),
-    "mean_b": ((), "float", "finite"),
-    "mean_H": (("k", "k"), "float", "finite"),
-}
-
-# Ranges of the policy's settings (meta "settings", a UCBSettings) beyond their types:
-# dotted name -> (low, high, low included, high included).
-POLICY_SETTING_RANGES: dict[str, tuple[float, float, bool, bool]] = {
-    "delta": (-1e3, 1e3, True, True),
-    "xi": (0.0, 1.0, False, True),  # m/s, m/s, rad/s; the scenario's xi clamps it further
-    "prune": (0.0, 1.0, True, False),
-    "max_variance_points": (1, 100_000, True, True),
-    "search.grid_levels": (-100.0, 100.0, True, True),
-    "search.n_grid_starts": (0, 1000, True, True),
-    "search.pivot_arm": (0.0, 100.0, True, True),
-    "search.deviation_fraction": (0.0, 1.0, True, True),
-    "search.rprop.eta_plus": (1.0, 100.0, False, True),
-    "search.rprop.eta_minus": (0.0, 1.0, False, False),
-    "search.rprop.step0": (0.0, MAX_MAGNITUDE, False, True),
-    "search.rprop.step_min": (0.0, MAX_MAGNITUDE, True, True),
-    "search.rprop.step_max": (0.0, MAX_MAGNITUDE, False, True),
-    "search.rprop.max_iter": (1, 100_000, True, True),
-    "search.rprop.step_tol": (0.0, MAX_MAGNITUDE, True, True),
-    "search.rprop.f_tol": (0.0, MAX_MAGNITUDE, True, True),
-}
+# ------------------------------------------------------------------ content
+def _check_q_function_content(arrays: Mapping[str, np.ndarray], meta: dict) -> None:
+    check_q_model_content(arrays)
 
 
-def check_q_model_content(path: str | Path, arrays: Mapping[str, np.ndarray]) -> None:
-    """ArtifactError naming the file and the array unless the Q-model arrays (a policy's,
-    or a Q-function's) have their shapes, dtypes, finite values and ranges."""
-    dims: dict[str, int] = {}
-
-    def fail(name: str, why: str) -> None:
-        raise ArtifactError(f"{path}: array {name!r} {why}")
-
-    for name, (shape, kind, rule) in Q_MODEL_ARRAYS.items():
-        if name not in arrays:
-            fail(name, "is missing")
-        a = arrays[name]
-        if kind == "float" and a.dtype.kind != "f":
-            fail(name, f"must hold floats, got dtype {a.dtype}")
-        if kind == "int" and a.dtype.kind not in "iu":
-            fail(name, f"must hold integers, got dtype {a.dtype}")
-        if a.ndim != len(shape):
-            fail(name, f"must have shape {_shape_text(shape)}, got {list(a.shape)}")
-        for size, want in zip(a.shape, shape, strict=True):
-            named = isinstance(want, str)
-            if named:
-                want = dims.setdefault(want, size)
-            if size != want:
-                known = " with " + ", ".join(f"{d} = {n}" for d, n in dims.items()) if named else ""
-                fail(name, f"must have shape {_shape_text(shape)}{known}, got {list(a.shape)}")
-        if rule == "column":
-            cols = a.astype(np.int64)
-            if np.any(cols < 0) or np.any(cols >= INPUT_DIM) or np.any(np.diff(cols) <= 0):
-                fail(name, f"must be increasing input columns in [0, {INPUT_DIM}), got "
-                           f"{cols.tolist()}")
-            continue
-        bad = np.flatnonzero(~np.isfinite(a.reshape(-1)))
-        if bad.size:
-            fail(name, f"must be finite, entry {_entry(a, bad[0])} is {a.reshape(-1)[bad[0]]}")
-        low = MIN_SCALE if rule == "scale" else -MAX_MAGNITUDE
-        out = np.flatnonzero((a.reshape(-1) < low) | (a.reshape(-1) > MAX_MAGNITUDE))
-        if out.size:
-            what = "in [1e-09, 1e+06] (> 0)" if rule == "scale" else "within +-1e+06"
-            fail(name, f"must be {what}, entry {_entry(a, out[0])} is {a.reshape(-1)[out[0]]}")
-    if dims["N"] < 1:
-        fail("Z", "must hold at least one point, got 0 rows")
-    H = arrays["mean_H"]
-    if H.size:
-        if not np.allclose(H, H.T, rtol=1e-9, atol=1e-12):
-            fail("mean_H", "must be symmetric")
-        lowest = float(np.linalg.eigvalsh(H).min())
-        if lowest < -1e-9 * max(1.0, float(np.abs(H).max())):
-            fail("mean_H", f"must be positive semi-definite, has eigenvalue {lowest:.3g}")
+# kind -> its content check, a ValueError naming the field (load_npz prefixes the file)
+_CONTENT_CHECKS = {"policy": check_policy_content, "q_function": _check_q_function_content}
 
 
-def _shape_text(shape: tuple) -> str:
-    return "(" + ", ".join(str(d) for d in shape) + ("," if len(shape) == 1 else "") + ")"
-
-
-def _entry(a: np.ndarray, flat: int) -> str:
-    return str([int(i) for i in np.unravel_index(flat, a.shape)]) if a.ndim else "()"
+def _check_content(path: Path, kind: str, arrays: Mapping[str, np.ndarray], meta: dict) -> None:
+    """ArtifactError naming the file and the field unless the content of a file of `kind`
+    passes its check (a policy's and a Q-function's: every array's shape, dtype,
+    finiteness and range, every setting's type and range)."""
+    if kind not in _CONTENT_CHECKS:
+        return
+    try:
+        _CONTENT_CHECKS[kind](arrays, meta)
+    except ValueError as err:
+        raise ArtifactError(f"{path}: {err}") from None
 
 
 def check_policy_xi(path: str | Path, xi, max_velocity, key: str = "command_limits.max_velocity"
@@ -323,102 +238,6 @@ def check_policy_xi(path: str | Path, xi, max_velocity, key: str = "command_limi
                 f"{path}: setting 'xi' entry {i} ({names[i]}) is {value:g}, {side} the "
                 f"scenario's {key} {bound:g} (xi {xi.tolist()} against {limit.tolist()})"
             )
-
-
-def check_policy_content(path: str | Path, arrays: Mapping[str, np.ndarray], meta: dict) -> None:
-    """ArtifactError naming the file and the field unless a policy file holds exactly the
-    Q-model arrays, each valid (check_q_model_content), and settings of UCBSettings' types
-    within POLICY_SETTING_RANGES (and, where present, valid cost_weights, seed, iteration,
-    scenario_path)."""
-    from drake_phri.learning.policy import UCBSettings  # (policy imports this module)
-
-    extra = sorted(set(arrays) - set(Q_MODEL_ARRAYS))
-    if extra:
-        raise ArtifactError(f"{path}: array {extra[0]!r} is not part of a policy")
-    check_q_model_content(path, arrays)
-    if "settings" not in meta:
-        raise ArtifactError(f"{path}: setting 'settings' is missing (the policy's settings)")
-    _check_settings(path, meta["settings"], UCBSettings, "")
-    for key in ("seed", "iteration"):
-        if key in meta and not (_is_int(meta[key]) and meta[key] >= 0):
-            raise ArtifactError(f"{path}: meta {key!r} must be an integer >= 0, got {meta[key]!r}")
-    if "scenario_path" in meta and not isinstance(meta["scenario_path"], str):
-        raise ArtifactError(f"{path}: meta 'scenario_path' must be a string, "
-                            f"got {meta['scenario_path']!r}")
-    if "cost_weights" in meta:
-        w = meta["cost_weights"]
-        if not (isinstance(w, list) and len(w) == 3
-                and all(_is_real(v) and 0.0 <= v <= MAX_MAGNITUDE for v in w)):
-            raise ArtifactError(f"{path}: meta 'cost_weights' must be 3 numbers in [0, 1e+06], "
-                                f"got {w!r}")
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _is_real(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _check_settings(path, data, cls, prefix: str) -> None:
-    """The settings dict `data` against the dataclass `cls` (its fields' types: float, int,
-    fixed or variable tuples of floats, nested dataclasses) and POLICY_SETTING_RANGES."""
-    import dataclasses
-    import typing
-
-    def fail(key: str, why: str, value) -> None:
-        raise ArtifactError(f"{path}: setting {key!r} {why}, got {value!r}")
-
-    if not isinstance(data, dict):
-        fail(prefix.rstrip(".") or "settings", "must be a mapping", data)
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    for name in data:
-        if name not in names:
-            fail(prefix + str(name), f"is not a setting of {cls.__name__}", data[name])
-    for name in names:
-        key = prefix + name
-        if name not in data:
-            raise ArtifactError(f"{path}: setting {key!r} is missing")
-        value, typ = data[name], hints[name]
-        if dataclasses.is_dataclass(typ):
-            _check_settings(path, value, typ, key + ".")
-            continue
-        if typing.get_origin(typ) is tuple:
-            args = typing.get_args(typ)
-            fixed = not (len(args) == 2 and args[1] is Ellipsis)
-            if not isinstance(value, list) or (fixed and len(value) != len(args)):
-                size = f"{len(args)} numbers" if fixed else "numbers"
-                fail(key, f"must be a list of {size}", value)
-            values = value
-        elif typ is float:
-            values = [value]
-        elif typ is int:
-            if not _is_int(value):
-                fail(key, "must be an integer", value)
-            values = [value]
-        else:  # (no other setting types today)
-            continue
-        if not all(_is_real(v) for v in values):
-            fail(key, "must hold finite numbers", value)
-        if key in POLICY_SETTING_RANGES:
-            low, high, low_in, high_in = POLICY_SETTING_RANGES[key]
-            for v in values:
-                if not ((v >= low if low_in else v > low) and (v <= high if high_in else v < high)):
-                    interval = f"{'[' if low_in else '('}{low:g}, {high:g}{']' if high_in else ')'}"
-                    fail(key, f"must be in {interval}", value)
-    if prefix == "search.rprop." and data["step_min"] > data["step_max"]:
-        fail("search.rprop.step_min", f"must be <= step_max ({data['step_max']})",
-             data["step_min"])
-
-
-def _check_q_function_content(path: str | Path, arrays: Mapping[str, np.ndarray],
-                              meta: dict) -> None:
-    check_q_model_content(path, arrays)
-
-
-_CONTENT_CHECKS = {"policy": check_policy_content, "q_function": _check_q_function_content}
 
 
 def save_json(path: str | Path, kind: str, data: Mapping) -> None:

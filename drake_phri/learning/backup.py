@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_phri.learning.action_slice import SEARDModel
+from drake_phri.gp import Posterior
 from drake_phri.learning.search import SearchSettings, search_coordinates
 from drake_phri.learning.vectors import (
     ACTION_DIM,
@@ -114,14 +114,16 @@ def search_directions(xi, search: SearchSettings | None) -> np.ndarray:
 
 
 def expected_state_weights(
-    model: SEARDModel, means: np.ndarray, covs: np.ndarray, chunk: int = 256
+    posterior: Posterior, means: np.ndarray, covs: np.ndarray, chunk: int = 256
 ) -> np.ndarray:
     """U (M, N): u_i(s) = sf^2 |Sigma L^-1 + I|^(-1/2) exp(-1/2 r_i^T (Sigma + L)^-1 r_i) of
-    every state distribution N(means[m], covs[m]) (scaled coordinates, (M, 7) and
-    (M, 7, 7)) against every point's state part (action_slice.py)."""
-    Xs = model.X[:, :STATE_DIM]
-    l2 = np.asarray(model.lengthscales, dtype=float)[:STATE_DIM] ** 2
-    sf2 = float(model.signal_std) ** 2
+    every state distribution N(means[m], covs[m]) ((M, 7) and (M, 7, 7), data units, in the
+    GP's coordinates here) against every point's state part (action_slice.py)."""
+    state = posterior.coordinates.columns(slice(0, STATE_DIM))
+    means, covs = state.to_inputs(means), state.to_input_cov(covs)
+    Xs = posterior.X[:, :STATE_DIM]
+    l2 = np.asarray(posterior.lengthscales, dtype=float)[:STATE_DIM] ** 2
+    sf2 = float(posterior.signal_std) ** 2
     out = np.empty((means.shape[0], Xs.shape[0]))
     for k in range(0, means.shape[0], chunk):
         mu, S = means[k : k + chunk], covs[k : k + chunk]
@@ -135,10 +137,12 @@ def expected_state_weights(
     return out
 
 
-def action_weights(model: SEARDModel, actions: np.ndarray) -> np.ndarray:
-    """E (G, N): exp(-1/2 sum_j (a_j - A_ij)^2 / l_j^2) for actions (G, 3), scaled units."""
-    A = model.X[:, STATE_DIM:]
-    inv_l2 = 1.0 / np.asarray(model.lengthscales, dtype=float)[STATE_DIM:] ** 2
+def action_weights(posterior: Posterior, actions: np.ndarray) -> np.ndarray:
+    """E (G, N): exp(-1/2 sum_j (a_j - A_ij)^2 / l_j^2) for actions (G, 3) (data units, in
+    the GP's coordinates here)."""
+    actions = posterior.coordinates.columns(slice(STATE_DIM, None)).to_inputs(actions)
+    A = posterior.X[:, STATE_DIM:]
+    inv_l2 = 1.0 / np.asarray(posterior.lengthscales, dtype=float)[STATE_DIM:] ** 2
     d2 = np.sum((actions[:, None, :] - A[None, :, :]) ** 2 * inv_l2, axis=2)
     return np.exp(-0.5 * d2)
 
@@ -166,15 +170,14 @@ def sweep_targets(q, fm, xi, search: SearchSettings | None, sweeps: int,
         return targets
     # through the GP: a grid min over E[m + GP residual]
     grid = action_grid(xi, search, grid_points, q.config.backup_action_range)
-    sc = q.input_scale
-    model = q.model()  # points and hyperparameters stay fixed during the sweeps
-    U = expected_state_weights(model, mu / sc[:STATE_DIM],
-                               cov / np.outer(sc[:STATE_DIM], sc[:STATE_DIM]))
-    E = action_weights(model, grid / sc[STATE_DIM:])
+    posterior = q.gp.posterior()  # points and hyperparameters stay fixed during the sweeps
+    U = expected_state_weights(posterior, mu, cov)
+    E = action_weights(posterior, grid)
     for _ in range(int(sweeps)):
         values = q.mean.expected_grid(mu, cov, grid)  # (M, G)
-        # set_targets changes the GP's alpha: recomputed per sweep
-        values = values + q.target_scale * (U @ (q.gp.alpha_[:, None] * E.T))
+        # set_targets changes the GP's alpha: its posterior is taken per sweep
+        alpha = q.gp.posterior().alpha
+        values = values + posterior.coordinates.from_targets(U @ (alpha[:, None] * E.T))
         targets = np.clip(immediate + q.gamma * values.min(axis=1), 0.0, cap)
         q.set_targets(targets)
     return targets

@@ -191,6 +191,7 @@ def make_test_policy(path: Path, seed: int = 0) -> Path:
     or pulled) and Q = (delta_d + 2 theta_dot)^2 + 0.1 d_dot^2 - 1 (negative, so that
     leaving the data, where the zero-mean GP tends to 0, is never attractive)."""
     from drake_phri.learning.policy import UCBPolicy
+    from drake_phri.learning.q_model import QModel
 
     rng = np.random.default_rng(seed)
     n = 80
@@ -210,7 +211,7 @@ def make_test_policy(path: Path, seed: int = 0) -> Path:
     q = (states[:, 3] + 2 * theta_dot) ** 2 + 0.1 * states[:, 5] ** 2 - 1.0
     scale = np.array([0.05, 0.05, 0.05, 0.3, 0.3, 0.3, 0.5, 0.1, 0.1, 0.2])
     Z = np.hstack([states, actions]) / scale
-    policy = UCBPolicy(Z, q / 0.1, np.full(10, 2.0), 1.0, 0.05, scale, 0.1)
+    policy = UCBPolicy(QModel.restore(Z, q / 0.1, np.full(10, 2.0), 1.0, 0.05, scale, 0.1))
     policy.save(path)
     return path
 

@@ -5,7 +5,8 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
-from drake_phri.learning.action_slice import ActionSlice, SEARDModel
+from drake_phri.gp import Posterior
+from drake_phri.learning.action_slice import ActionSlice
 
 
 def _problem(seed=0, n=60, d=10):
@@ -17,9 +18,8 @@ def _problem(seed=0, n=60, d=10):
     kern = ConstantKernel(sf**2, "fixed") * RBF(ls, "fixed")
     gpr = GaussianProcessRegressor(kern, alpha=sn**2, optimizer=None).fit(X, y)
     K = kern(X) + sn**2 * np.eye(n)
-    model = SEARDModel(
-        X=X, alpha=np.linalg.solve(K, y), lengthscales=ls, signal_std=sf, noise_var=sn**2
-    )
+    model = Posterior(X=X, alpha=np.linalg.solve(K, y), lengthscales=ls, signal_std=sf,
+                      noise_std=sn)
     return rng, X, gpr, model
 
 
@@ -115,3 +115,44 @@ def test_variance_needs_a_fixed_state():
     _, X, _, model = _problem()
     with pytest.raises(ValueError, match="fixed state"):
         ActionSlice(model, X[0, :7], np.eye(7), with_variance=True)
+
+
+def test_a_slice_of_a_gp_in_its_own_coordinates_takes_data_units():
+    """A GP in scaled coordinates (inputs / their std, targets / their RMS, as Q's): the
+    slice takes the data-unit state, state covariance and actions; its values are the
+    GP's in its target units (data units / target scale), its gradients with respect to
+    the data-unit action; ucb's gradient is that of m - delta sigma."""
+    from drake_phri.gp import GaussianProcess, scaled_coordinates
+
+    rng, X, _, model = _problem(seed=5)
+    scale = np.array([0.05, 0.05, 0.05, 0.3, 0.3, 0.3, 0.5, 0.1, 0.1, 0.2])
+    Xr = X * scale
+    y = np.sin(X[:, 0]) - X[:, 9] + 0.1 * rng.normal(size=X.shape[0])
+    gp = GaussianProcess(optimize=False)
+    gp.set_hyperparameters(model.lengthscales, model.signal_std, model.noise_std)
+    gp.set_data(Xr, 3.0 * y, scaled_coordinates(Xr, 3.0 * y))
+    ts = gp.coordinates_.y_scale
+    s, a = Xr[4, :7], Xr[4, 7:] + 0.3 * scale[7:] * rng.normal(size=(4, 3))
+    sl = ActionSlice(gp.posterior(), s, with_variance=True, prune=0.0)
+    m, sd, gm, gs = sl.mean_std(a)
+    ref_m, ref_sd = gp.predict(np.hstack([np.tile(s, (4, 1)), a]), return_std=True)
+    np.testing.assert_allclose(m * ts, ref_m, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(sd * ts, ref_sd, rtol=1e-6)
+    h = 1e-7
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        mp, sp, _, _ = sl.mean_std(a + e)
+        mm, sm, _, _ = sl.mean_std(a - e)
+        np.testing.assert_allclose(gm[:, j], (mp - mm) / (2 * h), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(gs[:, j], (sp - sm) / (2 * h), rtol=1e-5, atol=1e-6)
+    m2, sd2, g = sl.ucb(a, -0.5)
+    np.testing.assert_array_equal(m2, m)
+    np.testing.assert_array_equal(sd2, sd)
+    np.testing.assert_allclose(g, gm + 0.5 * gs, rtol=1e-12, atol=1e-12)
+    S = np.diag(scale[:7] ** 2) * 0.2  # a data-unit state covariance
+    full = np.zeros((10, 10))
+    full[:7, :7] = S
+    expected = ActionSlice(gp.posterior(), s, S, prune=0.0).mean(a[:1])[0][0]
+    want, _ = gp.expected_mean_and_gradient(np.concatenate([s, a[0]]), full)
+    assert expected * ts == pytest.approx(want, rel=1e-9)

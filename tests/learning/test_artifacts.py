@@ -148,13 +148,15 @@ def _policy_file(path):
     """A small policy with a quadratic mean over three inputs (so every array is used)."""
     from drake_phri.learning.policy import UCBPolicy, UCBSettings
     from drake_phri.learning.q_mean import QuadraticMean
+    from drake_phri.learning.q_model import QModel
 
     rng = np.random.default_rng(0)
     Z = rng.normal(size=(30, 10))
     mean = QuadraticMean([3, 5, 9], [0.0, 0.1, 0.0], [0.3, 0.3, 0.1], 0.5,
                          np.diag([1.0, 0.2, 0.5]))
-    UCBPolicy(Z, rng.normal(size=30), np.full(10, 2.0), 1.0, 0.05, np.full(10, 0.5), 0.1,
-              UCBSettings(), mean).save(path, {"seed": 3, "cost_weights": [1.0, 0.2, 0.0]})
+    model = QModel.restore(Z, rng.normal(size=30), np.full(10, 2.0), 1.0, 0.05,
+                           np.full(10, 0.5), 0.1, mean)
+    UCBPolicy(model, UCBSettings()).save(path, {"seed": 3, "cost_weights": [1.0, 0.2, 0.0]})
     return path
 
 
@@ -256,13 +258,13 @@ def test_every_setting_range_names_a_real_setting():
     """POLICY_SETTING_RANGES cannot drift from UCBSettings unnoticed."""
     from dataclasses import asdict
 
-    from drake_phri.learning.policy import UCBSettings
+    from drake_phri.learning.ucb_settings import POLICY_SETTING_RANGES, UCBSettings
 
     def keys(d, prefix=""):
         for k, v in d.items():
             yield from keys(v, f"{prefix}{k}.") if isinstance(v, dict) else [prefix + k]
 
-    assert set(artifacts.POLICY_SETTING_RANGES) <= set(keys(asdict(UCBSettings())))
+    assert set(POLICY_SETTING_RANGES) <= set(keys(asdict(UCBSettings())))
 
 
 def test_an_array_of_a_non_numeric_dtype_is_refused_at_load(tmp_path, monkeypatch):

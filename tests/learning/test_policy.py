@@ -75,16 +75,19 @@ def test_non_finite_state_gives_zero_action_and_flag(policy, bad):
 
 
 def _reference_ucb(pol, s, actions):
-    """(Q_UCB, search objective) by a plain GaussianProcess built from the policy's arrays:
-    Q_UCB = m(s, a) + target_scale (f - delta sigma), m the quadratic mean; the objective
-    is Q_UCB / target_scale."""
+    """(Q_UCB, search objective) by a plain GaussianProcess built from the policy's arrays
+    and mapped by hand: Q_UCB = m(s, a) + target_scale (f - delta sigma), f and sigma at
+    [s, a] / input_scale, m the quadratic mean; the objective is Q_UCB / target_scale."""
+    arrays = pol.to_arrays()
     gp = GaussianProcess(optimize=False)
-    gp.set_hyperparameters(pol.gp.lengthscales_, pol.gp.signal_std_, pol.gp.noise_std_)
-    gp.set_data(pol.gp.X_train_, pol.gp.y_train_)
+    gp.set_hyperparameters(arrays["lengthscales"], float(arrays["signal_std"]),
+                           float(arrays["noise_std"]))
+    gp.set_data(arrays["Z"], arrays["y"])
     X = np.hstack([np.tile(s, (len(actions), 1)), actions])
-    m, sd = gp.predict(X / pol.input_scale, return_std=True)
-    q_ucb = pol.mean(X) + pol.target_scale * (m - pol.settings.delta * sd)
-    return q_ucb, q_ucb / pol.target_scale
+    m, sd = gp.predict(X / arrays["input_scale"], return_std=True)
+    ts = float(arrays["target_scale"])
+    q_ucb = pol.mean(X) + ts * (m - pol.settings.delta * sd)
+    return q_ucb, q_ucb / ts
 
 
 def test_decision_is_at_least_as_good_as_a_fine_grid(policy):

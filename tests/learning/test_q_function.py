@@ -90,11 +90,11 @@ def test_novelty_rule_admits_new_actions(setup):
     q = GPQFunction.from_arrays(q0.to_arrays(), q0.config, q0.seed)
     ls = q.gp.lengthscales_.copy()
     ls[7:] = 100.0
-    q.gp.set_hyperparameters(ls, 2.8, 0.3)
-    q.gp.set_data(q.gp.X_train_, q.gp.y_train_)
+    q.gp.set_hyperparameters(ls, 2.8, 0.3)  # refactorises, in the GP's coordinates
     x = data.inputs[10].copy()
     x[7:] = [0.0, 0.08, 0.08]
-    _, sd = q.gp.predict((x / q.input_scale)[None], return_std=True)
+    _, sd = q.gp.predict(x[None], return_std=True)
+    sd = sd / q.gp.coordinates_.y_scale  # the GP's own units, as its signal_std_
     assert not sd[0] ** 2 > 0.05 * q.gp.signal_std_**2  # the old rule: covered
     n = q.size
     assert q.propose(x) == "joined"
@@ -106,7 +106,7 @@ def test_budget_full_replaces_the_nearest_point():
     data = toy_data(60, seed=5)
     q = GPQFunction(QConfig(budget=60, n_restarts=0))
     q.initialise(data.inputs, np.ones(60))
-    x = data.inputs[3] + 3.0 * q.input_scale  # far from everything
+    x = data.inputs[3] + 3.0 * q.gp.coordinates_.x_scale  # far from everything
     assert q.propose(x) == "replaced"
     assert q.size == 60
     assert np.min(np.sum((q.inputs - x) ** 2, axis=1)) < 1e-18
@@ -149,15 +149,13 @@ def test_bootstrap_through_the_gp_adds_the_expected_residual(setup):
     from drake_phri.learning import backup
 
     mu, cov = fm.predict(X[5, :7], X[5, 7:], residual_mean=False)
-    sc = q.input_scale
-    U = backup.expected_state_weights(q.model(), (mu / sc[:7])[None],
-                                      (cov / np.outer(sc[:7], sc[:7]))[None])
-    E = backup.action_weights(q.model(), grid / sc[7:])
-    exact = q.target_scale * float((U @ (q.gp.alpha_ * E[0]))[0])
+    posterior = q.gp.posterior()
+    U = backup.expected_state_weights(posterior, mu[None], cov[None])  # data units
+    E = backup.action_weights(posterior, grid)
+    exact = posterior.coordinates.y_scale * float((U @ (posterior.alpha * E[0]))[0])
     rng = np.random.default_rng(0)
     draws = rng.multivariate_normal(mu, cov, 100_000)
-    Z = np.hstack([draws, np.tile(grid, (len(draws), 1))]) / sc
-    mc = q.target_scale * np.mean(q.gp.predict(Z))
+    mc = np.mean(q.gp.predict(np.hstack([draws, np.tile(grid, (len(draws), 1))])))
     assert exact == pytest.approx(mc, rel=0.02, abs=1e-4)
     sweep_targets(q, fm, XI, search, 1, 21, cap=1e9)  # runs end to end
 
