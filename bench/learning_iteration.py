@@ -78,7 +78,7 @@ def _novel_point(q: GPQFunction, rng: np.random.Generator, k: int) -> np.ndarray
     """A point the novelty rule lets join: a Q point moved 4 + 0.7 k input scales along x,
     far from every other point."""
     x = q.inputs[rng.integers(q.size)].copy()
-    x[0] += (4.0 + 0.7 * k) * q.input_scale[0]
+    x[0] += (4.0 + 0.7 * k) * q.gp.coordinates_.x_scale[0]
     return x
 
 

@@ -56,11 +56,12 @@ class FDPolicy(Policy):
     def objective(self, s: np.ndarray):
         u = self.ucb
         delta = u.settings.delta
+        c = u.gp.coordinates_  # predict takes the GP's coordinates and returns its units
 
         def value(a: np.ndarray) -> np.ndarray:
             X = np.hstack([np.tile(s, (len(a), 1)), a])
-            m, sd = self.predict(X / u.input_scale)
-            return m - delta * sd + u.mean(X) / u.target_scale
+            m, sd = self.predict(c.to_inputs(X))
+            return m - delta * sd + u.mean(X) / c.y_scale
 
         def f(a: np.ndarray):
             a = np.atleast_2d(a)
@@ -85,9 +86,11 @@ class FDPolicy(Policy):
 
 
 def exact_objective(ucb: UCBPolicy, gp: GaussianProcess, s: np.ndarray, a: np.ndarray) -> float:
+    """The search objective by `gp`, a plain GP in the policy GP's coordinates."""
     X = np.hstack([s, a])[None]
-    m, sd = gp.predict(X / ucb.input_scale, return_std=True)
-    return float(m[0] - ucb.settings.delta * sd[0] + ucb.mean(X)[0] / ucb.target_scale)
+    c = ucb.gp.coordinates_
+    m, sd = gp.predict(c.to_inputs(X), return_std=True)
+    return float(m[0] - ucb.settings.delta * sd[0] + ucb.mean(X)[0] / c.y_scale)
 
 
 def time_system(policy: Policy, states: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -143,7 +146,10 @@ def main() -> int:
             q.initialise(data.inputs, targets)
             ours = UCBPolicy.from_q(q)
             exact = UCBPolicy.from_q(q, dataclasses.replace(UCBSettings(), max_variance_points=n))
-            gp = ours.gp
+            g = ours.gp
+            gp = GaussianProcess(optimize=False)  # the same GP on its coordinates' data as is
+            gp.set_hyperparameters(g.lengthscales_, g.signal_std_, g.noise_std_)
+            gp.set_data(g.X_train_, g.y_train_)
             kern = ConstantKernel(gp.signal_std_**2, "fixed") * RBF(gp.lengthscales_, "fixed")
             skl = GaussianProcessRegressor(
                 kern, alpha=gp.noise_std_**2 + gp.jitter_, optimizer=None
@@ -170,7 +176,7 @@ def main() -> int:
                     exact_objective(ours, gp, s, a)
                     for s, a in zip(states[:k], acts[:k], strict=True)
                 ]
-                gap = np.mean(np.array(ref_val) - np.array(val)) * q.target_scale
+                gap = np.mean(np.array(ref_val) - np.array(val)) * q.model.objective_scale
                 p50, p99 = np.percentile(t, 50) * 1e3, np.percentile(t, 99) * 1e3
                 print(
                     f"| {n} | {name} | {p50:.2f} | {p99:.2f} | {t.mean() * 1e3:.2f} | "
