@@ -9,24 +9,22 @@ weights to the new targets: the paper's update with analytic expectations under 
 Gaussian next state (E[c] in closed form, QuadraticCost.expected; E[m] in closed form,
 QuadraticMean.expected_grid), applied to all points together instead of one visited point
 at a time. Repeating the sweep carries the cost of what an action leads to back one more
-control period each time; with gamma 0.95 the targets see the 1-3 s the ball needs
-(measured: one period after a pitch-rate change the measured d_dot has hardly moved,
-after four it has moved 10 times as much).
+control period each time; with gamma 0.95 the targets see the 1-3 s the ball needs (one
+period after a pitch-rate change the measured d_dot has hardly moved: docs/learning.md,
+"gamma").
 
 The next state's value bootstraps through Q's mean, not through its GP residual
 (`q.bootstrap_through_gp`, on in the paper preset, whose zero-mean Q has only the GP): a min
 over actions of a flexible GP finds its errors (the maximisation bias of Q-learning) and
-the sweeps feed on them. Measured at one training seed, one iteration: with the residual
-in the min the trained policy returned 0.81, without it 0.69 (PD 0.60). The residual still
-fits what the mean leaves of the targets and gives the UCB policy its sigma.
+the sweeps feed on them (docs/learning.md, "bootstrap"). The residual still fits what the
+mean leaves of the targets and gives the UCB policy its sigma.
 
 min_a' is exact and unbounded over the search's directions (search.py: the pivot line by
 default): E[m(s', a')] is a quadratic in a' (QuadraticMean.min_over_actions). Unbounded:
 the next state's value as if its actions were not bounded, which keeps Q a quadratic (the
-policy itself stays within the bounds). Measured on the linear toy of
-tests/learning/test_learning_lqr_toy.py, where exploration drives the ball fast: with a
-grid min over 3x the search box the fitted mean's gains were 0.73-0.97x the LQR's (a bounded
-min bends Q where the best action is at the bound); exact, they agree to 1 %. With
+policy itself stays within the bounds): a bounded or gridded min bends Q where the best
+action is at the bound, and the fitted gains leave the LQR's (docs/learning.md, "backup's
+min"; the linear toy of tests/learning/test_learning_lqr_toy.py checks them). With
 `q.bootstrap_through_gp` (the paper preset) the min is over a grid of the search
 coordinates (41 actions on the pivot line; the paper's box with at most 12 per axis),
 `q.backup_action_range` times the search box.
@@ -82,12 +80,10 @@ def planning_prediction(fm, q_config, pose_reference, states: np.ndarray,
     it drops the model's constant terms (its intercepts and the residuals' mean), as
     model_lqr.py does. Why: Q's quadratic mean is centred at the equilibrium without a
     linear term (q_mean.py); with the constants, Q's targets are a quadratic plus a linear
-    part, which that fit aliases into its quadratic weights. Measured at a training seed
-    whose exploration left the ball at the end stops half the time (the ball's velocity
-    changed by -0.059 per period at the equilibrium): the fitted gains were [15.8, 6.5,
-    6.8] against the model LQR's [3.6, 0.43, 0.50], shifted [3.55, 0.41, 0.48], residual
-    RMS 0.098 -> 0.0038 (docs/learning.md). Without it (the paper preset): the GPs'
-    predictive mean and variance as they are."""
+    part, which that fit aliases into its quadratic weights, far from the model LQR's gains
+    where the exploration leaves the ball at the end stops (docs/learning.md, "planning
+    model"). Without it (the paper preset): the GPs' predictive mean and variance as they
+    are."""
     S = np.atleast_2d(np.asarray(states, dtype=float))
     A = np.atleast_2d(np.asarray(actions, dtype=float))
     if not q_config.plan_on_physics_mean:

@@ -119,10 +119,9 @@ class ForwardModel:
         commands are open-loop excitation), the ball's rows and the GPs on all rows; None:
         every row. Why: under the trained policy's feedback the arm's lag and the partner's
         delayed answer to the ball, neither in the 7-D state, load onto the pose rows'
-        terms: the state terms drifted (each later model made a worse controller while the
-        plan used them), and the command's gain, the one pose term planned on
-        (planning_weights), fell with the closed-loop data (0.219 -> 0.197 at one seed,
-        its controller 0.2-0.5 % worse; docs/learning.md).
+        terms, the command's gain (the one pose term planned on, planning_weights)
+        included, which falls with closed-loop data (docs/learning.md: "pose rows' data",
+        and what session 7 measured on the pose rows fitted on all data).
 
         `progress`: an optional tqdm-like wrapper for the loop over the 6 GPs."""
         if len(data) < 2:

@@ -73,9 +73,9 @@ def fit_physics_mean(
     the pitch by at least 0.5, else least squares).
     Why: in closed loop the pitch is the policy's answer to the measured ball, so theta_k
     carries the vision noise e_{k-1} that the target (the second difference of the
-    measured d) also carries, with the opposite sign: least squares on the trained
-    policy's data fits c 20-40 % low (docs/learning.md), and each iteration's model was
-    further off than the last. theta_{k-1} was set before e_{k-1} was drawn.
+    measured d) also carries, with the opposite sign, and least squares on the trained
+    policy's data fits c low (docs/learning.md, "forward model mean"). theta_{k-1} was set
+    before e_{k-1} was drawn.
 
     pose_rows (N,) bool: the rows the pose rows (x, z, theta: the arm's and the partner's
     response) are fitted on, the identification data (ForwardModel.fit); all rows if None

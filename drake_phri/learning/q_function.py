@@ -20,8 +20,8 @@ Points and the novelty rule: a proposed [s, a] joins when no point lies within
 budget is full it replaces the nearest point instead. Otherwise it is covered and skipped
 (the sweeps compute every point's target, so nothing is lost). The radius is in input
 units, not in the GP's predictive variance: with action lengthscales at their bound the
-variance barely changes along the action, and a variance rule let 5 of 1200 proposals in
-(docs/learning.md), so new actions never entered Q.
+variance barely changes along the action, so a variance rule keeps new actions out of Q
+(docs/learning.md, "Q points").
 """
 
 from __future__ import annotations
@@ -51,11 +51,9 @@ class QConfig:
     max_fit_points: int = 400  # hyperparameters from a seeded subset at most this big
     max_iter: int = 200
     # The residual GP is kept a correction: lengthscales at least one std of each input,
-    # noise at least 5 % and signal std at most 30 % of the residuals' RMS. With (0.1, 1e-3)
-    # it interpolated the residuals with lengthscales of 0.12 on the action (the policy
-    # returned 1.20 instead of 0.69); with a signal std up to 100 its posterior mean and
-    # sigma moved the UCB argmin away from the mean's, on the linear toy of
-    # tests/learning/test_learning_lqr_toy.py to gains 1.9x the LQR's.
+    # noise at least 5 % and signal std at most 30 % of the residuals' RMS. Looser, it
+    # interpolates the targets along the action and its mean and sigma move the UCB argmin
+    # away from the quadratic mean's (docs/learning.md, "Q's GP residual").
     lengthscale_bounds: tuple[float, float] = (1.0, 100.0)
     signal_std_bounds: tuple[float, float] = (1e-2, 0.3)
     noise_std_bounds: tuple[float, float] = (0.05, 1.0)

@@ -11,17 +11,15 @@ on [1, u_i u_j] (b is not penalised), H then projected onto the positive semidef
 forms (negative eigenvalues set to 0) and b refitted. PSD: the Q of a linear system with
 a PSD cost is a PSD form about its equilibrium; a noisy fit that bends the wrong way
 along the action lets the backup's min run to the edge of its grid and the sweeps feed
-on it (measured: without the projection one data set's fitted gains had the wrong sign,
-with it they did not). No linear term: with one, the fitted mean's argmin
-over the action was not 0 at the equilibrium, and the trained policy held the ball about
-0.055 short of every goal (measured on one data set; centred: no offset, return 0.92 ->
-0.65). This is a GP with explicit
+on it. No linear term: with one, the fitted mean's argmin over the action is not 0 at the
+equilibrium, and the policy holds the ball short of the goal (both measured:
+docs/learning.md, "Q's mean"). This is a GP with explicit
 basis functions (Rasmussen & Williams 2006, sec. 2.7, with the basis weights fixed at
 their regression estimate): the GP models Q - m. Why: with a near-linear ball and a
 quadratic cost, Q is close to a quadratic in the state and the action, and its action
 dependence is a small part of its range. An SE GP alone spends its fit on the large state
-part and sets the action lengthscales at their bound (measured: Q's range over actions
-equalled its prior's to 1 %), so its argmin does not see the action's effect; the
+part and sets the action lengthscales at their bound (docs/learning.md), so its argmin
+does not see the action's effect; the
 quadratic carries the action's effect, including the state-action cross terms, and the
 GP the rest. An empty `cols` is the paper's zero mean.
 
