@@ -20,13 +20,9 @@ q:
   lengthscale_bounds: [0.1, 100.0]
   signal_std_bounds: [0.01, 100.0]
   noise_std_bounds: [0.001, 1.0]
-search:
-  pivot_arm: 0.0
-  deviation_fraction: 1.0
-  hold_gain: 0.0
 ucb:
   search:
-    pivot_arm: 0.0
+    pivot: false
     deviation_fraction: 1.0
     hold_gain: 0.0
 episodes: 30

@@ -111,7 +111,9 @@ def controller_system(config: ControllerConfig, scenario: Scenario, seed: int | 
         from drake_phri.learning.policy import UCBPolicy
 
         policy = UCBPolicy.load(config.path)
-        artifacts.check_policy_xi(config.path, policy.xi, scenario.command_limits.max_velocity)
+        artifacts.check_policy_scenario(config.path, policy.settings,
+                                        scenario.command_limits.max_velocity,
+                                        scenario.control_period)
         return policy_system(policy, scenario, seed)
     raise TypeError(f"not a controller config: {config!r}")
 

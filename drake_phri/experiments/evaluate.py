@@ -206,10 +206,11 @@ def main(args: argparse.Namespace) -> int:
 
 def _inputs(args: argparse.Namespace) -> tuple[str, Scenario, dict]:
     """(scenario path, scenario, the policy's metadata), every input checked before a
-    trial runs: the policy file and its xi against the scenario, the sizes, --out."""
+    trial runs: the policy file, its xi and control period against the scenario, the
+    sizes, --out."""
     import math
 
-    from drake_phri.learning.artifacts import check_policy_xi, load_npz
+    from drake_phri.learning.artifacts import check_policy_scenario, load_npz
     from drake_phri.learning.policy import UCBPolicy
     from drake_phri.outputs import check_output_file
     from drake_phri.station.scenario import load_scenario
@@ -218,7 +219,8 @@ def _inputs(args: argparse.Namespace) -> tuple[str, Scenario, dict]:
     _, meta = load_npz(args.policy, "policy")
     scenario_path = args.scenario or meta.get("scenario_path") or "diagrams/sim_default.yaml"
     scenario = load_scenario(scenario_path)
-    check_policy_xi(args.policy, policy.xi, scenario.command_limits.max_velocity)
+    check_policy_scenario(args.policy, policy.settings, scenario.command_limits.max_velocity,
+                          scenario.control_period)
     if (args.trials < 1 or args.seed < 0 or not math.isfinite(args.duration)
             or not args.duration > args.step_time >= 0):
         raise EvaluateError(

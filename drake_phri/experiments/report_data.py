@@ -55,7 +55,7 @@ def model_sections(out: Path, task_dir: Path, scale: Scale, seed: int, scenario:
     from drake_phri.learning.forward_model import ForwardModel
 
     fm_path = task_dir / f"iter_{scale.iterations - 1:03d}" / "forward_model.npz"
-    fm = ForwardModel.load(fm_path)
+    fm = ForwardModel.load(fm_path, scenario.control_period)
     held_out = Transitions.load(task_dir / "final_collection.npz")
     fm_metrics, fm_arrays = forward_model_experiment(fm, held_out, scenario.control_period)
     prediction = ForwardModelSection(

@@ -51,26 +51,49 @@ class TrainingError(RuntimeError):
 
 
 # The learning settings that copy a scenario fact (the learning layer has no scenario):
-# (section, key, the scenario's key). TrainingRun sets them; a config file may not.
+# (the setting's dotted key, the scenario's key). TrainingRun sets them; a config file
+# may not.
 _FROM_SCENARIO = (
-    ("forward_model", "control_period", "control_period"),
-    ("ucb", "xi", "command_limits.max_velocity"),
-    ("exploration", "xi", "command_limits.max_velocity"),
+    ("forward_model.control_period", "control_period"),
+    ("ucb.control_period", "control_period"),
+    ("ucb.xi", "command_limits.max_velocity"),
+    ("exploration.xi", "command_limits.max_velocity"),
+    ("ucb.search.pivot_arm", "plank.length"),
+    ("exploration.pivot_arm", "plank.length"),
 )
 
 
 def from_scenario(config: LearningConfig, scenario: Scenario) -> LearningConfig:
     """A copy of `config` with its copies of scenario facts set from `scenario`: the
-    forward model's control_period, and the bounds xi of the UCB policy and of the
-    exploration (command_limits.max_velocity)."""
+    control period of the forward model and of the UCB policy, the bounds xi of the UCB
+    policy and of the exploration (command_limits.max_velocity), and the pivot arm of the
+    search and of the exploration (plank.length where they pivot about the partner's
+    grip, else 0)."""
     xi = tuple(float(v) for v in scenario.command_limits.max_velocity)
+    length = float(scenario.plank.length)
+    search = config.ucb.search
+    exploration = config.exploration
     return dataclasses.replace(
         config,
         forward_model=dataclasses.replace(config.forward_model,
                                           control_period=scenario.control_period),
-        ucb=dataclasses.replace(config.ucb, xi=xi),
-        exploration=dataclasses.replace(config.exploration, xi=xi),
+        ucb=dataclasses.replace(
+            config.ucb, xi=xi, control_period=scenario.control_period,
+            search=dataclasses.replace(search, pivot_arm=length if search.pivot else 0.0),
+        ),
+        exploration=dataclasses.replace(
+            exploration, xi=xi, pivot_arm=length if exploration.pivot else 0.0
+        ),
     )
+
+
+def _has_key(data: dict, dotted: str) -> bool:
+    *sections, key = dotted.split(".")
+    for section in sections:
+        data = data.get(section)
+        if not isinstance(data, dict):
+            return False
+    return key in data
 
 
 def load_training_config(path: str | Path | None) -> tuple[LearningConfig, CollectionSettings]:
@@ -89,10 +112,10 @@ def load_training_config(path: str | Path | None) -> tuple[LearningConfig, Colle
     if not isinstance(data, dict):
         raise TrainingError(f"{path}: the top level must be a mapping of LearningConfig keys")
     collection = data.pop("collection", {}) or {}
-    for section, key, owner in _FROM_SCENARIO:
-        if isinstance(data.get(section), dict) and key in data[section]:
+    for key, owner in _FROM_SCENARIO:
+        if _has_key(data, key):
             raise TrainingError(
-                f"{path}: key '{section}.{key}': is the scenario's {owner} "
+                f"{path}: key '{key}': is the scenario's {owner} "
                 f"(TrainingRun sets it); remove it from the learning config"
             )
     try:
@@ -195,7 +218,8 @@ class TrainingRun:
             return state
         state.data = [Transitions.load(self._iter_dir(k) / "collected.npz") for k in range(done)]
         last = self._iter_dir(done - 1)
-        state.forward_model = ForwardModel.load(last / "forward_model.npz")
+        state.forward_model = ForwardModel.load(last / "forward_model.npz",
+                                                self.scenario.control_period)
         state.q = GPQFunction.load(last / "q_function.npz")
         state.policy = UCBPolicy.load(last / "policy.npz")
         state.initial_policy = UCBPolicy.load(self.out / "policy_init.npz")

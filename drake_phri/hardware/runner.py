@@ -30,7 +30,7 @@ from drake_phri.hardware.hardware_station import (
     bus_open_error,
     load_hardware_scenario,
 )
-from drake_phri.learning.artifacts import ArtifactError, check_policy_xi
+from drake_phri.learning.artifacts import ArtifactError, check_policy_scenario
 from drake_phri.outputs import check_output_file
 from drake_phri.station.policy_side import make_controller
 from drake_phri.station.scenario import Scenario, ScenarioError
@@ -89,11 +89,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_policy_controller(path: Path, scenario: Scenario) -> LeafSystem:
     """The exported policy as a LeafSystem (state -> action); raises ArtifactError, also
-    when the policy's xi differs from the scenario's command_limits.max_velocity."""
+    when the policy's xi or control period differs from the scenario's
+    (command_limits.max_velocity, control_period)."""
     from drake_phri.systems.q_policy_system import QPolicySystem
 
     controller = QPolicySystem.from_artifact(path, scenario.control_period)
-    check_policy_xi(path, controller.policy.xi, scenario.command_limits.max_velocity)
+    check_policy_scenario(path, controller.policy.settings,
+                          scenario.command_limits.max_velocity, scenario.control_period)
     return controller
 
 

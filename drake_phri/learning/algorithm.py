@@ -261,7 +261,7 @@ class Learner:
     def sweep(self, q: GPQFunction, fm: ForwardModel, cap: float) -> np.ndarray:
         """config.q.sweeps sweeps of the Q update over all of Q's points (backup.py)."""
         c = self.config
-        return sweep_targets(q, fm, self.xi, c.search, c.q.sweeps, c.q.backup_grid, cap)
+        return sweep_targets(q, fm, self.xi, c.ucb.search, c.q.sweeps, c.q.backup_grid, cap)
 
     def search_projection(self, actions: np.ndarray) -> np.ndarray:
         """Actions (N, 3) mapped onto the set the search chooses from (search.py): their
@@ -270,7 +270,7 @@ class Learner:
         exploration's pull-back and the SafetyFilter's clamp, which with the pivot search
         lie off that set: unprojected, Q's GP would spend its fit telling the two kinds of
         point apart (docs/learning.md, the "Q points" row)."""
-        s = self.config.search
+        s = self.config.ucb.search
         B, xi_v = search_coordinates(self.xi, s.pivot_arm, s.deviation_fraction)
         V = np.linalg.solve(B, np.atleast_2d(actions).T).T
         V = np.clip(V, -xi_v, xi_v)
@@ -279,7 +279,7 @@ class Learner:
     def random_action(self, rng: np.random.Generator) -> np.ndarray:
         """The episodes' exploratory action: uniform over the search coordinates' box
         (search.py; = uniform in +-xi for the paper's coordinates)."""
-        s = self.config.search
+        s = self.config.ucb.search
         B, xi_v = search_coordinates(self.xi, s.pivot_arm, s.deviation_fraction)
         v = rng.uniform(-xi_v, xi_v)
         return v if s.pivot_arm == 0.0 else B @ v
@@ -289,7 +289,7 @@ class Learner:
         is proposed to q (novelty rule)."""
         c = self.config
         rng = np.random.default_rng(iteration_seed(c.seed, it, "episodes"))
-        greedy = GreedyQPolicy(q, self.xi, c.search)
+        greedy = GreedyQPolicy(q, self.xi, c.ucb.search)
         for _ in self.progress(range(c.episodes), desc=f"iteration {it}: episodes", leave=False):
             s = data.states[rng.integers(len(data))].copy()
             for _ in range(c.horizon):

@@ -222,12 +222,25 @@ def _check_content(path: Path, kind: str, arrays: Mapping[str, np.ndarray], meta
         raise ArtifactError(f"{path}: {err}") from None
 
 
-def check_policy_xi(path: str | Path, xi, max_velocity, key: str = "command_limits.max_velocity"
-                    ) -> None:
-    """ArtifactError naming the file and setting 'xi' when the policy's action bounds xi
-    (the ones it was trained with) differ from the scenario's (`key`) in any entry: above,
-    it would choose actions that the SafetyFilter clamps at run time; below, its Q was
-    learned for other bounds than the task's. Either is refused at load."""
+def check_policy_scenario(path: str | Path, settings, max_velocity, control_period: float
+                          ) -> None:
+    """ArtifactError naming the file and the setting when a policy's settings (UCBSettings:
+    what it was trained with) disagree with the scenario it is to run in: its control
+    period another than the scenario's control_period (its Q values a period of another
+    length), or its action bounds xi another than command_limits.max_velocity in any
+    entry (above, it would choose actions that the SafetyFilter clamps at run time; below,
+    its Q was learned for other bounds than the task's). Refused at load."""
+    if not np.isclose(settings.control_period, control_period, rtol=1e-9, atol=0.0):
+        raise ArtifactError(
+            f"{path}: setting 'control_period' is {settings.control_period:g} s, the "
+            f"scenario's control_period is {control_period:g} s (the policy decides at the "
+            "period it was trained at)"
+        )
+    _check_xi(path, settings.xi, max_velocity)
+
+
+def _check_xi(path: str | Path, xi, max_velocity, key: str = "command_limits.max_velocity"
+              ) -> None:
     xi = np.asarray(xi, dtype=float).reshape(-1)
     limit = np.asarray(max_velocity, dtype=float).reshape(-1)
     names = ("x_dot", "z_dot", "theta_dot")

@@ -19,7 +19,6 @@ from drake_phri.learning.forward_model import MEANS, ForwardModelConfig
 from drake_phri.learning.policy import ExplorationSettings, UCBSettings
 from drake_phri.learning.q_function import QConfig
 from drake_phri.learning.q_mean import mean_columns
-from drake_phri.learning.search import SearchSettings, pivot_search
 
 
 @dataclass
@@ -59,7 +58,6 @@ class LearningConfig:
     exploration: ExplorationSettings = field(default_factory=ExplorationSettings)
     forward_model: ForwardModelConfig = field(default_factory=ForwardModelConfig)
     q: QConfig = field(default_factory=QConfig)
-    search: SearchSettings = field(default_factory=pivot_search)  # min_a' E[Q] and greedy
 
     def validate(self) -> None:
         def fail(key: str, why: str) -> None:

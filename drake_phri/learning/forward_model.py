@@ -283,15 +283,25 @@ class ForwardModel:
         artifacts.save_npz(path, KIND, self.to_arrays(), meta)
 
     @staticmethod
-    def load(path: str | Path) -> ForwardModel:
+    def load(path: str | Path, control_period: float | None = None) -> ForwardModel:
+        """A saved model; ArtifactError naming the file for bad content, or when
+        `control_period` (s, the scenario's) is given and the model was fitted to changes
+        over another period."""
         arrays, meta = artifacts.load_npz(path, KIND)
         try:
             config = ForwardModelConfig(**meta["config"])
-            return ForwardModel.from_arrays(arrays, config, int(meta["seed"]))
+            model = ForwardModel.from_arrays(arrays, config, int(meta["seed"]))
         except (KeyError, TypeError, ValueError) as err:
             if isinstance(err, artifacts.ArtifactError):
                 raise
             raise artifacts.ArtifactError(f"{path}: bad forward model content ({err})") from None
+        period = model.config.control_period
+        if control_period is not None and not np.isclose(period, control_period, rtol=1e-9):
+            raise artifacts.ArtifactError(
+                f"{path}: setting 'control_period' is {period:g} s, the scenario's "
+                f"control_period is {control_period:g} s (the model predicts one period's change)"
+            )
+        return model
 
     @staticmethod
     def from_arrays(arrays: dict, config: ForwardModelConfig, seed: int) -> ForwardModel:

@@ -32,7 +32,7 @@ from drake_phri.learning.ucb_settings import (
     settings_from_dict,
     validate_ucb_settings,
 )
-from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_XI, STATE_DIM
+from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_PLANK_LENGTH, DEFAULT_XI, STATE_DIM
 
 KIND = "policy"
 
@@ -136,10 +136,12 @@ class ExplorationSettings:
     # command's effect apart from the state's); x and z only hold the pivot line.
     pose_gain: tuple[float, float, float] = (1.0, 1.0, 0.5)
     hold_periods: int = 2  # a new random draw every this many decisions
-    # m: the pitch noise also moves z by pivot_arm * theta_dot, i.e. the plank turns about a
-    # point this far from the robot's grip (1 m = the partner's grip, whose hands hold their
-    # height), and z's pull-back follows that line. 0 = independent axes.
-    pivot_arm: float = 1.0
+    # The pitch noise also moves z by pivot_arm * theta_dot, i.e. the plank turns about the
+    # partner's grip (whose hands hold their height), and z's pull-back follows that line;
+    # False: independent axes.
+    pivot: bool = True
+    # m, TrainingRun sets it from the scenario: the plank's length when pivot, else 0.
+    pivot_arm: float = DEFAULT_PLANK_LENGTH
 
 
 class ExplorationPolicy(Policy):

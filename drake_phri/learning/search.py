@@ -30,6 +30,7 @@ import numpy as np
 
 from drake_phri.learning.actions import action_from_alpha, alpha_from_action
 from drake_phri.learning.rprop import RpropSettings, irprop_plus
+from drake_phri.learning.vectors import DEFAULT_PLANK_LENGTH
 
 
 @dataclass
@@ -41,7 +42,12 @@ class SearchSettings:
     rprop: RpropSettings = field(
         default_factory=lambda: RpropSettings(max_iter=15, step_tol=2e-2, f_tol=1e-5)
     )
-    pivot_arm: float = 0.0  # m, L of the search coordinates (0 = search over a itself)
+    # Search about the partner's grip (the pivot coordinates, module docstring) or over a
+    # itself (the paper's box).
+    pivot: bool = False
+    # m, L of the search coordinates: TrainingRun sets it from the scenario (the plank's
+    # length when pivot, else 0); a learning config may not set it.
+    pivot_arm: float = 0.0
     deviation_fraction: float = 1.0  # f: strain-rate bounds as a fraction of xi
     # 1/s, the pull back onto the pivot line beneath the searched action (PivotLineHold;
     # 0 = none, the paper's; > 0 needs pivot_arm > 0)
@@ -49,9 +55,11 @@ class SearchSettings:
 
 
 def pivot_search() -> SearchSettings:
-    """The learning config's default: the pivot family about the partner's grip 1 m away
-    (the plank's length), no strain rates, held on the pivot line (module docstring)."""
-    return SearchSettings(pivot_arm=1.0, deviation_fraction=0.0, hold_gain=1.0)
+    """The learning config's default: the pivot family about the partner's grip (the
+    plank's length away, DEFAULT_PLANK_LENGTH until TrainingRun sets the scenario's), no
+    strain rates, held on the pivot line (module docstring)."""
+    return SearchSettings(pivot=True, pivot_arm=DEFAULT_PLANK_LENGTH, deviation_fraction=0.0,
+                          hold_gain=1.0)
 
 
 class PivotLineHold:

@@ -21,15 +21,19 @@ import numpy as np
 from drake_phri.learning.q_arrays import MAX_MAGNITUDE, Q_MODEL_ARRAYS, check_q_model_content
 from drake_phri.learning.rprop import RpropSettings
 from drake_phri.learning.search import SearchSettings, pivot_search
-from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_XI
+from drake_phri.learning.vectors import ACTION_DIM, DEFAULT_CONTROL_PERIOD, DEFAULT_XI
 
 
 @dataclass
 class UCBSettings:
-    """The action choice: UCB weight, bounds xi and the search."""
+    """The action choice: UCB weight, bounds xi and the search (also the backup's min over
+    a' and the greedy policy's, Algorithm 1), and the control period it decides at."""
 
     delta: float = -0.5
     xi: tuple[float, float, float] = DEFAULT_XI  # TrainingRun: the scenario's max_velocity
+    # s, the period the policy was trained to decide at; TrainingRun: the scenario's
+    # control_period (a scenario with another one is refused, artifacts.check_policy_scenario)
+    control_period: float = DEFAULT_CONTROL_PERIOD
     prune: float = 1e-12  # ActionSlice: mean pruning level (relative kernel value)
     max_variance_points: int = 128  # ActionSlice: points the variance conditions on
     search: SearchSettings = field(default_factory=pivot_search)
@@ -44,6 +48,8 @@ def validate_ucb_settings(settings: UCBSettings) -> None:
     xi = np.asarray(settings.xi, dtype=float)
     if xi.shape != (ACTION_DIM,) or not np.all(np.isfinite(xi)) or not np.all(xi > 0):
         fail("xi", f"must be {ACTION_DIM} finite bounds > 0", list(settings.xi))
+    if not (math.isfinite(settings.control_period) and settings.control_period > 0):
+        fail("control_period", "must be finite and > 0 s", settings.control_period)
     if not np.isfinite(settings.delta):
         fail("delta", "must be finite", settings.delta)
     if not (np.isfinite(settings.prune) and settings.prune >= 0):
@@ -57,6 +63,9 @@ def validate_ucb_settings(settings: UCBSettings) -> None:
         fail("search.n_grid_starts", "must be >= 0", s.n_grid_starts)
     if not (np.isfinite(s.pivot_arm) and s.pivot_arm >= 0):
         fail("search.pivot_arm", "must be finite and >= 0 m", s.pivot_arm)
+    if s.pivot != (s.pivot_arm > 0):
+        fail("search.pivot_arm", f"must be > 0 exactly when search.pivot (pivot {s.pivot})",
+             s.pivot_arm)
     if not 0.0 <= s.deviation_fraction <= 1.0:
         fail("search.deviation_fraction", "must be in [0, 1]", s.deviation_fraction)
     if not (np.isfinite(s.hold_gain) and s.hold_gain >= 0):
@@ -86,6 +95,7 @@ def settings_from_dict(d: dict) -> UCBSettings:
 # dotted name -> (low, high, low included, high included).
 POLICY_SETTING_RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "delta": (-1e3, 1e3, True, True),
+    "control_period": (0.0, 10.0, False, True),  # s
     "xi": (0.0, 1.0, False, True),  # m/s, m/s, rad/s; the scenario's xi clamps it further
     "prune": (0.0, 1.0, True, False),
     "max_variance_points": (1, 100_000, True, True),
@@ -173,6 +183,10 @@ def check_settings(data, cls=UCBSettings, prefix: str = "") -> None:
             if not _is_int(value):
                 fail(key, "must be an integer", value)
             values = [value]
+        elif typ is bool:
+            if not isinstance(value, bool):
+                fail(key, "must be true or false", value)
+            continue
         else:  # (no other setting types today)
             continue
         if not all(_is_real(v) for v in values):

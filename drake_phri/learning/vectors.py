@@ -36,6 +36,11 @@ DEFAULT_CONTROL_PERIOD: float = 0.25
 # where there is no scenario).
 DEFAULT_XI: tuple[float, float, float] = (0.1, 0.1, 0.2)
 
+# m, the default plank length, robot grip (d = 0) to the partner's grip (d = 1): the one
+# literal. The scenario's plank.length defaults to it and is the length's home;
+# TrainingRun sets the pivot arm of the search and of the exploration from the scenario.
+DEFAULT_PLANK_LENGTH: float = 1.0
+
 # The ball rolls freely only between the plank's end stops: states with d within this
 # margin of 0 or 1 (scaled units) are left out of the fits that assume free rolling (the
 # forward model's physics mean, Q's quadratic mean); the GPs still see them.

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from drake_phri.learning.vectors import DEFAULT_CONTROL_PERIOD, DEFAULT_XI
+from drake_phri.learning.vectors import DEFAULT_CONTROL_PERIOD, DEFAULT_PLANK_LENGTH, DEFAULT_XI
 
 # The partner's and the vision's settings live with their LeafSystems (the package's
 # dependency direction: systems <- station); they are sections of the schema here.
@@ -34,7 +34,7 @@ def default_plant_config() -> MultibodyPlantConfig:
 class PlankConfig:
     """The plank held by the robot's hand at d = 0 and the human at d = 1."""
 
-    length: float = 1.0  # m, along the plank's x axis
+    length: float = DEFAULT_PLANK_LENGTH  # m, along the plank's x axis, grip to grip
     width: float = 0.25  # m
     thickness: float = 0.02  # m
     mass: float = 1.0  # kg

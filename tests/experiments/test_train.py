@@ -123,6 +123,24 @@ def test_refuses_to_overwrite_and_checks_the_config_on_resume(trained, small_con
     assert run.config.ucb.xi == run.config.exploration.xi == (0.1, 0.05, 0.2)
     assert run.learner.xi.tolist() == [0.1, 0.05, 0.2]
     assert config.ucb.xi == (0.1, 0.1, 0.2)
+    assert run.config.ucb.control_period == 0.25
+    fast = TrainingRun(tmp_path / "fast", faster, str(SCENARIO), config, collection)
+    assert fast.config.ucb.control_period == 0.2  # what the policy file records
+    # The pivot arm of the search and of the exploration is the plank's length (where they
+    # pivot about the partner's grip), and no file sets it.
+    longer = dataclasses.replace(sc, plank=dataclasses.replace(sc.plank, length=1.5))
+    run = TrainingRun(tmp_path / "long", longer, str(SCENARIO), config, collection)
+    assert run.config.ucb.search.pivot_arm == run.config.exploration.pivot_arm == 1.5
+    box = dataclasses.replace(config, ucb=dataclasses.replace(
+        config.ucb, search=dataclasses.replace(config.ucb.search, pivot=False, hold_gain=0.0)))
+    run = TrainingRun(tmp_path / "box", longer, str(SCENARIO), box, collection)
+    assert run.config.ucb.search.pivot_arm == 0.0
+    for key, text in (("ucb.search.pivot_arm", "ucb: {search: {pivot_arm: 1.5}}"),
+                      ("exploration.pivot_arm", "exploration: {pivot_arm: 1.5}")):
+        arm = tmp_path / "arm.yaml"
+        arm.write_text(text + "\n")
+        with pytest.raises(TrainingError, match=rf"key '{key}': is the scenario's plank.length"):
+            load_training_config(arm)
 
 
 def _train_cmd(out, config, iterations=3):

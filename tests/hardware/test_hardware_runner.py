@@ -73,10 +73,15 @@ def _offline_ball_pd(scenario, states):
 def _policy_with_xi(tmp_path, name, xi):
     """make_test_policy's file (tmp_path/good.npz) and a copy recording the action bounds
     `xi` instead (checksums recomputed, so only the xi check can refuse it)."""
+    return _policy_with_setting(tmp_path, name, "xi", list(xi))
+
+
+def _policy_with_setting(tmp_path, name, key, value):
+    """make_test_policy's file and a copy recording settings[key] = value instead."""
     from drake_phri.learning import artifacts
 
     arrays, meta = artifacts.load_npz(make_test_policy(tmp_path / "good.npz"), "policy")
-    meta["settings"]["xi"] = list(xi)
+    meta["settings"][key] = value
     path = tmp_path / f"{name}.npz"
     artifacts.save_npz(path, "policy", arrays, meta)
     return path
@@ -477,4 +482,34 @@ def test_a_policy_trained_with_a_smaller_xi_than_the_scenario_is_refused(
     assert lines[0].startswith(
         f"drake-phri {command}: {slow}: setting 'xi' entry 1 (z_dot) is 0.05, below the "
         "scenario's command_limits.max_velocity 0.1"), lines[0]
+    assert not (tmp_path / "hw.npz").exists() and not (tmp_path / "eval.json").exists()
+
+
+@pytest.mark.parametrize("command", ["run-hardware", "evaluate"])
+def test_a_policy_trained_at_another_control_period_is_refused(tmp_path, capsys, monkeypatch,
+                                                                command):
+    """The policy file records the control period it was trained at; a scenario deciding
+    at another one (its Q values periods of another length) is refused: exit 2 with one
+    line naming the file and 'control_period', before any bus or trial."""
+    from drake_phri import cli
+    from drake_phri.hardware import runner
+
+    def no_bus(*args):
+        raise AssertionError("an LCM bus was opened for a policy the scenario cannot run")
+
+    monkeypatch.setattr(runner, "DrakeLcm", no_bus)
+    other = _policy_with_setting(tmp_path, "half_hertz", "control_period", 0.5)
+    if command == "run-hardware":
+        argv = ["run-hardware", "--scenario", "hardware_pr2", "--duration", "1",
+                "--log", str(tmp_path / "hw.npz"), "--policy", str(other)]
+    else:
+        argv = ["evaluate", "--policy", str(other), "--scenario", "sim_equal_partner",
+                "--trials", "1", "--no-progress", "--out", str(tmp_path / "eval.json")]
+    capsys.readouterr()
+    assert cli.main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(
+        f"drake-phri {command}: {other}: setting 'control_period' is 0.5 s, the scenario's "
+        "control_period is 0.25 s"), lines[0]
     assert not (tmp_path / "hw.npz").exists() and not (tmp_path / "eval.json").exists()

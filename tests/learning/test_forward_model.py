@@ -113,6 +113,16 @@ def test_save_load_gives_identical_predictions(fitted, tmp_path):
         GPQFunction.load(tmp_path / "fm.npz")
 
 
+def test_load_refuses_a_model_fitted_at_another_control_period(fitted, tmp_path):
+    fm, _ = fitted
+    fm.save(tmp_path / "fm.npz")
+    period = fm.config.control_period
+    assert ForwardModel.load(tmp_path / "fm.npz", period).is_fitted
+    with pytest.raises(ArtifactError, match=rf"fm.npz: setting 'control_period' is {period:g} s, "
+                                            r"the scenario's control_period is 0.5 s"):
+        ForwardModel.load(tmp_path / "fm.npz", 0.5)
+
+
 def test_rejects_bad_shapes(fitted):
     fm, _ = fitted
     with pytest.raises(ValueError, match="states must be"):
