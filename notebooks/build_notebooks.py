@@ -62,10 +62,11 @@ the ball position d from 0.3 to 0.7 (d = 0 at the robot's grip, 1 at the human's
     ("code", """
 from drake_phri.experiments.closed_loop import build_closed_loop, simulate_closed_loop
 from drake_phri.station.scenario import load_scenario
+from drake_phri.systems.configs import role_name
 
 scenario = load_scenario(REPO / "diagrams" / "sim_equal_partner.yaml")
 scenario.goal_steps = [[0.0, 0.3], [2.0, 0.7]]  # step at t = 2 s
-print(scenario.name, "| human:", scenario.human.role, "| control period:",
+print(scenario.name, "| human:", role_name(scenario.human.role), "| control period:",
       scenario.control_period, "s")
 """),
     ("md", """
