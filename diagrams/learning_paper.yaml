@@ -9,7 +9,7 @@ pose_weights: [0.0, 0.0, 0.0]
 action_weights: [0.0, 0.0, 0.0]
 excite_policy: false
 forward_model:
-  mean: zero
+  physics_mean: false
 q:
   mean_inputs: []
   bootstrap_through_gp: true

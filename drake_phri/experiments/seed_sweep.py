@@ -139,7 +139,7 @@ def model_lqr_policy(state, config):
     from drake_phri.learning.model_lqr import ModelLQRPolicy
 
     fm, q = state.forward_model, state.q
-    if fm is None or q is None or fm.config.mean != "physics":
+    if fm is None or q is None or not fm.config.physics_mean:
         return None
     return ModelLQRPolicy.from_model(fm, q.cost, q.gamma, q.action_weights, config.ucb.xi,
                                      config.ucb.search.pivot_arm, config.ucb.search.hold_gain)

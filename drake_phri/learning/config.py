@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drake_phri.learning.costs import PAPER_WEIGHTS
-from drake_phri.learning.forward_model import MEANS, ForwardModelConfig
+from drake_phri.learning.forward_model import ForwardModelConfig
 from drake_phri.learning.policy import ExplorationSettings, UCBSettings
 from drake_phri.learning.q_function import QConfig
 from drake_phri.learning.q_mean import mean_columns
@@ -101,10 +101,8 @@ class LearningConfig:
             mean_columns(self.q.mean_inputs)
         except ValueError as err:
             fail("q.mean_inputs", str(err))
-        if self.forward_model.mean not in MEANS:
-            fail("forward_model.mean", f"must be one of {', '.join(MEANS)}")
-        if self.q.plan_on_physics_mean and self.forward_model.mean != "physics":
-            fail("q.plan_on_physics_mean", "needs forward_model.mean: physics")
+        if self.q.plan_on_physics_mean and not self.forward_model.physics_mean:
+            fail("q.plan_on_physics_mean", "needs forward_model.physics_mean: true")
         if not self.forward_model.control_period > 0.0:
             fail(
                 "forward_model.control_period",

@@ -1,7 +1,7 @@
 """The GP forward model: 6 independent GPs predict the change of [x, z, theta, d, d_dot, tau]
 over one control period from the 10-vector [s, a], each on top of a physics mean.
 
-Physics mean (`mean: physics`, the default; `zero` is the paper's zero-mean GPs): a linear
+Physics mean (`physics_mean: true`, the default; false is the paper's zero-mean GPs): a linear
 function of the inputs the physics says each change depends on, fitted by least squares
 (physics_mean.py); the GPs model what it leaves (the residual).
 
@@ -77,10 +77,9 @@ class ForwardModelConfig:
     # learning layer has no scenario; a learning config file may not set it). The saved
     # model records it.
     control_period: float = DEFAULT_CONTROL_PERIOD
-    mean: str = "physics"  # "physics": the GPs model the residual of the physics mean; "zero"
-
-
-MEANS = ("physics", "zero")
+    # True: the GPs model the residual of the physics mean; False: zero-mean GPs (the
+    # paper's)
+    physics_mean: bool = True
 
 
 class ForwardModel:
@@ -88,10 +87,9 @@ class ForwardModel:
 
     def __init__(self, config: ForwardModelConfig | None = None, seed: int = 0) -> None:
         self.config = config or ForwardModelConfig()
-        if self.config.mean not in MEANS:
-            raise ValueError(
-                f"forward_model.mean must be one of {', '.join(MEANS)}, got {self.config.mean!r}"
-            )
+        if not isinstance(self.config.physics_mean, bool):
+            raise ValueError("forward_model.physics_mean must be true or false, got "
+                             f"{self.config.physics_mean!r}")
         self.seed = int(seed)
         self.gps: list[GaussianProcess] = []
         self.mean_weights = np.zeros((len(MODELLED), 1 + INPUT_DIM))
@@ -129,7 +127,7 @@ class ForwardModel:
         seed = self.seed if seed is None else int(seed)
         X = data.inputs
         dY = data.next_states[:, MODELLED] - data.states[:, MODELLED]
-        if self.config.mean == "physics":
+        if self.config.physics_mean:
             pose_rows = None
             if identification is not None:
                 pose_rows = np.arange(len(data)) < int(identification)
@@ -162,7 +160,7 @@ class ForwardModel:
         return len(self.gps) == len(MODELLED)
 
     def physics_mean(self, X: np.ndarray, planning: bool = False) -> np.ndarray:
-        """The physics mean of the change (M, 6) at raw [s, a] X (M, 10) (0 for mean: zero);
+        """The physics mean of the change (M, 6) at raw [s, a] X (M, 10) (0 without physics_mean);
         with `planning`, on the planning weights (planning_weights)."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
         W = self.planning_weights if planning else self.mean_weights
@@ -177,8 +175,8 @@ class ForwardModel:
     @property
     def roll_gain(self) -> float:
         """c in d_ddot = c (theta - theta_level) (1/s^2 per rad, d in plank units), from the
-        physics mean's d_dot slope (nan for mean: zero)."""
-        if self.config.mean != "physics":
+        physics mean's d_dot slope (nan without physics_mean)."""
+        if not self.config.physics_mean:
             return float("nan")
         return float(self.mean_weights[ROW[D_DOT], 1 + THETA] / self.config.control_period)
 

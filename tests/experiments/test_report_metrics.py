@@ -130,8 +130,8 @@ def _linear_transitions(n: int, seed: int) -> Transitions:
 
 def test_evaluate_forward_model_on_a_learnable_system():
     train, test = _linear_transitions(80, 0), _linear_transitions(40, 1)
-    # a generic linear map, not the plank's physics: the plain GPs (mean: zero)
-    cfg = ForwardModelConfig(n_restarts=0, max_iter=80, mean="zero")
+    # a generic linear map, not the plank's physics: the plain GPs (physics_mean false)
+    cfg = ForwardModelConfig(n_restarts=0, max_iter=80, physics_mean=False)
     fm = ForwardModel(cfg, seed=0).fit(train)
     ev = evaluate_forward_model(fm, test)
     idx = np.array(MODELLED)

@@ -95,7 +95,8 @@ def test_physics_mean_recovers_the_rolling_structure():
     np.testing.assert_allclose(W[MODELLED.index(D)], 0.25 * W[MODELLED.index(5)]
                                + 0.25 * np.eye(11)[1 + 5], atol=1e-12)
     assert W[2, 1 + 9] == pytest.approx(0.9 * T, rel=0.02)
-    zero = ForwardModel(ForwardModelConfig(n_restarts=0, mean="zero")).fit(Transitions(S, A, S1))
+    zero_mean = ForwardModelConfig(n_restarts=0, physics_mean=False)
+    zero = ForwardModel(zero_mean).fit(Transitions(S, A, S1))
     assert np.isnan(zero.roll_gain) and not np.any(zero.mean_weights)
 
 
