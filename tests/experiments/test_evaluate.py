@@ -15,6 +15,7 @@ from drake_phri.experiments.metrics import StepMetrics
 from drake_phri.experiments.trials import StepTrial, run_trials
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.policy import UCBPolicy
+from drake_phri.learning.q_model import QModel
 from drake_phri.station.scenario import load_scenario
 
 DURATION, STEP_TIME = 1.5, 0.5
@@ -37,8 +38,8 @@ def small_policy(path):
     actions = np.column_stack([np.zeros(n), theta_dot, theta_dot])
     q = (states[:, 3] + 2 * theta_dot) ** 2 + 0.1 * states[:, 5] ** 2 - 1.0
     scale = np.array([0.05, 0.05, 0.05, 0.3, 0.3, 0.3, 0.5, 0.1, 0.1, 0.2])
-    UCBPolicy(np.hstack([states, actions]) / scale, q / 0.1, np.full(10, 2.0), 1.0, 0.05,
-              scale, 0.1).save(path)
+    Z = np.hstack([states, actions]) / scale
+    UCBPolicy(QModel.restore(Z, q / 0.1, np.full(10, 2.0), 1.0, 0.05, scale, 0.1)).save(path)
     return path
 
 
