@@ -65,7 +65,8 @@ def drake_phri(*args: str, **kwargs) -> subprocess.Popen:
 
 
 class CommandListener(threading.Thread):
-    """Records every twist command on the bus: (utime, twist) or (utime, None) if bad."""
+    """Records every twist command on the bus: (utime, twist) or (utime, None) if bad;
+    counts the robot status messages (`statuses`), so a test can wait for the robot."""
 
     def __init__(self, scenario: Scenario):
         super().__init__(daemon=True)
@@ -73,8 +74,13 @@ class CommandListener(threading.Thread):
         self.lcm = DrakeLcm(scenario.lcm.url)
         self.commands: list[tuple[int, np.ndarray]] = []
         self.bad = 0
+        self.statuses = 0
         self._halt = threading.Event()
         self.lcm.Subscribe(scenario.lcm.command_channel, self._on_command)
+        self.lcm.Subscribe(scenario.lcm.status_channel, self._on_status)
+
+    def _on_status(self, data: bytes) -> None:
+        self.statuses += 1
 
     def _on_command(self, data: bytes) -> None:
         try:

@@ -24,11 +24,14 @@ def test_emulator_and_runner_for_10_s_then_the_emulator_is_killed(tmp_path):
     listener = CommandListener(scenario)
     listener.start()
     emulator = drake_phri("emulate-robot", "--scenario", str(path))
-    runner = drake_phri(
-        "run-hardware", "--policy", str(policy_path), "--scenario", str(path),
-        "--duration", "60", "--log", str(log),
-    )  # fmt: skip
     try:
+        # The runner waits 10 s for the robot; a loaded machine can take longer to start
+        # the emulator, so the runner starts once the robot is on the bus.
+        assert wait_for(lambda: listener.statuses > 0, 120), "the emulator never published"
+        runner = drake_phri(
+            "run-hardware", "--policy", str(policy_path), "--scenario", str(path),
+            "--duration", "60", "--log", str(log),
+        )  # fmt: skip
         assert wait_for(lambda: len(listener.commands) > 0, 60), "no command on the bus"
         wall_start, n_start = time.monotonic(), len(listener.commands)
         time.sleep(10.0)
