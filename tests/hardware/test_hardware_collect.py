@@ -37,12 +37,13 @@ def test_collect_returns_the_logged_transitions_of_the_policy_on_the_robot(tmp_p
     np.testing.assert_array_equal(data.states, arrays["states"][1:9][~off])
     # The robot's pose in the states is what the scripted robot reported (float32).
     assert np.all(np.abs(data.states[:, :3] - [0.6, 0.9, 0.0]) < 0.5)
-    # The actions are the policy's decisions for those states, replayed offline
-    # (collect reset the policy with seed 5), and they were sent unchanged.
+    # The actions are the policy's decisions for those states, replayed offline over
+    # every state it decided on (collect reset the policy with seed 5; the policy keeps a
+    # count, so the replay sees the dropped ones too), and they were sent unchanged.
     offline = ExplorationPolicy(seed=0)
     offline.reset(5)
-    expected = [offline.decide(s).action for s in data.states]
-    np.testing.assert_allclose(data.actions, expected, atol=1e-12)
+    expected = np.array([offline.decide(s).action for s in arrays["states"][1:9]])
+    np.testing.assert_allclose(data.actions, expected[~off], atol=1e-12)
     assert meta["episode"] == 2 and meta["exit"] == "done"
     assert np.all(np.isnan(arrays["states"][0]))  # t = 0: before the first status
 
