@@ -187,8 +187,11 @@ def test_silent_robot_zero_commands_then_exit_with_a_stale_message(tmp_path):
     assert "robot status went stale" in err
     arrays, meta = load_hardware_log(log)
     assert meta["exit"] == "robot_silent"
-    stale = [e for e in meta["events"] if e["reason"] == "stale" and e["source"] == "robot_status"]
-    assert len(stale) == 1
+    status = [e for e in meta["events"] if e["source"] == "robot_status"]
+    # The silence is the last stale event, never recovered (a scripted robot starved on a
+    # loaded machine may have gone stale and recovered before it).
+    assert status and status[-1]["reason"] == "stale", status
+    stale = status[-1:]
     last_valid = stale[0]["t"] - stale[0]["age"]  # runner clock
     utimes, twists = robot.arrays()
     nonzero = utimes[np.any(twists != 0.0, axis=1)]
