@@ -119,7 +119,7 @@ class ForwardModel:
         delayed answer to the ball, neither in the 7-D state, load onto the pose rows'
         terms, the command's gain (the one pose term planned on, planning_weights)
         included, which falls with closed-loop data (docs/learning.md: "pose rows' data",
-        and what session 7 measured on the pose rows fitted on all data).
+        with the measurement of the pose rows fitted on all data).
 
         `progress`: an optional tqdm-like wrapper for the loop over the 6 GPs."""
         if len(data) < 2:
