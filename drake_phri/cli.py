@@ -39,7 +39,8 @@ def _top_parser() -> argparse.ArgumentParser:
         prog="drake-phri",
         description="Sensorimotor RL for physical human-robot interaction on Drake.",
     )
-    lines = "\n".join(f"  {name:16s}{text}" for name, (_, text) in COMMANDS.items())
+    width = max(map(len, COMMANDS)) + 2
+    lines = "\n".join(f"  {name:{width}s}{text}" for name, (_, text) in COMMANDS.items())
     parser.epilog = "commands:\n" + lines
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
