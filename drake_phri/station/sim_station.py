@@ -44,8 +44,8 @@ Physics: discrete MultibodyPlant of scenario.plant_config (the SAP solver, neede
 the ball's rolling coupler constraint and the fixture's pin; time step 0.01 s by
 default). PD actuators and constraints are implicit in SAP, explicit forces such as a
 partner's impedance are not: keep their stiffness below ~2000 N/m at 0.01 s.
-The arm's joints are driven by Drake's InverseDynamicsController
-(kp, kd from scenario.arm) on a control model of the arm plus the plank (and the
+The arm's joints are driven by PD through inverse dynamics (PdInverseDynamicsController,
+kp, kd from scenario.arm) on a control model of the arm plus the plank (and the
 ball, put at the plank's centre), tracking the joint targets that the
 CartesianVelocityController integrates from the velocity command with Drake's
 differential IK every arm.diff_ik_period. As the real PR2's, the arm is
@@ -60,7 +60,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
+from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Adder, ConstantVectorSource, MatrixGain
 
@@ -68,6 +68,7 @@ from drake_phri.station import models
 from drake_phri.station.cartesian_velocity_controller import CartesianVelocityController
 from drake_phri.station.ee_pose_sensor import EndEffectorPoseSensor
 from drake_phri.station.fixture_anchor import FixtureAnchor
+from drake_phri.station.joint_controller import PdInverseDynamicsController
 from drake_phri.station.scenario_schema import Scenario
 from drake_phri.station.sim_plant import (
     SimModels,
@@ -92,7 +93,7 @@ def add_arm_controller(
     As on the real PR2, a counterbalance carries the arm's own weight: here an ideal
     one, the arm's gravity torques (InverseDynamics in gravity compensation mode on
     the arm model) into the plant's applied_generalized_force input. The motors
-    (InverseDynamicsController on the arm-plus-payload model with the arm's gravity
+    (PdInverseDynamicsController on the arm-plus-payload model with the arm's gravity
     off) then only carry the plank and the dynamics, within the URDF effort limits,
     less the share human.weight_support that a partner's hands carry
     (add_partner_support_offset).
@@ -114,12 +115,8 @@ def add_arm_controller(
     n = control_plant.num_positions()
     joint_controller = builder.AddNamedSystem(
         "joint_controller",
-        InverseDynamicsController(
-            control_plant,
-            kp=np.full(n, scenario.arm.kp),
-            ki=np.zeros(n),
-            kd=np.full(n, scenario.arm.kd),
-            has_reference_acceleration=False,
+        PdInverseDynamicsController(
+            control_plant, kp=np.full(n, scenario.arm.kp), kd=np.full(n, scenario.arm.kd)
         ),
     )
     builder.Connect(
