@@ -7,7 +7,14 @@ import logging
 from collections.abc import Sequence
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteValues,
+    LeafSystem,
+    ValueProducer,
+)
 
 from drake_phri.learning.actions import check_max_velocity
 from drake_phri.systems import ports
@@ -139,6 +146,18 @@ class SafetyFilter(LeafSystem):
         # [latched (0/1), status code of the last update (-1 before the first)]
         self._state = self.DeclareDiscreteState([0.0, -1.0])
         self.DeclarePeriodicDiscreteUpdateEvent(update_period, 0.0, self._update)
+        # evaluate() once per context, shared by both outputs and the update: in
+        # simulation the command, read at every plant step, and the update, at the same
+        # step, would otherwise each check the same inputs.
+        inputs = (self._action, self._wrench, self._age)
+        self._evaluation = self.DeclareCacheEntry(
+            "command and status",
+            ValueProducer(
+                allocate=AbstractValue.Make((np.zeros(3), SafetyStatus.OK)).Clone,
+                calc=self._calc_evaluation,
+            ),
+            {self.input_port_ticket(port.get_index()) for port in inputs} | {self.xd_ticket()},
+        )
         self.DeclareVectorOutputPort(ports.EE_VELOCITY_COMMAND, 3, self._calc_command)
         self.DeclareVectorOutputPort("safety_status", 1, self._calc_status)
 
@@ -170,7 +189,9 @@ class SafetyFilter(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         latched, last = context.get_discrete_state(self._state).get_value()
-        if self._over_force(context) and latched < 0.5:
+        _, status = self._evaluation.Eval(context)
+        # Not latched yet, FORCE_STOP means the force is over the limit now.
+        if status == SafetyStatus.FORCE_STOP and latched < 0.5:
             force = np.linalg.norm(self._wrench.Eval(context)[3:6])
             LOGGER.warning(
                 "t=%.3f safety: wrist force %.1f N > %.1f N: stop (latched until reset)",
@@ -180,7 +201,6 @@ class SafetyFilter(LeafSystem):
             )
             latched = 1.0
         discrete_state.get_mutable_vector(self._state).SetAtIndex(0, latched)
-        _, status = self.evaluate(context)
         t = context.get_time()
         if last < 0:
             LOGGER.info("t=%.3f safety: starts %s", t, status.name)
@@ -199,8 +219,11 @@ class SafetyFilter(LeafSystem):
             self.log_limiter.flush(t)
         discrete_state.get_mutable_vector(self._state).SetAtIndex(1, float(status))
 
+    def _calc_evaluation(self, context: Context, value: AbstractValue) -> None:
+        value.set_value(self.evaluate(context))
+
     def _calc_command(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self.evaluate(context)[0])
+        output.SetFromVector(self._evaluation.Eval(context)[0])
 
     def _calc_status(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector([float(self.evaluate(context)[1])])
+        output.SetFromVector([float(self._evaluation.Eval(context)[1])])
