@@ -456,13 +456,24 @@ def test_evaluate_refuses_a_policy_whose_xi_exceeds_the_scenario_max_velocity(tm
     assert not (tmp_path / "eval.json").exists()
 
 
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        # the scenario's z_dot bound is 0.1: Q learned other bounds than the task's
+        ("xi", [0.1, 0.05, 0.2], "setting 'xi' entry 1 (z_dot) is 0.05, below the "
+                                 "scenario's command_limits.max_velocity 0.1"),
+        # Q values periods of another length
+        ("control_period", 0.5, "setting 'control_period' is 0.5 s, the scenario's "
+                                "control_period is 0.25 s"),
+    ],
+)
 @pytest.mark.parametrize("command", ["run-hardware", "evaluate"])
-def test_a_policy_trained_with_a_smaller_xi_than_the_scenario_is_refused(
-    tmp_path, capsys, monkeypatch, command
+def test_a_policy_trained_for_another_xi_or_period_is_refused(
+    tmp_path, capsys, monkeypatch, command, key, value, message
 ):
-    """The policy file records the xi it was trained with; one below the scenario's
-    command_limits.max_velocity (its Q learned other bounds than the task's) was accepted;
-    now exit 2 with one line naming the file and 'xi', before any bus or trial."""
+    """The policy file records the xi and the control period it was trained with; one that
+    differs from the scenario's (a smaller xi was accepted once) is refused: exit 2 with
+    one line naming the file and the setting, before any bus or trial."""
     from drake_phri import cli
     from drake_phri.hardware import runner
 
@@ -470,38 +481,7 @@ def test_a_policy_trained_with_a_smaller_xi_than_the_scenario_is_refused(
         raise AssertionError("an LCM bus was opened for a policy the scenario cannot run")
 
     monkeypatch.setattr(runner, "DrakeLcm", no_bus)
-    # the scenario's z_dot bound is 0.1
-    slow = _policy_with_xi(tmp_path, "slow", [0.1, 0.05, 0.2])
-    if command == "run-hardware":
-        argv = ["run-hardware", "--scenario", "hardware_pr2", "--duration", "1",
-                "--log", str(tmp_path / "hw.npz"), "--policy", str(slow)]
-    else:
-        argv = ["evaluate", "--policy", str(slow), "--scenario", "sim_equal_partner",
-                "--trials", "1", "--no-progress", "--out", str(tmp_path / "eval.json")]
-    capsys.readouterr()
-    assert cli.main(argv) == 2
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1, lines
-    assert lines[0].startswith(
-        f"drake-phri {command}: {slow}: setting 'xi' entry 1 (z_dot) is 0.05, below the "
-        "scenario's command_limits.max_velocity 0.1"), lines[0]
-    assert not (tmp_path / "hw.npz").exists() and not (tmp_path / "eval.json").exists()
-
-
-@pytest.mark.parametrize("command", ["run-hardware", "evaluate"])
-def test_a_policy_trained_at_another_control_period_is_refused(tmp_path, capsys, monkeypatch,
-                                                                command):
-    """The policy file records the control period it was trained at; a scenario deciding
-    at another one (its Q values periods of another length) is refused: exit 2 with one
-    line naming the file and 'control_period', before any bus or trial."""
-    from drake_phri import cli
-    from drake_phri.hardware import runner
-
-    def no_bus(*args):
-        raise AssertionError("an LCM bus was opened for a policy the scenario cannot run")
-
-    monkeypatch.setattr(runner, "DrakeLcm", no_bus)
-    other = _policy_with_setting(tmp_path, "half_hertz", "control_period", 0.5)
+    other = _policy_with_setting(tmp_path, "other", key, value)
     if command == "run-hardware":
         argv = ["run-hardware", "--scenario", "hardware_pr2", "--duration", "1",
                 "--log", str(tmp_path / "hw.npz"), "--policy", str(other)]
@@ -512,7 +492,5 @@ def test_a_policy_trained_at_another_control_period_is_refused(tmp_path, capsys,
     assert cli.main(argv) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1, lines
-    assert lines[0].startswith(
-        f"drake-phri {command}: {other}: setting 'control_period' is 0.5 s, the scenario's "
-        "control_period is 0.25 s"), lines[0]
+    assert lines[0].startswith(f"drake-phri {command}: {other}: {message}"), lines[0]
     assert not (tmp_path / "hw.npz").exists() and not (tmp_path / "eval.json").exists()
