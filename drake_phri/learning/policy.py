@@ -143,6 +143,11 @@ class ExplorationSettings:
     # m, TrainingRun sets it from the scenario: the plank's length when pivot, else 0.
     pivot_arm: float = DEFAULT_PLANK_LENGTH
 
+    @property
+    def arm(self) -> float:
+        """The pivot arm the exploration uses (m): pivot_arm, or 0 without pivot."""
+        return float(self.pivot_arm) if self.pivot else 0.0
+
 
 class ExplorationPolicy(Policy):
     """Open-loop excitation that keeps the end effector near its starting pose.
@@ -177,9 +182,9 @@ class ExplorationPolicy(Policy):
         self.k += 1
         s = self.settings
         noise = np.asarray(s.noise_fraction, dtype=float) * self.xi * self.u
-        noise[1] += s.pivot_arm * noise[2]
+        noise[1] += s.arm * noise[2]
         ref = self.p0.copy()
-        ref[1] += s.pivot_arm * np.sin(p[2] - self.p0[2])
+        ref[1] += s.arm * np.sin(p[2] - self.p0[2])
         a = noise - np.asarray(s.pose_gain, dtype=float) * (p - ref)
         return Decision(np.clip(a, -self.xi, self.xi))
 
@@ -211,7 +216,7 @@ class ExcitedPolicy(Policy):
         if self.k % max(1, s.hold_periods) == 0:
             u = self.rng.uniform(-1.0, 1.0, ACTION_DIM)
             self.noise = np.asarray(s.noise_fraction, dtype=float) * self.xi * u
-            self.noise[1] += s.pivot_arm * self.noise[2]
+            self.noise[1] += s.arm * self.noise[2]
         self.k += 1
         a = np.clip(d.action + self.noise, -self.xi, self.xi)
         return Decision(a, d.q_mean, d.q_sigma, True)
