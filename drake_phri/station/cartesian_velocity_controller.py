@@ -6,19 +6,15 @@ import math
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.inverse_kinematics import (
-    DifferentialInverseKinematicsParameters,
-    DifferentialInverseKinematicsStatus,
-    DoDifferentialInverseKinematics,
-)
+from pydrake.multibody.inverse_kinematics import DifferentialInverseKinematicsParameters
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
 from drake_phri.learning.actions import check_max_velocity
+from drake_phri.station.diff_ik import DifferentialIk
 from drake_phri.systems import ports
 
-_SOLVED = DifferentialInverseKinematicsStatus.kSolutionFound
 _KV = JacobianWrtVariable.kV
 _ORIGIN = np.zeros(3)
 
@@ -34,9 +30,10 @@ class CartesianVelocityController(LeafSystem):
     non-finite command counts as zero), and the tool-frame pose of the current joint
     target q_d is moved by one period of it: x += x_dot h, z += z_dot h, pitch +=
     theta_dot h, while y, roll and yaw are set back to their initial values (so they
-    are held with no drift). Drake's differential IK (joint position and velocity
-    limits, joint centering toward q0 in the nullspace) turns that pose step into a
-    joint velocity v_d, and q_d += v_d h. When the IK finds no solution the target
+    are held with no drift). Drake's differential IK QP (joint position and velocity
+    limits, joint centering toward q0 in the nullspace; DifferentialIk, which skips
+    the solver when no limit binds) turns that pose step into a joint velocity v_d,
+    and q_d += v_d h. When the IK finds no solution the target
     holds still. The joint-level controller tracks [q_d, v_d].
 
     Input ports:
@@ -92,6 +89,7 @@ class CartesianVelocityController(LeafSystem):
             (control_plant.GetVelocityLowerLimits(), control_plant.GetVelocityUpperLimits())
         )
         self._params = p
+        self._ik = DifferentialIk(p)
 
         self._command = self.DeclareVectorInputPort(ports.EE_VELOCITY_COMMAND, 3)
         self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(n)]))
@@ -146,10 +144,8 @@ class CartesianVelocityController(LeafSystem):
         if not np.array_equal(q, self._q_in_context):
             plant.SetPositions(ctx, q)
         J = plant.CalcJacobianSpatialVelocity(ctx, _KV, frame, _ORIGIN, world, world)
-        result = DoDifferentialInverseKinematics(q, self._zeros, V, J, self._params)
-        if result.status == _SOLVED and result.joint_velocities is not None:
-            v = np.asarray(result.joint_velocities).reshape(-1)
-        else:
+        v, solved = self._ik.solve(q, V, J)
+        if not solved:
             v = self._zeros
         q_next = q + h * v
         plant.SetPositions(ctx, q_next)
