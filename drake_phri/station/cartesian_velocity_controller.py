@@ -71,12 +71,14 @@ class CartesianVelocityController(LeafSystem):
         self._max_floats = [float(m) for m in self._max]
 
         control_plant.SetPositions(self._context, q0)
-        # The positions self._context holds (set by the last update): the next update
-        # starts from them, so it need not set them (and recompute the kinematics) again.
-        self._q_in_context = q0.copy()
+        # The positions self._context holds (set by the last update), as bytes: the next
+        # update starts from them, so it need not set them (and recompute the
+        # kinematics) again.
+        self._q_in_context = q0.tobytes()
         self._world = control_plant.world_frame()
         X0 = tool_frame.CalcPoseInWorld(self._context)
         self._pose0 = _pose_vector(X0)  # y, roll, yaw are held at these values
+        self._pose0_floats = self._pose0.tolist()
 
         p = DifferentialInverseKinematicsParameters(n, n)
         p.set_time_step(self._h)
@@ -107,18 +109,21 @@ class CartesianVelocityController(LeafSystem):
     def clamp(self, command: np.ndarray) -> np.ndarray:
         """The command the controller tracks: clipped to the limits, zero if not finite."""
         u = np.asarray(command, dtype=float).reshape(-1)
-        if u.shape != (3,) or not math.isfinite(u[0] + u[1] + u[2]):
+        if u.shape != (3,):
             return np.zeros(3)
-        m0, m1, m2 = self._max_floats  # min(max()) of finite floats = np.clip's
-        return np.array(
-            [min(max(u[0], -m0), m0), min(max(u[1], -m1), m1), min(max(u[2], -m2), m2)]
-        )
+        return np.array(self._clamp_floats(u.tolist()))
 
-    def _desired_velocity(self, pose: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def _clamp_floats(self, u: list[float]) -> list[float]:
+        if not math.isfinite(u[0] + u[1] + u[2]):
+            return [0.0, 0.0, 0.0]
+        m0, m1, m2 = self._max_floats  # min(max()) of finite floats = np.clip's
+        return [min(max(u[0], -m0), m0), min(max(u[1], -m1), m1), min(max(u[2], -m2), m2)]
+
+    def _desired_velocity(self, pose: list[float], u: list[float]) -> np.ndarray:
         """V_WE = [w; v] (world) that moves `pose` by the command in one period and
         brings y, roll and yaw back to their held values."""
         h = self._h
-        _, y0, _, roll0, _, yaw0 = self._pose0
+        _, y0, _, roll0, _, yaw0 = self._pose0_floats
         roll_dot = (roll0 - pose[3]) / h
         pitch_dot = u[2]
         yaw_dot = (yaw0 - pose[5]) / h
@@ -133,15 +138,18 @@ class CartesianVelocityController(LeafSystem):
         return np.array([*w, u[0], (y0 - pose[1]) / h, u[1]])
 
     def _update(self, context, discrete_state) -> None:
-        # Runs every period (100 Hz): one pass of Python around Drake's IK solve.
-        u = self.clamp(self._command.Eval(context))
+        # Runs every plant step (100 Hz) in simulation, where each NumPy or pydrake call
+        # costs a few us: plain floats where they give the same numbers, few calls.
+        u = self._command.Eval(context).tolist()
+        u = self._clamp_floats(u) if len(u) == 3 else [0.0, 0.0, 0.0]
         n, h = self._n, self._h
         state = context.get_discrete_state()
         q = state.get_value(self._xd)[:n]
-        pose = state.get_value(self._pose)  # tool pose at q
+        pose = state.get_value(self._pose).tolist()  # tool pose at q
         V = self._desired_velocity(pose, u)
         plant, ctx, frame, world = self._plant, self._context, self._frame, self._world
-        if not np.array_equal(q, self._q_in_context):
+        q_bytes = q.tobytes()
+        if q_bytes != self._q_in_context:
             plant.SetPositions(ctx, q)
         J = plant.CalcJacobianSpatialVelocity(ctx, _KV, frame, _ORIGIN, world, world)
         v, solved = self._ik.solve(q, V, J)
@@ -149,7 +157,7 @@ class CartesianVelocityController(LeafSystem):
             v = self._zeros
         q_next = q + h * v
         plant.SetPositions(ctx, q_next)
-        self._q_in_context = q_next
+        self._q_in_context = q_next.tobytes()
         xd = discrete_state.get_mutable_value(self._xd)
         xd[:n] = q_next
         xd[n:] = v

@@ -23,10 +23,11 @@ class DifferentialIk:
     With J of full row rank, the problem without the boxes has the one solution
     alpha = 1, v* = c + J^T (J J^T)^-1 (V - J c), c = K (q0 - q): the exact
     motion V plus the centering term projected on ker(J). When v* lies inside the
-    boxes it solves the QP too (the boxes only remove points), so it is returned
-    without building and solving the QP (one 6 x 6 solve instead of ~100 us of
-    OSQP); otherwise, or when J J^T is singular or V is not met to 1e-9, Drake's
-    solver runs. Its answer matches v* to ~1e-15 (tests/station/test_diff_ik.py).
+    boxes (checked as q + h v* and v* within the limits, which differs from the QP's
+    form only by rounding) it solves the QP too (the boxes only remove points), so it
+    is returned without building and solving the QP (one 6 x 6 solve instead of
+    ~100 us of OSQP); otherwise, or when J J^T is singular or V is not met to 1e-9,
+    Drake's solver runs. Its answer matches v* to ~1e-15 (tests/station/test_diff_ik.py).
 
     solve() returns (v, True) or (None, False) when Drake finds no solution or is
     stuck (alpha below the parameters' stuck threshold). `fallbacks` counts Drake's runs.
@@ -45,10 +46,10 @@ class DifferentialIk:
         self._q0 = np.array(parameters.get_nominal_joint_position(), dtype=float)
         self._K = np.array(parameters.get_joint_centering_gain(), dtype=float)
         inf = np.full(n, np.inf)
-        limits = parameters.get_joint_position_limits()
-        self._q_lower, self._q_upper = (-inf, inf) if limits is None else limits
-        limits = parameters.get_joint_velocity_limits()
-        self._v_lower, self._v_upper = (-inf, inf) if limits is None else limits
+        q_limits = parameters.get_joint_position_limits() or (-inf, inf)
+        v_limits = parameters.get_joint_velocity_limits() or (-inf, inf)
+        self._lower = np.concatenate((q_limits[0], v_limits[0]))
+        self._upper = np.concatenate((q_limits[1], v_limits[1]))
         self._zeros = np.zeros(n)
         self.fallbacks = 0
 
@@ -56,12 +57,11 @@ class DifferentialIk:
         """(v, solved) for the current joint positions q (n), the desired spatial
         velocity V = [w; v] (6, world frame) and its Jacobian J (6 x n, world frame)."""
         c = self._K @ (self._q0 - q)
-        JJt = J @ J.T
         try:
-            v = c + J.T @ np.linalg.solve(JJt, V - J @ c)
+            v = c + J.T @ np.linalg.solve(J @ J.T, V - J @ c)
         except np.linalg.LinAlgError:
             v = None
-        if v is not None and self._inside(q, v) and np.max(np.abs(J @ v - V)) <= 1e-9:
+        if v is not None and self._inside(q, v) and np.abs(J @ v - V).max() <= 1e-9:
             return v, True
         self.fallbacks += 1
         result = DoDifferentialInverseKinematics(q, self._zeros, V, J, self._parameters)
@@ -70,11 +70,7 @@ class DifferentialIk:
         return np.asarray(result.joint_velocities, dtype=float).reshape(-1), True
 
     def _inside(self, q: np.ndarray, v: np.ndarray) -> bool:
-        # The QP's own bounds: (lower - q) / h <= v <= (upper - q) / h, and the velocity box.
-        h = self._h
-        return bool(
-            np.all(v >= (self._q_lower - q) / h)
-            and np.all(v <= (self._q_upper - q) / h)
-            and np.all(v >= self._v_lower)
-            and np.all(v <= self._v_upper)
-        )
+        # [q + h v, v] within [position limits, velocity limits]: the QP's boxes (it
+        # writes the first as (lower - q) / h <= v <= (upper - q) / h), in few calls.
+        x = np.concatenate((q + self._h * v, v))
+        return bool(((x >= self._lower) & (x <= self._upper)).all())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -135,6 +136,7 @@ class SafetyFilter(LeafSystem):
     ):
         super().__init__()
         self._xi = check_max_velocity(max_velocity, "SafetyFilter")
+        self._xi_floats = [float(x) for x in self._xi]
         if not control_period > 0 or not max_wrist_force > 0 or not update_period > 0:
             raise ValueError("control_period, max_wrist_force and update_period must be > 0")
         self.stale_after = 2.0 * float(control_period)  # s
@@ -163,36 +165,35 @@ class SafetyFilter(LeafSystem):
 
     def evaluate(self, context: Context) -> tuple[np.ndarray, SafetyStatus]:
         """(command, status) for the current inputs and latch."""
-        latched = context.get_discrete_state(self._state).get_value()[0] > 0.5
-        if latched or self._over_force(context):
+        # In simulation this runs at every plant step, where each NumPy or pydrake call
+        # costs a few us: plain floats where they give the same numbers, few calls.
+        latched = context.get_discrete_state(self._state).GetAtIndex(0) > 0.5
+        wrench = self._wrench.Eval(context)
+        if latched or _force_norm(wrench) > self.max_wrist_force:
             return np.zeros(3), SafetyStatus.FORCE_STOP
         if self._age.HasValue(context):
             age = self._age.Eval(context)[0]
             if not age <= self.stale_after:  # NaN counts as stale
                 return np.zeros(3), SafetyStatus.STALE
-        action = self._action.Eval(context)
-        if not (np.all(np.isfinite(action)) and np.all(np.isfinite(self._wrench.Eval(context)))):
+        action = self._action.Eval(context).tolist()
+        if not all(map(math.isfinite, action + wrench.tolist())):
             return np.zeros(3), SafetyStatus.NON_FINITE
-        clamped = np.clip(action, -self._xi, self._xi)
-        if np.any(clamped != action):
-            return clamped, SafetyStatus.CLAMPED
-        return clamped, SafetyStatus.OK
+        # min(max()) of finite floats = np.clip's
+        clamped = [min(max(a, -xi), xi) for a, xi in zip(action, self._xi_floats, strict=True)]
+        status = SafetyStatus.CLAMPED if clamped != action else SafetyStatus.OK
+        return np.array(clamped), status
 
     def reset_latch(self, context: Context) -> None:
         """Clears a force stop (an operator's decision; nothing else clears it)."""
         context.get_mutable_discrete_state(self._state).SetAtIndex(0, 0.0)
         LOGGER.warning("t=%.3f safety: force-stop latch reset", context.get_time())
 
-    def _over_force(self, context: Context) -> bool:
-        force = np.linalg.norm(self._wrench.Eval(context)[3:6])
-        return bool(force > self.max_wrist_force)
-
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         latched, last = context.get_discrete_state(self._state).get_value()
         _, status = self._evaluation.Eval(context)
         # Not latched yet, FORCE_STOP means the force is over the limit now.
         if status == SafetyStatus.FORCE_STOP and latched < 0.5:
-            force = np.linalg.norm(self._wrench.Eval(context)[3:6])
+            force = _force_norm(self._wrench.Eval(context))
             LOGGER.warning(
                 "t=%.3f safety: wrist force %.1f N > %.1f N: stop (latched until reset)",
                 context.get_time(),
@@ -227,3 +228,9 @@ class SafetyFilter(LeafSystem):
 
     def _calc_status(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector([float(self._evaluation.Eval(context)[1])])
+
+
+def _force_norm(wrench: np.ndarray) -> float:
+    """|[fx, fy, fz]| (N): np.linalg.norm's arithmetic (sqrt of the dot product)."""
+    f = wrench[3:6]
+    return math.sqrt(f.dot(f))
