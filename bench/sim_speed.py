@@ -15,9 +15,12 @@ plant, and the same from this process's CPU time (less sensitive to other proces
 sharing the cores). Targets: the default station >= 10x real time; the full closed loop
 >= 20x real time and its wall time within 3x of the bare plant's in the same run.
 --breakdown adds one more closed-loop run with a timer around each Python callback
-(the time inside them, so the wall time of that run is not comparable).
+that runs per plant step (the time inside them, so the wall time of that run is not
+comparable); --floor the same loop with the work of those callbacks taken out (what
+the C++ systems, the Simulator and the calls themselves cost).
 
 Usage: .venv/bin/python bench/sim_speed.py [--duration 20] [--repeats 3] [--breakdown]
+       [--floor]
 """
 
 from __future__ import annotations
@@ -96,10 +99,11 @@ def time_run(build, scenario: Scenario, duration: float) -> tuple[float, float]:
 
 def breakdown(scenario: Scenario, duration: float) -> None:
     """One closed-loop run with a timer around every Python callback that runs per
-    plant step (and Drake's IK solve inside the arm controller); prints each one's
-    total and per call. Calls nest: the arm controller's update includes the safety
-    filter's command, which it reads."""
+    plant step (and the IK solve inside the arm controller); prints each one's total
+    and per call. Calls nest: the arm controller's update includes the safety filter's
+    command, which it reads, and that the F/T sensor's reading."""
     from drake_phri.station import cartesian_velocity_controller as cvc
+    from drake_phri.station import diff_ik
     from drake_phri.station import wrist_wrench_sensor as wws
     from drake_phri.systems import human_partner as hp
     from drake_phri.systems import safety_filter as sf
@@ -126,12 +130,13 @@ def breakdown(scenario: Scenario, duration: float) -> None:
     # (owner, method, label, nested inside another row)
     rows = [
         (cvc.CartesianVelocityController, "_update", "arm controller: update (diff IK)", False),
-        (cvc, "DoDifferentialInverseKinematics", "  in it: Drake's IK solve", True),
-        (sf.SafetyFilter, "_calc_command", "  in it: safety filter command", True),
+        (diff_ik.DifferentialIk, "solve", "  in it: the IK solve", True),
+        (diff_ik, "DoDifferentialInverseKinematics", "    in that: Drake's QP", True),
+        (sf.SafetyFilter, "_calc_evaluation", "  in it: safety filter command", True),
+        (wws.WristWrenchSensor, "_calc", "    in that: F/T sensor", True),
         (hp.HumanPartner, "_update", "human partner: update", False),
         (hp.HumanPartner, "_calc_spatial_force", "human partner: force", False),
         (sf.SafetyFilter, "_update", "safety filter: update", False),
-        (wws.WristWrenchSensor, "_calc", "  in the safety filter: F/T sensor", True),
     ]
     for owner, name, label, _ in rows:
         timed(owner, name, label)
@@ -157,6 +162,49 @@ def breakdown(scenario: Scenario, duration: float) -> None:
     rest = wall - outer
     label = "the rest (C++, Python call overhead)"
     print(f"{label:38s}{rest:8.3f}{'':18s}{rest / wall:8.0%}")
+    print("(calls 0: not in the loop; Drake's QP runs only where a joint bound binds)")
+
+
+def floor(scenario: Scenario, duration: float, repeats: int) -> float:
+    """CPU s of the full closed loop with the work of every per-plant-step Python
+    callback taken out (the arm controller and the partner hold still, the partner's
+    force is zero, the safety filter passes a zero command, the F/T sensor reads zero):
+    what the diagram's C++ systems, the Simulator and the callbacks' calls cost on
+    their own. The physics differs (nothing moves but the ball), so it is a floor,
+    not a configuration."""
+    from pydrake.multibody.math import SpatialForce
+
+    from drake_phri.station import cartesian_velocity_controller as cvc
+    from drake_phri.station import wrist_wrench_sensor as wws
+    from drake_phri.systems import human_partner as hp
+    from drake_phri.systems import safety_filter as sf
+
+    zero3, zero6 = np.zeros(3), np.zeros(6)
+
+    def zero_force(self, context, output):
+        self._force.F_Bq_W = SpatialForce.Zero()
+        output.set_value([self._force])
+
+    noops = [
+        (cvc.CartesianVelocityController, "_update", lambda self, context, state: None),
+        (hp.HumanPartner, "_update", lambda self, context, state: None),
+        (hp.HumanPartner, "_calc_spatial_force", zero_force),
+        (sf.SafetyFilter, "_update", lambda self, context, state: None),
+        (
+            sf.SafetyFilter,
+            "_calc_evaluation",
+            lambda self, context, value: value.set_value((zero3, sf.SafetyStatus.OK)),
+        ),
+        (wws.WristWrenchSensor, "_calc", lambda self, context, out: out.SetFromVector(zero6)),
+    ]
+    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in noops]
+    for owner, name, noop in noops:
+        setattr(owner, name, noop)
+    try:
+        return min(time_run(closed_loop, scenario, duration)[1] for _ in range(repeats))
+    finally:
+        for owner, name, original in originals:
+            setattr(owner, name, original)
 
 
 def main() -> None:
@@ -166,6 +214,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--loop-scenario", default="diagrams/sim_equal_partner.yaml")
     parser.add_argument("--breakdown", action="store_true", help="time each Python callback")
+    parser.add_argument(
+        "--floor", action="store_true", help="the loop with its per-step Python work taken out"
+    )
     args = parser.parse_args()
 
     default = load_scenario(args.scenario)
@@ -195,6 +246,7 @@ def main() -> None:
         cpu = statistics.median(r[1] for r in runs)
         peer = peer or wall
         results[name] = wall
+        results[name + " cpu"] = cpu
         cells = [wall, args.duration / wall, wall / peer, cpu, args.duration / cpu]
         print(f"{name:22s}" + "".join(f"{c:12.2f}" for c in cells))
     rtf = args.duration / results["station (default)"]
@@ -213,6 +265,12 @@ def main() -> None:
         f"(same run): {verdict} ({ratio:.2f}x)"
     )
     print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    if args.floor:
+        cpu = floor(load_scenario(args.loop_scenario), args.duration, args.repeats)
+        print(
+            f"floor (per-step Python work taken out): {cpu:.2f} CPU s, "
+            f"{cpu / results['bare plant (peer) cpu']:.2f}x the bare plant's CPU s"
+        )
     if args.breakdown:
         breakdown(load_scenario(args.loop_scenario), args.duration)
 
