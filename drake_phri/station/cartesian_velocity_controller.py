@@ -24,7 +24,7 @@ def _pose_vector(X: RigidTransform) -> np.ndarray:
 
 
 class CartesianVelocityController(LeafSystem):
-    """Tracks an end-effector velocity command with Drake's DoDifferentialInverseKinematics.
+    """Tracks an end-effector velocity command with Drake's differential IK QP.
 
     Every `period` seconds the (held) command is clamped to +-max_velocity (a
     non-finite command counts as zero), and the tool-frame pose of the current joint
