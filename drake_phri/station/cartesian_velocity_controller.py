@@ -36,9 +36,17 @@ class CartesianVelocityController(LeafSystem):
     and q_d += v_d h. When the IK finds no solution the target
     holds still. The joint-level controller tracks [q_d, v_d].
 
+    Before each step q_d is brought back to within `max_tracking_error` (rad, per joint)
+    of the measured joints: a joint held at its effort limit (the wrist against the
+    partner's grip) would otherwise let q_d run away from it, so that the arm kept
+    pushing at the limit long after the command had turned and the measured pose no
+    longer answered the command (docs/learning.md, "the differential IK's wind-up").
+
     Input ports:
       ee_velocity_command (3): [x_dot (m/s), z_dot (m/s), theta_dot (rad/s)], world
         axes; theta is the pitch about world +Y.
+      measured_arm_state (2n): [q (rad), v (rad/s)] of the arm, the control plant's
+        joint order.
     Output ports:
       desired_state (2n): [q_d (rad), v_d (rad/s)], the control plant's joint order.
       desired_ee_pose (6): tool frame at q_d in world: [x, y, z (m), roll, pitch, yaw (rad)].
@@ -52,6 +60,7 @@ class CartesianVelocityController(LeafSystem):
         q0: np.ndarray,
         max_velocity: np.ndarray,
         period: float,
+        max_tracking_error: float,
         centering_gain: float = 1.0,
     ) -> None:
         super().__init__()
@@ -67,6 +76,12 @@ class CartesianVelocityController(LeafSystem):
         self._n = n
         self._zeros = np.zeros(n)
         self._h = float(period)
+        if not (math.isfinite(max_tracking_error) and max_tracking_error > 0.0):
+            raise ValueError(
+                "CartesianVelocityController: max_tracking_error must be finite and > 0 rad, "
+                f"got {max_tracking_error}"
+            )
+        self._max_error = float(max_tracking_error)
         self._max = check_max_velocity(max_velocity, "CartesianVelocityController")
         self._max_floats = [float(m) for m in self._max]
 
@@ -94,6 +109,7 @@ class CartesianVelocityController(LeafSystem):
         self._ik = DifferentialIk(p)
 
         self._command = self.DeclareVectorInputPort(ports.EE_VELOCITY_COMMAND, 3)
+        self._measured = self.DeclareVectorInputPort("measured_arm_state", 2 * n)
         self._xd = self.DeclareDiscreteState(np.concatenate([q0, np.zeros(n)]))
         self._pose = self.DeclareDiscreteState(self._pose0.copy())
         self._cmd = self.DeclareDiscreteState(np.zeros(3))
@@ -146,10 +162,16 @@ class CartesianVelocityController(LeafSystem):
         state = context.get_discrete_state()
         q = state.get_value(self._xd)[:n]
         pose = state.get_value(self._pose).tolist()  # tool pose at q
-        V = self._desired_velocity(pose, u)
         plant, ctx, frame, world = self._plant, self._context, self._frame, self._world
-        q_bytes = q.tobytes()
-        if q_bytes != self._q_in_context:
+        q_measured = self._measured.Eval(context)[:n]
+        error = q - q_measured
+        if np.all(np.isfinite(q_measured)) and np.max(np.abs(error)) > self._max_error:
+            q = q_measured + np.clip(error, -self._max_error, self._max_error)
+            plant.SetPositions(ctx, q)
+            self._q_in_context = q.tobytes()
+            pose = _pose_vector(frame.CalcPoseInWorld(ctx)).tolist()
+        V = self._desired_velocity(pose, u)
+        if q.tobytes() != self._q_in_context:
             plant.SetPositions(ctx, q)
         J = plant.CalcJacobianSpatialVelocity(ctx, _KV, frame, _ORIGIN, world, world)
         v, solved = self._ik.solve(q, V, J)

@@ -63,6 +63,10 @@ class ArmConfig:
     kp: float = 400.0  # joint-level stiffness gain (1/s^2 after inverse dynamics)
     kd: float = 40.0  # joint-level damping gain (1/s)
     diff_ik_period: float = 0.01  # s, differential IK rate (the command is held between)
+    # rad per joint: the diff IK's joint target stays this close to the measured joints,
+    # so a joint held at its effort limit does not wind the target up
+    # (CartesianVelocityController).
+    max_tracking_error: float = 0.02
 
 
 # The protocol's ceiling on xi (docs/hardware_protocol.md, "Command"): no scenario may ask

@@ -154,6 +154,9 @@ def _check_timing(scenario: Scenario, fail: Fail) -> None:
         fail("plant_config.contact_surface_representation",
              f"'{plant.contact_surface_representation}' is not one of "
              f"{', '.join(_CONTACT_SURFACES)}")
+    if not 0.0 < scenario.arm.max_tracking_error < math.inf:
+        fail("arm.max_tracking_error", f"must be finite and > 0 rad, got "
+             f"{scenario.arm.max_tracking_error}")
     if not 0.0 < scenario.arm.diff_ik_period <= scenario.control_period:
         period = scenario.arm.diff_ik_period
         fail("arm.diff_ik_period", f"must be in (0, control_period], got {period}")

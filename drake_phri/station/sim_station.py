@@ -110,6 +110,7 @@ def add_arm_controller(
             sim.q0,
             np.asarray(scenario.command_limits.max_velocity, dtype=float),
             scenario.arm.diff_ik_period,
+            scenario.arm.max_tracking_error,
         ),
     )
     n = control_plant.num_positions()
@@ -122,6 +123,9 @@ def add_arm_controller(
     builder.Connect(
         plant.get_state_output_port(sim.arm),
         joint_controller.get_input_port_estimated_state(),
+    )
+    builder.Connect(
+        plant.get_state_output_port(sim.arm), diff_ik.GetInputPort("measured_arm_state")
     )
     builder.Connect(
         diff_ik.GetOutputPort("desired_state"),

@@ -11,7 +11,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from drake_phri.station import models
 from drake_phri.station.diff_ik import DifferentialIk
 from drake_phri.station.scenario import Scenario
-from drake_phri.station.sim_station import NOMINAL_ARM_Q, make_arm_plant
+from drake_phri.station.sim_plant import NOMINAL_ARM_Q, make_arm_plant
 
 H = 0.01
 
