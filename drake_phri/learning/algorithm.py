@@ -114,7 +114,8 @@ class Learner:
                 if not state.data:
                     raise RuntimeError("the pose reference comes from the data: collect first")
                 reference = state.data[0].states[0, list(POSE_INDICES)]
-        return QuadraticCost(c.cost_weights, c.pose_weights, reference)
+        weights = np.asarray(c.cost_weights, dtype=float) + [0.0, c.d_dot_weight, 0.0]
+        return QuadraticCost(weights, c.pose_weights, reference)
 
     def exploration_policy(self, iteration: int) -> ExplorationPolicy:
         return ExplorationPolicy(

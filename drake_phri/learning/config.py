@@ -45,6 +45,11 @@ class LearningConfig:
     # None = the station's start pose, Station.start_pose, else the pose of the first
     # collected state). Only the pitch: a tilted plank is where the ball is about to go.
     pose_weights: tuple[float, float, float] = (0.0, 0.0, 0.5)
+    # Ours (0 = the paper's): added to cost_weights' d_dot weight in the cost Q learns
+    # (1/(m/s)^2; the task cost, the returns and the curve keep cost_weights). It damps
+    # the step: with the equal partner carrying half the plank, 0 overshot 10.3-12.8 % at
+    # every training seed (docs/learning.md, "the cost Q learns", session 9).
+    d_dot_weight: float = 0.3
     pose_reference: tuple[float, float, float] | None = None
     # Ours (zeros = the paper's): the cost Q learns has a^T diag(action_weights) a per
     # period (s^2/m^2, s^2/m^2, s^2/rad^2): a smooth optimum instead of a bang-bang one.
@@ -63,6 +68,8 @@ class LearningConfig:
         def fail(key: str, why: str) -> None:
             raise ValueError(f"learning config: key '{key}': {why}")
 
+        if not (math.isfinite(self.d_dot_weight) and self.d_dot_weight >= 0):
+            fail("d_dot_weight", f"must be finite and >= 0, got {self.d_dot_weight}")
         for key in ("samples_per_iteration", "episodes", "horizon"):
             if getattr(self, key) < 0:
                 fail(key, "must be >= 0")

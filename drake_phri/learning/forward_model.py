@@ -112,14 +112,13 @@ class ForwardModel:
         """Fits the physics mean, then learns hyperparameters and conditions the 6 GPs on
         the residuals of all of `data`.
 
-        identification: the physics mean's pose rows are fitted on data's first
-        `identification` rows alone (Algorithm 1: the exploration collection, whose
-        commands are open-loop excitation), the ball's rows and the GPs on all rows; None:
-        every row. Why: under the trained policy's feedback the arm's lag and the partner's
-        delayed answer to the ball, neither in the 7-D state, load onto the pose rows'
-        terms, the command's gain (the one pose term planned on, planning_weights)
-        included, which falls with closed-loop data (docs/learning.md: "pose rows' data",
-        with the measurement of the pose rows fitted on all data).
+        identification: the physics mean is fitted on data's first `identification` rows
+        alone (Algorithm 1: the exploration collection, whose commands are open-loop
+        excitation), the GPs on all rows; None: every row. Why: under the trained policy's
+        feedback the arm's lag and the partner's delayed answer to the ball, neither in the
+        7-D state, load onto the mean's terms: the pose rows' command gain falls and the
+        roll gain c rises with closed-loop data, and the plans made with them return less
+        (docs/learning.md: "physics mean's data", with both measurements).
 
         `progress`: an optional tqdm-like wrapper for the loop over the 6 GPs."""
         if len(data) < 2:
@@ -128,11 +127,11 @@ class ForwardModel:
         X = data.inputs
         dY = data.next_states[:, MODELLED] - data.states[:, MODELLED]
         if self.config.physics_mean:
-            pose_rows = None
+            rows = None
             if identification is not None:
-                pose_rows = np.arange(len(data)) < int(identification)
+                rows = np.arange(len(data)) < int(identification)
             self.mean_weights = fit_physics_mean(
-                X, dY, self.config.control_period, data.previous_states()[:, THETA], pose_rows
+                X, dY, self.config.control_period, data.previous_states()[:, THETA], rows
             )
         R = dY - self.physics_mean(X)
         coordinates = standardised_coordinates(X, R)

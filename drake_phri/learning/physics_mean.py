@@ -11,11 +11,11 @@ mean": from 160 samples the GPs alone had the wrong sign of d theta / d a).
     slope on d_dot would be biased low by the vision noise in it, errors in variables);
   - x, z, theta: the commanded velocity times a fitted gain (the arm's response), plus a
     linear response to the entry itself and to [delta_d, d_dot] (the partner moves the
-    plank in answer to the ball), on [1, a_j, p_j, delta_d, d_dot], fitted on the
-    identification data alone (Algorithm 1's open-loop exploration; ForwardModel.fit);
+    plank in answer to the ball), on [1, a_j, p_j, delta_d, d_dot];
   - tau: [1, tau, d_dot] (the ball's weight moves along the plank);
-  fitted on the transitions that stay clear of the plank's end stops (where the ball is
-  blocked, d_ddot = 0 whatever the pitch; the GPs see those).
+  fitted on the identification data alone (Algorithm 1's open-loop exploration;
+  ForwardModel.fit), on the transitions that stay clear of the plank's end stops (where
+  the ball is blocked, d_ddot = 0 whatever the pitch; the GPs see those).
 
 planning_weights: the weights the Q update and the model LQR plan with (the pose rows the
 command's response alone).
@@ -60,7 +60,7 @@ def _safe_std(a: np.ndarray) -> np.ndarray:
 
 def fit_physics_mean(
     X: np.ndarray, dY: np.ndarray, period: float, previous_theta: np.ndarray | None = None,
-    pose_rows: np.ndarray | None = None,
+    identification: np.ndarray | None = None,
 ) -> np.ndarray:
     """W (6, 11): the physics mean's weights over [1, s, a] (module docstring), by least
     squares of the changes dY (N, 6) on the inputs X (N, 10), on the transitions whose
@@ -77,28 +77,29 @@ def fit_physics_mean(
     policy's data fits c low (docs/learning.md, "forward model mean"). theta_{k-1} was set
     before e_{k-1} was drawn.
 
-    pose_rows (N,) bool: the rows the pose rows (x, z, theta: the arm's and the partner's
-    response) are fitted on, the identification data (ForwardModel.fit); all rows if None
-    or if fewer than 10 of them roll freely."""
+    identification (N,) bool: the rows every row of the mean is fitted on, the open-loop
+    exploration (ForwardModel.fit); all rows if None or if fewer than 10 of them roll
+    freely."""
     free = rolling_freely(X[:, D]) & rolling_freely(X[:, D] + dY[:, ROW[D]])
     if free.sum() < 10:
         free = np.ones(X.shape[0], dtype=bool)
     instrument = None if previous_theta is None else np.asarray(previous_theta, dtype=float)
-    pose = np.ones(X.shape[0], dtype=bool) if pose_rows is None else np.asarray(pose_rows, bool)
-    if pose.shape != (X.shape[0],):
-        raise ValueError(f"pose_rows must have shape ({X.shape[0]},), got {pose.shape}")
-    pose = pose[free] if (pose & free).sum() >= 10 else np.ones(int(free.sum()), dtype=bool)
+    rows = np.ones(X.shape[0], dtype=bool) if identification is None else np.asarray(
+        identification, bool)
+    if rows.shape != (X.shape[0],):
+        raise ValueError(f"identification must have shape ({X.shape[0]},), got {rows.shape}")
+    if (rows & free).sum() >= 10:
+        free = free & rows
     X, dY = X[free], dY[free]
     n = X.shape[0]
     F = np.hstack([np.ones((n, 1)), X])
     W = np.zeros((len(MODELLED), 1 + INPUT_DIM))
     for entry, inputs in MEAN_INPUTS.items():
         cols = [0] + [1 + i for i in inputs]
-        rows = pose if entry in POSE_INDICES else slice(None)  # the identification data
-        A = F[rows][:, cols]
+        A = F[:, cols]
         scale = _safe_std(A)
         scale[0] = 1.0
-        w, *_ = np.linalg.lstsq(A / scale, dY[rows, ROW[entry]], rcond=None)
+        w, *_ = np.linalg.lstsq(A / scale, dY[:, ROW[entry]], rcond=None)
         W[ROW[entry], cols] = w / scale
     if instrument is not None:
         z = instrument[free]

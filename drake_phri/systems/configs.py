@@ -83,11 +83,12 @@ class HumanPartnerConfig:
     velocity_noise_std: float = 0.03  # 1/s, noise of the d_dot the human sees
     update_period: float = 0.01  # s, the human's internal loop (delay line, reaching)
     reach_time: float = 0.4  # s, 95 % time of the critically damped (smooth) reaching
-    # Share of the plank + ball weight the hands carry as a feed-forward force. 0: the arm's
-    # inverse-dynamics model already carries the whole plank (and the ball at its centre),
-    # so an extra feed-forward has no load to balance and lifts the hands by about
-    # support / K (docs/baselines.md); the impedance carries whatever load reaches them.
-    weight_support: float = 0.0
+    # Share of the plank + ball weight the hands carry as a feed-forward force; the arm's
+    # joint controller is relieved of the same share (sim_station's partner support
+    # offset), so the two carry the plank between them as two people would. At 0 the arm
+    # holds the whole plank out from its wrist, whose flex joint then sat at its 10 N m
+    # limit 36 % of the time under PD (docs/architecture.md, "The arm's effort limits").
+    weight_support: float = 0.5
 
 
 @dataclass

@@ -136,11 +136,11 @@ def test_pose_reference_is_the_start_pose_and_survives_a_rebuild():
         config_from_dict({"pose_reference": [0.5, float("nan"), 0.0]})
 
 
-def test_the_pose_rows_are_identified_on_the_exploration_collection():
-    """After later iterations the forward model's pose rows are those of the exploration's
-    data alone; its ball rows use every collection."""
+def test_the_physics_mean_is_identified_on_the_exploration_collection():
+    """After later iterations the forward model's physics mean is that of the
+    exploration's data alone (a fit on every collection differs)."""
     from drake_phri.learning.forward_model import fit_physics_mean
-    from drake_phri.learning.vectors import D_DOT, MODELLED, POSE_INDICES, THETA, D
+    from drake_phri.learning.vectors import MODELLED, THETA
 
     state, _ = _run(3)
     first, every = state.data[0], state.all_data
@@ -150,8 +150,5 @@ def test_the_pose_rows_are_identified_on_the_exploration_collection():
         return fit_physics_mean(t.inputs, dY, 0.25, t.previous_states()[:, THETA])
 
     W = state.forward_model.mean_weights
-    pose = [MODELLED.index(j) for j in POSE_INDICES]
-    ball = [MODELLED.index(j) for j in (D, D_DOT)]
-    np.testing.assert_allclose(W[pose], fit(first)[pose], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(W[ball], fit(every)[ball], rtol=1e-9, atol=1e-12)
-    assert not np.allclose(W[ball], fit(first)[ball])
+    np.testing.assert_allclose(W, fit(first), rtol=1e-9, atol=1e-12)
+    assert not np.allclose(W, fit(every))

@@ -209,13 +209,12 @@ def test_a_weak_instrument_falls_back_to_least_squares():
                                                data.previous_states()[:, THETA]))
 
 
-def test_pose_rows_come_from_the_identification_rows_and_the_ball_from_all():
-    """ForwardModel.fit(identification=n): the pose rows of the physics mean are the fit
-    of the first n rows alone (open-loop excitation), the ball's rows that of all rows;
-    a closed-loop batch from a lagging arm (which the 7-D state does not show) then leaves
-    the pitch row as it was."""
+def test_the_physics_mean_comes_from_the_identification_rows_alone():
+    """ForwardModel.fit(identification=n): the physics mean is the fit of the first n rows
+    alone (open-loop excitation), the GPs see all rows; a closed-loop batch from a lagging
+    arm (which the 7-D state does not show) then leaves the pitch row as it was."""
     from drake_phri.learning.physics_mean import fit_physics_mean
-    from drake_phri.learning.vectors import D_DOT, POSE_INDICES, THETA
+    from drake_phri.learning.vectors import POSE_INDICES, THETA
 
     open_loop = toy_data(160, seed=3)
     closed = _closed_loop_ball(7.0, 320, 0, lag=0.25)
@@ -227,13 +226,12 @@ def test_pose_rows_come_from_the_identification_rows_and_the_ball_from_all():
                              open_loop.previous_states()[:, THETA])
     every = fit_physics_mean(data.inputs, dY(data), 0.25, data.previous_states()[:, THETA])
     pose = [MODELLED.index(j) for j in POSE_INDICES]
-    ball = [MODELLED.index(j) for j in (D, D_DOT)]
-    np.testing.assert_allclose(fm.mean_weights[pose], alone[pose], rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(fm.mean_weights[ball], every[ball], rtol=1e-9, atol=1e-12)
-    # without the split the lagging arm's closed-loop batch moves the pitch row
+    np.testing.assert_allclose(fm.mean_weights, alone, rtol=1e-9, atol=1e-12)
+    assert fm.gps[0].X_train_.shape[0] == len(data)  # the GPs: every row
+    # fitted on every row, the lagging arm's closed-loop batch moves the pitch row
     assert not np.allclose(every[pose[2]], alone[pose[2]], rtol=0.05, atol=1e-3)
-    with pytest.raises(ValueError, match="pose_rows"):
-        fit_physics_mean(data.inputs, dY(data), 0.25, pose_rows=np.ones(3, bool))
+    with pytest.raises(ValueError, match="identification"):
+        fit_physics_mean(data.inputs, dY(data), 0.25, identification=np.ones(3, bool))
 
 
 def test_the_planning_weights_are_the_pose_rows_command_response_alone():
