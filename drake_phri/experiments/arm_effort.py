@@ -11,7 +11,9 @@ class ArmEffortRecorder:
     """A Simulator monitor that records the arm's motor torques at every plant step.
 
     Row j is the plant step from t_j = j time_step: "arm_effort_requested" (7, N m) the
-    joint controller's output it used, "arm_effort" (7, N m) the actuation the plant
+    torque the arm's controller asked of the plant in it (the joint controller's output,
+    less the partner's support share where a partner carries one:
+    sim_station.add_partner_support_offset), "arm_effort" (7, N m) the actuation the plant
     applied (its net actuation, clamped at the URDF effort limits). arrays() adds
     "arm_effort_limit" (7) and "arm_saturation" (7): per joint the fraction of the steps,
     i.e. of the simulated time, with the applied torque at its limit
@@ -25,10 +27,13 @@ class ArmEffortRecorder:
 
         self._station = loop.station
         self._plant = loop.station.GetSubsystemByName("plant")
-        self._controller = loop.station.GetSubsystemByName("joint_controller")
+        # the system whose output is the plant's actuation input
+        name = ("arm_torque_with_support" if self._station.HasSubsystemNamed(
+            "arm_torque_with_support") else "joint_controller")
+        self._controller = loop.station.GetSubsystemByName(name)
         arm = self._plant.GetModelInstanceByName(models.ARM_MODEL)
         self._applied = self._plant.get_net_actuation_output_port(arm)
-        self._requested = self._controller.get_output_port_control()
+        self._requested = self._controller.get_output_port(0)
         self.limits = arm_effort_limits(self._plant, arm)
         self._h = float(time_step)
         self._last_step = -1

@@ -17,9 +17,21 @@ from drake_phri.experiments.evaluate import (
 )
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.station import models
-from drake_phri.station.scenario import load_scenario
+from drake_phri.station.scenario import DIAGRAMS_DIR, load_scenario
 
-DURATION = 3.0  # s; the goal steps at 0.5 s, and the wrist flex then saturates
+DURATION = 3.0  # s; the goal steps at 0.5 s
+
+
+def cantilevered_scenario(tmp_path) -> str:
+    """sim_equal_partner with a partner who carries none of the plank: the arm holds it
+    all out from its wrist, whose flex joint then saturates in the step (18 % of the
+    time under PD; with the default share, 0.5, only in the first plant steps)."""
+    text = (DIAGRAMS_DIR / "sim_equal_partner.yaml").read_text()
+    role = "  role: !EqualPartner {}\n"
+    assert role in text
+    path = tmp_path / "cantilevered.yaml"
+    path.write_text(text.replace(role, role + "  weight_support: 0.0\n", 1))
+    return str(path)
 
 
 def urdf_effort_limits() -> np.ndarray:
@@ -31,7 +43,7 @@ def urdf_effort_limits() -> np.ndarray:
 
 def test_simulate_logs_torques_and_reports_the_fraction_at_the_limit(tmp_path, capsys):
     log_path = tmp_path / "sim.npz"
-    argv = ["simulate", "--scenario", "sim_equal_partner", "--controller", "pd",
+    argv = ["simulate", "--scenario", cantilevered_scenario(tmp_path), "--controller", "pd",
             "--goal-steps", "0:0.3,0.5:0.7", "--duration", str(DURATION), "--log", str(log_path)]
     assert cli.main(argv) == 0
     out = capsys.readouterr().out
@@ -61,6 +73,21 @@ def test_simulate_logs_torques_and_reports_the_fraction_at_the_limit(tmp_path, c
     assert f"l_wrist_flex {expected[wrist]:.3f}" in line
     for j, name in enumerate(models.ARM_JOINTS):
         assert (name.removesuffix("_joint") in line) == (expected[j] > 0)
+
+
+def test_the_logged_request_includes_the_partners_support_share(tmp_path):
+    """With the default share (the partner carries half the plank) the arm's request is
+    the joint controller's torque less the support offset, and the plant applies it."""
+    log_path = tmp_path / "sim.npz"
+    argv = ["simulate", "--scenario", "sim_equal_partner", "--controller", "pd",
+            "--duration", "1.0", "--log", str(log_path)]
+    assert cli.main(argv) == 0
+    log = np.load(log_path)
+    limits = urdf_effort_limits()
+    assert load_scenario("sim_equal_partner").human.weight_support > 0
+    np.testing.assert_allclose(log["arm_effort"],
+                               np.clip(log["arm_effort_requested"], -limits, limits),
+                               rtol=0, atol=1e-12)
 
 
 def test_evaluate_collects_saturation_per_trial():

@@ -85,7 +85,7 @@ def trained():
 def test_trained_policy_approaches_the_lqr_solution(trained):
     config, state = trained
     w = config.cost_weights
-    K = lqr_gains(config.gamma, w[0], w[1], config.pose_weights[2],
+    K = lqr_gains(config.gamma, w[0], w[1] + config.d_dot_weight, config.pose_weights[2],
                   config.action_weights[2])
     policy = state.policy
     rng = np.random.default_rng(7)

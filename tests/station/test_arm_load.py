@@ -85,12 +85,19 @@ def write(tmp_path, name: str, text: str):
 
 
 def test_warning_fires_for_a_1_5_m_plank(tmp_path):
-    text = "human:\n  role: !EqualPartner {}\nplank:\n  length: 1.5\n  mass: 1.5\n"
+    """A partner who carries none of a 1.5 m, 1.5 kg plank leaves the wrist 15.9 N m; with
+    the default share (half) it holds 2.4 N m and nothing warns."""
+    text = ("human:\n  role: !EqualPartner {}\n  weight_support: 0.0\n"
+            "plank:\n  length: 1.5\n  mass: 1.5\n")
     path = write(tmp_path, "long.yaml", text)
     with pytest.warns(StaticLoadWarning, match=r"l_wrist_flex_joint .* 1[0-9]\.[0-9] N m") as rec:
         load_scenario(path)
     assert len(rec) == 1  # the other joints are within their limits
     assert str(path) in str(rec[0].message)
+    shared = write(tmp_path, "shared.yaml", text.replace("  weight_support: 0.0\n", ""))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StaticLoadWarning)
+        assert load_scenario(shared).human.weight_support == 0.5
 
 
 def test_no_warning_for_the_shipped_scenarios():
@@ -136,7 +143,9 @@ def test_validate_scenario_command_prints_the_load_and_warns(tmp_path, capsys):
     long_plank = write(tmp_path, "long.yaml", "plank:\n  length: 1.5\n  mass: 1.5\n")
     assert cli.main(["validate-scenario", "sim_equal_partner"]) == 0
     out, err = capsys.readouterr()
-    expected = wrist_flex_closed_form(1.0, 1.0, 0.1, 1.0 - 0.01 - 0.03)  # ball at the far rim
+    # ball at the far rim, less the partner's half of the plank and ball at the far end
+    expected = (wrist_flex_closed_form(1.0, 1.0, 0.1, 1.0 - 0.01 - 0.03)
+                - 0.5 * (1.0 + 0.1) * G * (WRIST_TO_GRIP + 1.0))
     (row,) = [line.split() for line in out.splitlines() if "l_wrist_flex_joint" in line]
     assert float(row[1]) == pytest.approx(expected, abs=0.005)  # static N m
     assert float(row[2]) == 10.0 and row[3] == f"{expected / 10:.0%}"

@@ -21,9 +21,10 @@ WRIST_FLEX = 5  # models.ARM_JOINTS order
 def _tracking_errors(max_tracking_error: float) -> tuple[np.ndarray, np.ndarray]:
     """|q_d - q| (rows: 10 ms samples, columns: the 7 joints) and the wrist flex's applied
     torque, under theta_dot = +0.2 rad/s for 1.5 s then -0.2 rad/s for 1.5 s with the
-    equal partner holding the far end."""
+    equal partner holding the far end and carrying none of the plank."""
     sc = load_scenario("diagrams/sim_equal_partner.yaml")
     sc.arm.max_tracking_error = max_tracking_error
+    sc.human.weight_support = 0.0  # the arm holds the whole plank: the wrist nearer its limit
     station = make_sim_station(sc)
     simulator = Simulator(station)
     context = simulator.get_mutable_context()
