@@ -43,8 +43,12 @@ DEFAULT_PLANK_LENGTH: float = 1.0
 
 # The ball rolls freely only between the plank's end stops: states with d within this
 # margin of 0 or 1 (scaled units) are left out of the fits that assume free rolling (the
-# forward model's physics mean, Q's quadratic mean); the GPs still see them.
-END_MARGIN = 0.05
+# forward model's physics mean, Q's quadratic mean); the GPs still see them. About one
+# control period of the ball's travel (0.4 /s x 0.25 s) beyond the stops' 0.04: at 0.05 a
+# period that began and ended clear of the stops could still hit one between, and the
+# passive partner's explorations, whose ball sits near a stop most of the time, fitted the
+# roll gain c T at 0.83-1.68 (1.66-1.98 at 0.1; 5/7 g T = 1.75; docs/learning.md).
+END_MARGIN = 0.1
 
 
 def rolling_freely(d) -> np.ndarray:  # noqa: F821 (numpy is the caller's)
