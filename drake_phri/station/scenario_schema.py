@@ -125,9 +125,10 @@ class SafetyConfig:
 
     # N, |[fx, fy, fz]| at the wrist above which the robot stops (latched until reset),
     # in (0, PROTOCOL_MAX_WRIST_FORCE]. The measured force includes the weight the wrist
-    # carries at rest, about 16.5 N: the plank and the ball (10.8 N; the arm holds them
-    # whole, sim_station) and the palm beyond the sensor (5.7 N). With an equal partner
-    # it stays around 20 N while the plank is turned about the partner's grip.
+    # carries at rest: the palm beyond the sensor (5.7 N) and the arm's share of the plank
+    # and the ball (10.8 N in all; 5.4 N with a partner carrying the default half), about
+    # 11 N with the equal partner (95 % of a 20 s goal step under 15 N, the largest 18 N)
+    # and 16.5 N with a partner who carries nothing.
     max_wrist_force: float = 60.0
 
 
