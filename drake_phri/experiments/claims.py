@@ -7,7 +7,8 @@ Verdict rules (documented in the report too):
 - "overshoot improves with iterative Q training": reproduced when the mean overshoot of
   the Q trained by Algorithm 1 is below that of the initialised-only Q by more than one
   standard error of the difference (SE = sqrt(s1^2/n1 + s2^2/n2) over trials); "not
-  reproduced" otherwise (worse, or a difference within the noise); "not measurable" when
+  reproduced" otherwise (worse, or a difference within the noise or within
+  OVERSHOOT_RESOLUTION); "not measurable" when
   either policy has fewer than 2 trials with an overshoot (a ball that never reached the
   goal's 5 % band has none). Judged for the default learning config (trained_q vs
   initial_q) and for the paper preset (preset_trained_q vs preset_initial_q).
@@ -60,8 +61,17 @@ def _se(s: Mapping) -> float | None:
     return float(s["std"]) / math.sqrt(int(s["n"]))
 
 
-def compare_lower(candidate: Mapping, reference: Mapping) -> dict[str, Any]:
-    """Is candidate's mean below reference's by more than one SE of the difference?
+# Overshoot differences below this (percentage points) are no difference: two policies
+# that both leave the ball against the plank's end stop overshoot by the same 65 % up to
+# the contact's penetration (1e-6 points apart, with an across-trial spread of 5e-7, so
+# one SE alone called it a change in the paper preset's report).
+OVERSHOOT_RESOLUTION = 0.01
+
+
+def compare_lower(candidate: Mapping, reference: Mapping,
+                  resolution: float = 0.0) -> dict[str, Any]:
+    """Is candidate's mean below reference's by more than one SE of the difference (and by
+    more than `resolution`, in the summaries' units)?
 
     Both are summary() dicts. Returns {lower: bool | None, difference: ref - cand, se}.
     """
@@ -70,8 +80,8 @@ def compare_lower(candidate: Mapping, reference: Mapping) -> dict[str, Any]:
     diff = float(reference["mean"]) - float(candidate["mean"])
     se_c, se_r = _se(candidate), _se(reference)
     se = math.sqrt((se_c or 0.0) ** 2 + (se_r or 0.0) ** 2)
-    return {"lower": _clearly_positive(diff, se, float(reference["mean"])), "difference": diff,
-            "se": se}
+    lower = _clearly_positive(diff, se, float(reference["mean"])) and diff > resolution
+    return {"lower": lower, "difference": diff, "se": se}
 
 
 def _clearly_positive(diff: float, se: float, scale: float) -> bool:
@@ -113,13 +123,14 @@ def overshoot_claim(step_policies: Mapping, trained: str = "trained_q",
         return {"claim": claim, "verdict": NOT_MEASURABLE, "trained": t.get("mean"),
                 "initial": i.get("mean"), "why": "overshoot needs >= 2 trials in which the "
                 "ball reached the goal's 5 % band; it did for " + ", ".join(few) + stops}
-    cmp = compare_lower(t, i)
+    cmp = compare_lower(t, i, OVERSHOOT_RESOLUTION)
     if cmp["lower"]:
         verdict, why = REPRODUCED, "the trained Q overshoots less, by more than one SE"
-    elif cmp["difference"] < -cmp["se"]:
+    elif cmp["difference"] < -max(cmp["se"], OVERSHOOT_RESOLUTION):
         verdict, why = NOT_REPRODUCED, "the trained Q overshoots MORE, by more than one SE"
     else:
-        verdict, why = NOT_REPRODUCED, "the difference is within one SE (no clear change)"
+        verdict, why = NOT_REPRODUCED, ("the difference is within one SE or within "
+                                        f"{OVERSHOOT_RESOLUTION} % (no clear change)")
     why += (f" ({t['mean']:.3g} % vs {i['mean']:.3g} %, over the trials that reached the "
             f"goal: {t['n']} and {i['n']})" + stops)
     return {"claim": claim, "verdict": verdict, "why": why, "trained": t["mean"],

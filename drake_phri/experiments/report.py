@@ -12,6 +12,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from drake_phri.experiments.claims import OVERSHOOT_RESOLUTION
 from drake_phri.experiments.report_metrics import ReportMetrics, atomic_write_text
 
 STEP_METRICS = ("overshoot", "settling_time", "steady_state_error", "return")
@@ -165,7 +166,8 @@ def _claims_section(metrics: ReportMetrics) -> list[str]:
     L.append(
         "Rules: a claim counts as reproduced only when the difference exceeds one standard "
         "error over trials (overshoot: trained vs initialised-only Q, for each learning "
-        "config; force: mean over time and trials with vs without the tau term in W_c, and the "
+        f"config, and by more than {OVERSHOOT_RESOLUTION} percentage points; force: mean "
+        "over time and trials with vs without the tau term in W_c, and the "
         "across-trial std, whose SE is taken as std / sqrt(2 (n - 1))). The verdicts are "
         "computed from the numbers in metrics.json by drake_phri/experiments/claims.py; with "
         "few trials (small scales) they say little either way.\n")

@@ -283,6 +283,14 @@ def test_overshoot_claim_follows_the_numbers():
     c = cl.overshoot_claim(unreached)
     assert c["verdict"] == cl.NOT_MEASURABLE and "trained_q in 1 of 3" in c["why"]
     assert cl.overshoot_claim({})["verdict"] == cl.NOT_MEASURABLE
+    # both at the end stop: apart by more than their (numerically zero) SE, but by far
+    # less than the resolution (the paper preset's demo report: 65 % vs 65 %)
+    at_stop = {"initial_q": _step([65.0000020, 65.0000030, 65.0000025]),
+               "trained_q": _step([65.0000005, 65.0000010, 65.0000008])}
+    c = cl.overshoot_claim(at_stop)
+    assert cl.compare_lower(at_stop["trained_q"]["overshoot"],
+                            at_stop["initial_q"]["overshoot"])["lower"]  # one SE alone
+    assert c["verdict"] == cl.NOT_REPRODUCED and "within" in c["why"]
 
 
 def _variant(trial_means, std):
