@@ -45,12 +45,12 @@ class LearningConfig:
     # None = the station's start pose, Station.start_pose, else the pose of the first
     # collected state). Only the pitch: a tilted plank is where the ball is about to go.
     pose_weights: tuple[float, float, float] = (0.0, 0.0, 0.5)
+    pose_reference: tuple[float, float, float] | None = None
     # Ours (0 = the paper's): added to cost_weights' d_dot weight in the cost Q learns
     # (1/(m/s)^2; the task cost, the returns and the curve keep cost_weights). It damps
     # the step: with the equal partner carrying half the plank, 0 overshot 10.3-12.8 % at
     # every training seed (docs/learning.md, "the cost Q learns", session 9).
     d_dot_weight: float = 0.3
-    pose_reference: tuple[float, float, float] | None = None
     # Ours (zeros = the paper's): the cost Q learns has a^T diag(action_weights) a per
     # period (s^2/m^2, s^2/m^2, s^2/rad^2): a smooth optimum instead of a bang-bang one.
     # Chosen on the LQR of learned models (docs/learning.md "the cost Q learns").

@@ -152,3 +152,15 @@ def test_the_physics_mean_is_identified_on_the_exploration_collection():
     W = state.forward_model.mean_weights
     np.testing.assert_allclose(W, fit(first), rtol=1e-9, atol=1e-12)
     assert not np.allclose(W, fit(every))
+
+
+def test_the_cost_q_learns_adds_d_dot_weight_to_the_task_cost():
+    from drake_phri.learning.algorithm import Learner, LearnerState
+
+    config = config_from_dict({"d_dot_weight": 0.3, "pose_reference": [0.5, 1.0, 0.0]})
+    cost = Learner(config, station=None).cost(LearnerState())
+    np.testing.assert_allclose(cost.weights, np.add(config.cost_weights, [0.0, 0.3, 0.0]))
+    assert tuple(config.cost_weights) == (1.0, 0.2, 0.0)  # the task cost stays the paper's
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="d_dot_weight"):
+            config_from_dict({"d_dot_weight": bad})
