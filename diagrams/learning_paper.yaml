@@ -8,7 +8,6 @@ gamma: 0.2
 pose_weights: [0.0, 0.0, 0.0]
 action_weights: [0.0, 0.0, 0.0]
 d_dot_weight: 0.0
-excite_policy: false
 forward_model:
   physics_mean: false
 q:

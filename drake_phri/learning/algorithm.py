@@ -2,10 +2,9 @@
 
 One iteration:
   1. collect: run the current policy on the station for T control periods (the first
-     iteration runs the exploratory initial policy; with `excite_policy` later ones add
-     the exploration's excitation to the policy's action, ExcitedPolicy);
-  2. retrain the forward model on all data collected so far (the pose rows of its physics
-     mean on the exploration's collection alone, ForwardModel.fit);
+     iteration runs the exploratory initial policy);
+  2. retrain the forward model on all data collected so far (its physics mean on the
+     exploration's collection alone, ForwardModel.fit);
   3. Q points: each new data pair [s, a], plus `q.actions_per_state` random actions of the
      search box at the same state, goes through the novelty rule (q_function.py); in the
      first iteration they initialise Q with the immediate expected cost E[c(s')] + the
@@ -42,7 +41,6 @@ from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.forward_model import ForwardModel
 from drake_phri.learning.policy import (
-    ExcitedPolicy,
     ExplorationPolicy,
     GreedyQPolicy,
     UCBPolicy,
@@ -167,16 +165,10 @@ class Learner:
 
     def _collect(self, state: LearnerState) -> Transitions:
         """Step 1: this iteration's policy (the exploration's first, then the latest
-        policy, excited if config.excite_policy) on the station; appends to state.data."""
+        policy) on the station; appends to state.data."""
         c = self.config
         it = state.iteration
-        if state.policy is None:
-            policy = self.exploration_policy(it)
-        elif c.excite_policy:
-            policy = ExcitedPolicy(state.policy, c.exploration,
-                                   iteration_seed(c.seed, it, "exploration"))
-        else:
-            policy = state.policy
+        policy = self.exploration_policy(it) if state.policy is None else state.policy
         new = self.station.collect(
             policy, c.samples_per_iteration, seed=iteration_seed(c.seed, it, "collect"), episode=it
         )

@@ -55,10 +55,6 @@ class LearningConfig:
     # period (s^2/m^2, s^2/m^2, s^2/rad^2): a smooth optimum instead of a bang-bang one.
     # Chosen on the LQR of learned models (docs/learning.md "the cost Q learns").
     action_weights: tuple[float, float, float] = (0.0, 0.0, 2.0)
-    # Ours (false = the paper's: later iterations run the policy as it is): later
-    # iterations collect with the policy's action plus the exploration's excitation
-    # (ExcitedPolicy), so that the data keep identifying the model under feedback.
-    excite_policy: bool = True
     ucb: UCBSettings = field(default_factory=UCBSettings)
     exploration: ExplorationSettings = field(default_factory=ExplorationSettings)
     forward_model: ForwardModelConfig = field(default_factory=ForwardModelConfig)

@@ -189,39 +189,6 @@ class ExplorationPolicy(Policy):
         return Decision(np.clip(a, -self.xi, self.xi))
 
 
-class ExcitedPolicy(Policy):
-    """A policy's action plus the exploration's excitation (ExplorationSettings: the noise
-    n_j = noise_fraction_j xi_j u_j, redrawn every hold_periods decisions, plus pivot_arm *
-    n_theta on z), clipped to +-xi: Algorithm 1's later collections, so that the data keep
-    identifying the model under feedback (learning.md says what was measured)."""
-
-    def __init__(self, policy: Policy, settings: ExplorationSettings | None = None,
-                 seed: int = 0) -> None:
-        self.policy = policy
-        self.settings = settings or ExplorationSettings()
-        self.xi = np.asarray(self.settings.xi, dtype=float)
-        self.reset(seed)
-
-    def reset(self, seed: int | None = None) -> None:
-        self.policy.reset(seed)
-        self.rng = np.random.default_rng(0 if seed is None else seed)
-        self.k = 0
-        self.noise = np.zeros(ACTION_DIM)
-
-    def decide(self, state: np.ndarray, previous: np.ndarray | None = None) -> Decision:
-        d = self.policy.decide(state, previous)
-        if not d.valid:
-            return d
-        s = self.settings
-        if self.k % max(1, s.hold_periods) == 0:
-            u = self.rng.uniform(-1.0, 1.0, ACTION_DIM)
-            self.noise = np.asarray(s.noise_fraction, dtype=float) * self.xi * u
-            self.noise[1] += s.arm * self.noise[2]
-        self.k += 1
-        a = np.clip(d.action + self.noise, -self.xi, self.xi)
-        return Decision(a, d.q_mean, d.q_sigma, True)
-
-
 class GreedyQPolicy(Policy):
     """argmin_a m(s, a) of a GPQFunction's mean (the greedy part of the simulated
     episodes)."""

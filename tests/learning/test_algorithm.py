@@ -37,13 +37,9 @@ def _run(iterations=2, **over):
 
 
 def test_iterations_use_exploration_then_the_ucb_policy():
-    """Iteration 0 explores; later ones run the UCB policy, with the exploration's
-    excitation added (excite_policy, the default) or as it is."""
-    _, plain = _run(2, excite_policy=False)
-    assert [c[0] for c in plain.calls] == ["ExplorationPolicy", "UCBPolicy"]
+    """Iteration 0 explores; later ones run the UCB policy as it is."""
     state, station = _run(3)
-    assert [c[0] for c in station.calls] == ["ExplorationPolicy", "ExcitedPolicy",
-                                             "ExcitedPolicy"]
+    assert [c[0] for c in station.calls] == ["ExplorationPolicy", "UCBPolicy", "UCBPolicy"]
     assert [c[1] for c in station.calls] == [40, 40, 40]
     assert [c[3] for c in station.calls] == [0, 1, 2]
     assert len({c[2] for c in station.calls}) == 3  # a fresh seed per iteration

@@ -135,8 +135,8 @@ def test_rejects_bad_shapes(fitted):
 def _closed_loop_ball(c: float, n: int, seed: int, lag: float = 0.0) -> Transitions:
     """A ball on a plank under the measured-state feedback of a trained policy: d_ddot = c
     theta integrated finely, d measured with noise 0.01 every T, d_dot their finite
-    difference, theta_dot = -K [delta_d, d_dot, theta] (measured) plus the excitation of
-    the later collections (ExcitedPolicy: +-0.1 rad/s, held 2 periods). With `lag` the arm
+    difference, theta_dot = -K [delta_d, d_dot, theta] (measured) plus an excitation of
+    +-0.1 rad/s held 2 periods (the exploration's). With `lag` the arm
     realises that share of each command one period late (the station's arm: about 1/4)."""
     rng = np.random.default_rng(seed)
     T, sub, K, goal = 0.25, 50, (0.4, 0.6, 3.0), 0.5

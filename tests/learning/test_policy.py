@@ -11,14 +11,12 @@ from drake_phri.learning.artifacts import ArtifactError
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.forward_model import ForwardModel, ForwardModelConfig
 from drake_phri.learning.policy import (
-    ExcitedPolicy,
     ExplorationPolicy,
     UCBPolicy,
     UCBSettings,
 )
 from drake_phri.learning.q_function import GPQFunction, QConfig
 from drake_phri.learning.search import SearchSettings
-from drake_phri.learning.station import Decision, Policy
 
 XI = np.array([0.1, 0.1, 0.2])
 
@@ -251,48 +249,3 @@ def test_exploration_actions_are_excitation_not_state_feedback():
     r2 = 1.0 - np.var(a - S @ w) / np.var(a)
     assert r2 < 0.15, r2
     assert np.std(a) > 0.04
-
-
-class _Feedback(Policy):
-    """A linear pitch-rate feedback on the pivot line (a stand-in for a trained policy)."""
-
-    def decide(self, state, previous=None):
-        if not np.all(np.isfinite(state)):
-            return Decision.invalid()
-        v = -2.5 * state[2] - 0.3 * state[3] - 0.3 * state[5]
-        return Decision(np.array([0.0, v, v]), 1.0, 0.1)
-
-
-def test_excited_policy_adds_held_pivot_line_excitation_to_the_policy():
-    """ExcitedPolicy: the policy's action plus noise uniform in +-noise_fraction xi on the
-    pitch rate, held hold_periods decisions, z moved by pivot_arm times it, clipped to
-    +-xi; on the toy a fresh draw is what the state does not explain (R^2 < 0.15), and a
-    bad state still gives the invalid zero action."""
-    from _learning_toys import toy_start, toy_step
-
-    base = _Feedback()
-    excited = ExcitedPolicy(base)
-    excited.reset(3)
-    rng = np.random.default_rng(3)
-    s, goal = toy_start(rng, 0.5)
-    S, N = [], []
-    for _ in range(400):
-        a = excited.decide(s).action
-        np.testing.assert_allclose(
-            a, np.clip(base.decide(s).action + excited.noise, [-0.1, -0.1, -0.2], [0.1, 0.1, 0.2]))
-        S.append(s)
-        N.append(excited.noise.copy())
-        s = toy_step(s, a, goal, rng)
-    S, N = np.array(S), np.array(N)
-    assert np.all(np.abs(N[:, 2]) <= 0.5 * 0.2) and np.std(N[:, 2]) > 0.04
-    np.testing.assert_array_equal(N[:, 1], N[:, 2])  # pivot_arm 1 m
-    np.testing.assert_array_equal(N[:, 0], 0.0)
-    np.testing.assert_array_equal(N[0::2], N[1::2])  # held 2 decisions
-    assert np.all(N[2::2, 2] != N[1:-1:2, 2])  # then redrawn
-    draws = np.hstack([S[::2], np.ones((200, 1))])
-    w, *_ = np.linalg.lstsq(draws, N[::2, 2], rcond=None)
-    assert 1.0 - np.var(N[::2, 2] - draws @ w) / np.var(N[::2, 2]) < 0.15
-    d = excited.decide(S[0])
-    assert d.q_mean == 1.0 and d.q_sigma == 0.1
-    bad = excited.decide(np.full(7, np.nan))
-    assert not bad.valid and np.all(bad.action == 0.0)
