@@ -24,12 +24,13 @@ class ArmEffortRecorder:
     def __init__(self, loop, time_step: float) -> None:
         from drake_phri.station import models
         from drake_phri.station.arm_load import arm_effort_limits
+        from drake_phri.station.sim_station import ARM_TORQUE_WITH_SUPPORT, JOINT_CONTROLLER
 
         self._station = loop.station
         self._plant = loop.station.GetSubsystemByName("plant")
         # the system whose output is the plant's actuation input
-        name = ("arm_torque_with_support" if self._station.HasSubsystemNamed(
-            "arm_torque_with_support") else "joint_controller")
+        name = (ARM_TORQUE_WITH_SUPPORT if self._station.HasSubsystemNamed(
+            ARM_TORQUE_WITH_SUPPORT) else JOINT_CONTROLLER)
         self._controller = loop.station.GetSubsystemByName(name)
         arm = self._plant.GetModelInstanceByName(models.ARM_MODEL)
         self._applied = self._plant.get_net_actuation_output_port(arm)

@@ -83,6 +83,11 @@ from drake_phri.systems import ports
 from drake_phri.systems.ball_vision import BallVisionEstimator
 from drake_phri.systems.human_partner import HumanPartner
 
+# Names of the subsystems that drive the plant's arm actuation (ArmEffortRecorder reads
+# the torque the plant is asked for from whichever of them feeds it).
+JOINT_CONTROLLER = "joint_controller"
+ARM_TORQUE_WITH_SUPPORT = "arm_torque_with_support"
+
 
 def add_arm_controller(
     builder: DiagramBuilder, scenario: Scenario, sim: SimModels
@@ -115,7 +120,7 @@ def add_arm_controller(
     )
     n = control_plant.num_positions()
     joint_controller = builder.AddNamedSystem(
-        "joint_controller",
+        JOINT_CONTROLLER,
         PdInverseDynamicsController(
             control_plant, kp=np.full(n, scenario.arm.kp), kd=np.full(n, scenario.arm.kd)
         ),
@@ -185,7 +190,7 @@ def add_partner_support_offset(
     offset = builder.AddNamedSystem(
         "partner_support_offset", ConstantVectorSource(-J.T @ np.array([0.0, 0.0, support]))
     )
-    total = builder.AddNamedSystem("arm_torque_with_support", Adder(2, control.size()))
+    total = builder.AddNamedSystem(ARM_TORQUE_WITH_SUPPORT, Adder(2, control.size()))
     builder.Connect(control, total.get_input_port(0))
     builder.Connect(offset.get_output_port(), total.get_input_port(1))
     return total.get_output_port()
