@@ -17,10 +17,13 @@ sharing the cores). Targets: the default station >= 10x real time; the full clos
 --breakdown adds one more closed-loop run with a timer around each Python callback
 that runs per plant step (the time inside them, so the wall time of that run is not
 comparable); --floor the same loop with the work of those callbacks taken out (what
-the C++ systems, the Simulator and the calls themselves cost).
+the C++ systems, the Simulator and the calls themselves cost); --floor --reads adds
+the floors whose callbacks still read their inputs and write their outputs, without and
+with the IK's plant query (what any Python implementation of these ports costs before
+its arithmetic).
 
 Usage: .venv/bin/python bench/sim_speed.py [--duration 20] [--repeats 3] [--breakdown]
-       [--floor]
+       [--floor [--reads]]
 """
 
 from __future__ import annotations
@@ -165,14 +168,24 @@ def breakdown(scenario: Scenario, duration: float) -> None:
     print("(calls 0: not in the loop; Drake's QP runs only where a joint bound binds)")
 
 
-def floor(scenario: Scenario, duration: float, repeats: int) -> float:
+FLOOR_KINDS = ("none", "reads", "kinematics")
+
+
+def floor(scenario: Scenario, duration: float, repeats: int, keep: str = "none") -> float:
     """CPU s of the full closed loop with the work of every per-plant-step Python
     callback taken out (the arm controller and the partner hold still, the partner's
-    force is zero, the safety filter passes a zero command, the F/T sensor reads zero):
-    what the diagram's C++ systems, the Simulator and the callbacks' calls cost on
-    their own. The physics differs (nothing moves but the ball), so it is a floor,
-    not a configuration."""
+    force is zero, the safety filter passes a zero command, the F/T sensor reads zero).
+    keep="none": the callbacks do nothing, so this is what the diagram's C++ systems, the
+    Simulator and the calls cost on their own. keep="reads": each callback still reads
+    every input it reads in the loop and writes its state or output (what any Python
+    implementation of these ports must do, before any arithmetic). keep="kinematics":
+    as "reads", and the arm controller also sets its plant's positions and computes the
+    tool's Jacobian and pose (the IK's one unavoidable plant query). The physics differs
+    (nothing moves but the ball), so each is a floor, not a configuration."""
+    if keep not in FLOOR_KINDS:
+        raise ValueError(f"floor: keep must be one of {FLOOR_KINDS}, got {keep!r}")
     from pydrake.multibody.math import SpatialForce
+    from pydrake.multibody.tree import JacobianWrtVariable
 
     from drake_phri.station import cartesian_velocity_controller as cvc
     from drake_phri.station import wrist_wrench_sensor as wws
@@ -180,22 +193,63 @@ def floor(scenario: Scenario, duration: float, repeats: int) -> float:
     from drake_phri.systems import safety_filter as sf
 
     zero3, zero6 = np.zeros(3), np.zeros(6)
+    reads = keep != "none"
 
-    def zero_force(self, context, output):
+    def arm_update(self, context, state):
+        if not reads:
+            return
+        self._command.Eval(context)
+        self._measured.Eval(context)
+        xd = context.get_discrete_state().get_value(self._xd)
+        if keep == "kinematics":
+            self._plant.SetPositions(self._context, xd[: self._n])
+            self._plant.CalcJacobianSpatialVelocity(
+                self._context, JacobianWrtVariable.kV, self._frame, zero3, self._world, self._world
+            )
+            self._frame.CalcPoseInWorld(self._context)
+        state.get_mutable_value(self._xd)[:] = xd
+
+    def partner_update(self, context, state):
+        if not reads:
+            return
+        self._ball.Eval(context)
+        if self._goal.HasValue(context):
+            self._goal.Eval(context)
+        state.get_mutable_value(self._hand)[:] = context.get_discrete_state().get_value(
+            self._hand
+        )
+
+    def partner_force(self, context, output):
+        if reads:
+            self._body_poses.Eval(context)[self._body]
+            self._body_velocities.Eval(context)[self._body]
         self._force.F_Bq_W = SpatialForce.Zero()
         output.set_value([self._force])
 
+    def safety_update(self, context, state):
+        if reads:
+            self._evaluation.Eval(context)
+            state.get_mutable_vector(self._state).SetAtIndex(0, 0.0)
+
+    def safety_evaluation(self, context, value):
+        if reads:
+            self._wrench.Eval(context)
+            self._action.Eval(context)
+            self._age.HasValue(context)
+        value.set_value((zero3, sf.SafetyStatus.OK))
+
+    def wrench(self, context, out):
+        if reads:
+            self.get_input_port(0).Eval(context)[self._index]
+        out.SetFromVector(zero6)
+
     noops = [
-        (cvc.CartesianVelocityController, "_update", lambda self, context, state: None),
-        (hp.HumanPartner, "_update", lambda self, context, state: None),
-        (hp.HumanPartner, "_calc_spatial_force", zero_force),
-        (sf.SafetyFilter, "_update", lambda self, context, state: None),
-        (
-            sf.SafetyFilter,
-            "_calc_evaluation",
-            lambda self, context, value: value.set_value((zero3, sf.SafetyStatus.OK)),
-        ),
-        (wws.WristWrenchSensor, "_calc", lambda self, context, out: out.SetFromVector(zero6)),
+        (cvc.CartesianVelocityController, "_update", arm_update),
+        (hp.HumanPartner, "_update", partner_update),
+        (hp.HumanPartner, "_calc_spatial_force", partner_force),
+        (sf.SafetyFilter, "_update", safety_update),
+        (sf.SafetyFilter, "_calc_evaluation", safety_evaluation),
+        (wws.WristWrenchSensor, "_calc", wrench),
     ]
     originals = [(owner, name, getattr(owner, name)) for owner, name, _ in noops]
     for owner, name, noop in noops:
@@ -216,6 +270,11 @@ def main() -> None:
     parser.add_argument("--breakdown", action="store_true", help="time each Python callback")
     parser.add_argument(
         "--floor", action="store_true", help="the loop with its per-step Python work taken out"
+    )
+    parser.add_argument(
+        "--reads",
+        action="store_true",
+        help="with --floor: the floors that keep the callbacks' reads (and the IK's plant query)",
     )
     args = parser.parse_args()
 
@@ -266,11 +325,17 @@ def main() -> None:
     )
     print(f"load average during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if args.floor:
-        cpu = floor(load_scenario(args.loop_scenario), args.duration, args.repeats)
-        print(
-            f"floor (per-step Python work taken out): {cpu:.2f} CPU s, "
-            f"{cpu / results['bare plant (peer) cpu']:.2f}x the bare plant's CPU s"
-        )
+        labels = {
+            "none": "floor (per-step Python work taken out)",
+            "reads": "floor keeping the callbacks' reads and writes",
+            "kinematics": "  and the IK's Jacobian and pose",
+        }
+        for keep in FLOOR_KINDS if args.reads else ("none",):
+            cpu = floor(load_scenario(args.loop_scenario), args.duration, args.repeats, keep)
+            print(
+                f"{labels[keep]}: {cpu:.2f} CPU s, "
+                f"{cpu / results['bare plant (peer) cpu']:.2f}x the bare plant's CPU s"
+            )
     if args.breakdown:
         breakdown(load_scenario(args.loop_scenario), args.duration)
 
