@@ -12,6 +12,10 @@ then (the step size is |d* - d_start|).
   steady_state_error  mean |d - d*| over the last `tail` seconds of the log.
   trial_return      sum over the control periods of c(s_k) (the task cost; lower is
                     better), optionally discounted by gamma^k.
+  true_state_return the same sum on the true ball state: s_k with its delta_d, d and
+                    d_dot replaced by the simulated ball's (true_states). The return
+                    charges the estimate the robot saw, so a smoother velocity estimate
+                    lowers it whatever the control; this one compares estimators.
   mean_force        the mean norm of the force part [fx, fy, fz] of a wrench log (N).
 """
 
@@ -80,6 +84,22 @@ def trial_return(states: np.ndarray, cost: QuadraticCost, gamma: float = 1.0) ->
     return float(np.sum(c * gamma ** np.arange(len(c))))
 
 
+def true_states(states: np.ndarray, true_ball_state: np.ndarray, goal: float) -> np.ndarray:
+    """The logged states (K, 7) with delta_d, d, d_dot (columns 3:6) replaced by the true
+    ball's [d - goal, d, d_dot] from true_ball_state (K, 2) at the same instants."""
+    s = np.array(states, dtype=float)
+    ball = np.asarray(true_ball_state, dtype=float)
+    if s.ndim != 2 or s.shape[1] != 7 or ball.shape != (len(s), 2):
+        raise ValueError(
+            f"metrics: states must be (K, 7) and true_ball_state (K, 2), got {s.shape}, "
+            f"{ball.shape}"
+        )
+    s[:, 3] = ball[:, 0] - goal
+    s[:, 4] = ball[:, 0]
+    s[:, 5] = ball[:, 1]
+    return s
+
+
 def mean_force(wrench: np.ndarray) -> float:
     """Mean norm of [fx, fy, fz] (columns 3:6) of a (K, 6) wrench log, N."""
     w = np.asarray(wrench, dtype=float)
@@ -98,6 +118,7 @@ class StepMetrics:
     mean_force: float  # N, the human's force on the plank (nan if not logged)
     trial_return: float  # sum of c(s_k), lower is better
     settled_within: float  # s until |d - d*| stays <= abs_tolerance (nan: not settled)
+    true_state_return: float  # the same sum on the true ball state (nan: not logged)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -131,11 +152,17 @@ def step_metrics(
     d_start = float(d[min(k0, len(d) - 1)])
     force = mean_force(log["human_force"]) if "human_force" in log else float("nan")
     after = t >= t_step
+    states = np.asarray(log["s"])[after]
+    true_return = float("nan")
+    if "true_ball_state" in log:
+        true_ball = np.asarray(log["true_ball_state"])[after]
+        true_return = trial_return(true_states(states, true_ball, goal), cost)
     return StepMetrics(
         overshoot=overshoot(t, d, goal, t_step, d_start),
         settling_time=settling_time(t, d, goal, t_step, d_start, band),
         steady_state_error=steady_state_error(t, d, goal, tail),
         mean_force=force,
-        trial_return=trial_return(np.asarray(log["s"])[after], cost),
+        trial_return=trial_return(states, cost),
         settled_within=settling_time_abs(t, d, goal, t_step, abs_tolerance),
+        true_state_return=true_return,
     )

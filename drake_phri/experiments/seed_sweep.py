@@ -23,7 +23,9 @@ trial length, the package's code), so a rerun reuses the finished jobs and a rer
 other trials or iterations recomputes them (training resumes from its artifacts).
 
 Per trial: return = StepMetrics.trial_return, the sum of c(s_k) (W_c = the paper's,
-QuadraticCost()) over the control periods after the step; settled = |d - d*| stays within
+QuadraticCost()) over the control periods after the step; true return =
+StepMetrics.true_state_return, the same sum on the true ball state (it compares vision
+estimators, whose estimate the return charges); settled = |d - d*| stays within
 0.05 from some time after the step to the end (StepMetrics.settled_within is finite);
 overshoot = StepMetrics.overshoot (% of the step); cost per period = return / the number of
 logged control periods after the step (the log has one row per control period, so this is
@@ -76,6 +78,7 @@ def trial_record(m) -> dict:
     keys of the cached JSON."""
     return {
         "return": float(m.step.trial_return),
+        "true_return": float(m.step.true_state_return),
         "settled": bool(np.isfinite(m.step.settled_within)),
         "overshoot": float(m.step.overshoot),
         "cost_per_period": m.cost_per_period,

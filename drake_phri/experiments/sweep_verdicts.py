@@ -2,8 +2,9 @@
 a table row of medians, the paired tests and the learning curve; per scenario the verdict
 lines, computed from the numbers (rules in `verdicts`).
 
-Per trial (seed_sweep.trial_record): return = the sum of c(s_k) after the step, settled,
-overshoot (% of the step), cost per period (the mean c(s) after the step), force stop.
+Per trial (seed_sweep.trial_record): return = the sum of c(s_k) after the step, true return
+= the same on the true ball state, settled, overshoot (% of the step), cost per period (the
+mean c(s) after the step), force stop.
 """
 
 from __future__ import annotations
@@ -60,6 +61,16 @@ def curve_changes(costs: Sequence[Sequence[float]]) -> list[tuple[float, float]]
 
 def _col(records: list[dict], key: str) -> np.ndarray:
     return np.array([r[key] for r in records], dtype=float)
+
+
+def true_return_medians(sc: dict) -> dict[str, float]:
+    """Median true-state return over the trials: the learned policies' (all seeds x
+    trials), PD's and passive's (nan where a record has none)."""
+    learned = [r for res in sc["seeds"].values() for r in res["iterations"][-1]]
+    groups = {"learned": learned, "pd": sc["baselines"]["pd"],
+              "passive": sc["baselines"]["passive"]}
+    return {name: float(np.median([r.get("true_return", math.nan) for r in records]))
+            for name, records in groups.items()}
 
 
 def seed_row(seed: int, res: dict, baselines: dict[str, list[dict]]) -> dict:
@@ -192,6 +203,13 @@ def scenario_markdown(stem: str, sc: dict, config: str | None, step_time: float)
             + (", ".join(f"{m:+.2f} +- {e:.2f}" for m, e in r["curve_changes"]) or "n/a")
             + " |"
         )
+    lines.append("")
+    true = true_return_medians(sc)
+    lines.append(
+        f"True-state return (the same sum with the true ball's d, d_dot in place of the "
+        f"estimate's; median over trials): learned {true['learned']:.3f} (all seeds), PD "
+        f"{true['pd']:.3f}, passive {true['passive']:.3f}."
+    )
     lines.append("")
     lines += [f"- {v['text']}" for v in sc["verdicts"]]
     return "\n".join(lines) + "\n"

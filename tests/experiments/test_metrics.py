@@ -11,6 +11,7 @@ from drake_phri.experiments.metrics import (
     steady_state_error,
     step_metrics,
     trial_return,
+    true_states,
 )
 from drake_phri.learning.costs import QuadraticCost
 
@@ -92,6 +93,37 @@ def test_step_metrics_on_a_log():
     assert m.mean_force == pytest.approx(5.0)
     assert m.settled_within <= m.settling_time or np.isnan(m.settling_time)
     assert m.trial_return == pytest.approx(np.sum(s[t >= 1, 3] ** 2))
+
+
+def test_true_state_return_charges_the_true_ball_not_the_estimate():
+    # The estimate lags the true ball by one period and has noise; the true-state return
+    # is the closed-form sum on the true [d - d*, d_dot] after the step, the return the
+    # sum on the estimate's.
+    t = np.arange(0, 10, 0.25)
+    d = np.where(t < 1, 0.3, second_order(np.clip(t - 1, 0, None), 0.5, 2.0, 0.3, 0.7))
+    d_dot = np.gradient(d, t)
+    goal = np.where(t < 1, 0.3, 0.7)
+    rng = np.random.default_rng(0)
+    d_seen = np.r_[d[0], d[:-1]] + 0.01 * rng.standard_normal(len(t))
+    d_dot_seen = np.r_[0.0, np.diff(d_seen) / 0.25]
+    s = np.zeros((len(t), 7))
+    s[:, 0] = 0.2  # the pose columns are kept as logged
+    s[:, 3], s[:, 4], s[:, 5] = d_seen - goal, d_seen, d_dot_seen
+    log = {"t": t, "s": s, "true_ball_state": np.c_[d, d_dot]}
+    cost = QuadraticCost((1.0, 0.2, 0.0))
+    m = step_metrics(log, 0.7, 1.0, cost)
+    after = t >= 1
+    expected = np.sum((d[after] - 0.7) ** 2 + 0.2 * d_dot[after] ** 2)
+    assert m.true_state_return == pytest.approx(expected, rel=1e-12)
+    assert m.trial_return == pytest.approx(
+        np.sum(s[after, 3] ** 2 + 0.2 * s[after, 5] ** 2), rel=1e-12
+    )
+    assert abs(m.trial_return - m.true_state_return) > 0.01 * expected
+    replaced = true_states(s, np.c_[d, d_dot], 0.7)
+    assert np.array_equal(replaced[:, [0, 1, 2, 6]], s[:, [0, 1, 2, 6]])
+    assert np.isnan(step_metrics({"t": t, "s": s}, 0.7, 1.0, cost).true_state_return)
+    with pytest.raises(ValueError, match="true_ball_state"):
+        true_states(s, np.c_[d, d_dot][:-1], 0.7)
 
 
 def test_bad_inputs_are_named():

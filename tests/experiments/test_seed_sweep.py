@@ -42,8 +42,8 @@ def test_curve_falls_unless_an_iteration_is_clearly_worse():
 
 
 def _rec(ret, settled=True, overshoot=1.0, stop=False):
-    return {"return": ret, "settled": settled, "overshoot": overshoot,
-            "cost_per_period": ret / 10, "force_stop": stop}
+    return {"return": ret, "true_return": 2.0 * ret, "settled": settled,
+            "overshoot": overshoot, "cost_per_period": ret / 10, "force_stop": stop}
 
 
 def _scenario(equal: bool, pd_settles: bool = True) -> dict:
@@ -95,6 +95,9 @@ def test_rows_and_verdicts_follow_the_numbers():
            "0.155 → 0.105 | -32.26 +- 0.00 |" in text
     assert "| 1 | 1.500 | 1.100 | n/a | 1.000 |" in text
     assert "- (a) median learned return 1.250 vs PD's 1.000" in text
+    # twice each return: the learned median 2 x 1.25, PD 2 x 1.0, passive 2 x 3.0
+    assert sv.true_return_medians(sc) == {"learned": 2.5, "pd": 2.0, "passive": 6.0}
+    assert "learned 2.500 (all seeds), PD 2.000, passive 6.000." in text
 
 
 def test_other_partners_get_the_settle_passive_and_pd_verdicts():
