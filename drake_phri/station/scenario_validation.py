@@ -19,12 +19,9 @@ from drake_phri.station.scenario_schema import (
 )
 from drake_phri.systems.configs import (
     EqualPartner,
-    FiniteDifference,
     FollowerPartner,
-    KalmanFilter,
     LeaderPartner,
     PartnerRole,
-    VelocityEstimator,
 )
 
 Fail = Callable[[str, str], None]
@@ -225,15 +222,6 @@ def _check_partner(scenario: Scenario, fail: Fail) -> None:
 
 def _check_vision(scenario: Scenario, fail: Fail) -> None:
     vision = scenario.vision
-    estimator = vision.velocity_estimator
-    _check_kind(estimator, VelocityEstimator, "vision.velocity_estimator", fail)
-    if isinstance(estimator, FiniteDifference) and not 0.0 <= estimator.smoothing < 1.0:
-        fail("vision.velocity_estimator.smoothing", "must be in [0, 1)")
-    if isinstance(estimator, KalmanFilter):
-        for name in ("acceleration_std", "initial_velocity_std"):
-            if not getattr(estimator, name) > 0:
-                fail(f"vision.velocity_estimator.{name}",
-                     f"must be > 0, got {getattr(estimator, name)}")
     if not 0.0 <= vision.dropout_probability <= 1.0:
         fail("vision.dropout_probability", "must be in [0, 1]")
     if not 0.0 < vision.latency < vision.period:

@@ -19,12 +19,14 @@ MOVED_KEYS = {
     "human.kp": "human.role.kp (role: !EqualPartner {kp: ...} or !LeaderPartner)",
     "human.kd": "human.role.kd (role: !EqualPartner {kd: ...} or !LeaderPartner)",
     "human.follow_time_constant": "human.role.follow_time_constant (role: !FollowerPartner)",
-    "vision.velocity_smoothing":
-        "vision.velocity_estimator.smoothing (velocity_estimator: !FiniteDifference)",
-    "vision.kalman_acceleration_std":
-        "vision.velocity_estimator.acceleration_std (velocity_estimator: !KalmanFilter)",
-    "vision.kalman_initial_velocity_std":
-        "vision.velocity_estimator.initial_velocity_std (velocity_estimator: !KalmanFilter)",
+}
+# Keys the schema no longer has: an old file names them, and why they went.
+REMOVED_KEYS = {
+    name: "was removed: d_dot is the raw finite difference of the vision's samples; the "
+          "Kalman filter and the smoothing measured no better (docs/baselines.md, \"The "
+          "vision's velocity estimate\")"
+    for name in ("vision.velocity_estimator", "vision.velocity_smoothing",
+                 "vision.kalman_acceleration_std", "vision.kalman_initial_velocity_std")
 }
 
 TAG = "_tag"  # a tagged mapping's tag ("!EqualPartner"), as pydrake's yaml_load_data keeps it
@@ -122,6 +124,8 @@ def check_scenario_types(data: dict, source: str = "scenario", schema=None, key:
         if name not in types:
             if where in MOVED_KEYS:
                 fail(where, f"is now {MOVED_KEYS[where]}")
+            if where in REMOVED_KEYS:
+                fail(where, REMOVED_KEYS[where])
             keys = ", ".join(types) or "none"
             fail(where, f"is not a scenario key (the keys of {key or 'a scenario'}: {keys})")
         _check_type(value, types[name], where, source, fail)
@@ -131,7 +135,7 @@ def _check_union(value, kinds: tuple[type, ...], where: str, source: str, fail) 
     """A union's value: a mapping tagged with one of its kinds (untagged: the first)."""
     names = [kind.__name__ for kind in kinds]
     if not isinstance(value, dict):
-        # An old file's string choice ('equal', 'kalman'): name the kind it meant.
+        # An old file's string choice ('equal', 'follower'): name the kind it meant.
         text = str(value).replace("_", "").lower()
         guess = next((n for n in names if text and n.lower().startswith(text)), names[0])
         fail(where, f"must be a tagged mapping, one of {', '.join('!' + n for n in names)} "

@@ -4,11 +4,10 @@ They are sections of the scenario (station/scenario_schema.py: `human:` and `vis
 and the constructor arguments of HumanPartner and BallVisionEstimator; they live here so
 that the systems do not import the station (the package's dependency direction).
 
-A choice among kinds (the partner's role, the vision's velocity estimator) is a
-union of small dataclasses, each holding the parameters only its kind uses, as
-Drake's examples/hardware_sim types its drivers; in YAML the kind is a tag:
-`role: !EqualPartner {}`, `velocity_estimator: !KalmanFilter {acceleration_std: 0.3}`.
-An untagged mapping is the first kind (NoPartner, FiniteDifference).
+A choice among kinds (the partner's role) is a union of small dataclasses, each
+holding the parameters only its kind uses, as Drake's examples/hardware_sim types its
+drivers; in YAML the kind is a tag: `role: !EqualPartner {}`, `role: !LeaderPartner
+{kp: 0.3}`. An untagged mapping is the first kind (NoPartner).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the field types.
@@ -92,28 +91,6 @@ class HumanPartnerConfig:
 
 
 @dataclass
-class FiniteDifference:
-    """d_dot = smoothing * previous + (1 - smoothing) * the finite difference of the last
-    two valid samples (smoothing 0 = the raw finite difference); d the noisy sample."""
-
-    smoothing: float = 0.0  # in [0, 1)
-
-
-@dataclass
-class KalmanFilter:
-    """A constant-velocity Kalman filter on [d, d_dot] that reports its filtered [d, d_dot]:
-    white acceleration noise of std acceleration_std held over each sample interval,
-    measurement noise the vision's noise_std, initial d_dot variance
-    initial_velocity_std^2."""
-
-    acceleration_std: float = 0.5  # 1/s^2 (scaled d units)
-    initial_velocity_std: float = 0.5  # 1/s
-
-
-VelocityEstimator = FiniteDifference | KalmanFilter
-
-
-@dataclass
 class VisionConfig:
     """The ball-vision estimator: samples d at 1/period Hz."""
 
@@ -130,5 +107,6 @@ class VisionConfig:
     # s, a dropout holds the last estimate at most this long, then reports NaN (no
     # estimate; the controllers then stop), like the hardware's lcm.ball_timeout
     hold_time: float = 0.75
-    # How d_dot (and d) are estimated from the noisy samples.
-    velocity_estimator: VelocityEstimator = field(default_factory=FiniteDifference)
+    # d_dot is the raw finite difference of the last two valid samples: a Kalman filter
+    # and an exponential smoothing of it measured no better (docs/baselines.md, "The
+    # vision's velocity estimate").

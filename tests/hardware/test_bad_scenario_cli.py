@@ -71,8 +71,8 @@ CASES = [
     ("time_step", 0.01, r"key 'time_step': is now plant_config.time_step", ALL),
     ("human.role", "equal", r"key 'human.role': must be a tagged mapping, one of !NoPartner, "
      r".*\(e.g. `role: !EqualPartner \{\}`\), got str 'equal'", ALL),
-    ("vision.velocity_estimator", "kalman", r"key 'vision.velocity_estimator': must be a tagged "
-     r"mapping, .*\(e.g. `velocity_estimator: !KalmanFilter \{\}`\)", ALL),
+    ("vision.velocity_estimator", "kalman", r"key 'vision.velocity_estimator': was removed: "
+     r"d_dot is the raw finite difference", ALL),
     ("goal_steps", [[float("nan"), 0.5]],
      r"key 'goal_steps\[0\]\[0\]': must be a finite number, got nan", ALL),
     ("goal_steps", [[0.0, 1.5]], r"key 'goal_steps\[0\]': needs \[t, d_star\] with d_star", ALL),

@@ -18,9 +18,7 @@ from drake_phri.station.scenario import (
 from drake_phri.station.sim_station import make_sim_station
 from drake_phri.systems.configs import (
     EqualPartner,
-    FiniteDifference,
     FollowerPartner,
-    KalmanFilter,
     LeaderPartner,
     NoPartner,
     PassivePartner,
@@ -47,17 +45,6 @@ def test_each_role_loads_with_its_own_defaults(tmp_path, text, role):
     assert _load(tmp_path, text).human.role == role
 
 
-@pytest.mark.parametrize("text,estimator", [
-    ("vision:\n  seed: 1\n", FiniteDifference(smoothing=0.0)),
-    ("vision:\n  velocity_estimator: !FiniteDifference {smoothing: 0.5}\n",
-     FiniteDifference(smoothing=0.5)),
-    ("vision:\n  velocity_estimator: !KalmanFilter\n    acceleration_std: 0.3\n",
-     KalmanFilter(acceleration_std=0.3, initial_velocity_std=0.5)),
-])
-def test_each_velocity_estimator_loads(tmp_path, text, estimator):
-    assert _load(tmp_path, text).vision.velocity_estimator == estimator
-
-
 def test_the_plant_config_is_drakes_with_the_stations_defaults(tmp_path):
     plant = _load(tmp_path, "plant_config:\n  time_step: 0.005\n").plant_config
     assert (plant.time_step, plant.discrete_contact_approximation) == (0.005, "sap")
@@ -74,17 +61,19 @@ def test_the_plant_config_is_drakes_with_the_stations_defaults(tmp_path):
      r"!LeaderPartner, !FollowerPartner, !PassivePartner \(e.g. `role: !EqualPartner \{\}`\), "
      r"got str 'equal'"),
     ("human:\n  role: none\n", r"key 'human.role': .*\(e.g. `role: !NoPartner \{\}`\)"),
-    ("vision:\n  velocity_estimator: kalman\n",
-     r"key 'vision.velocity_estimator': must be a tagged mapping, one of !FiniteDifference, "
-     r"!KalmanFilter \(e.g. `velocity_estimator: !KalmanFilter \{\}`\), got str 'kalman'"),
+    ("human:\n  role: follower\n",
+     r"key 'human.role': .*\(e.g. `role: !FollowerPartner \{\}`\), got str 'follower'"),
     ("time_step: 0.01\n", r"key 'time_step': is now plant_config.time_step"),
     ("human:\n  role: !EqualPartner {}\n  kp: 0.3\n", r"key 'human.kp': is now human.role.kp"),
     ("human:\n  follow_time_constant: 0.3\n",
      r"key 'human.follow_time_constant': is now human.role.follow_time_constant"),
+    # Keys that were removed say so and where the measurement is.
+    ("vision:\n  velocity_estimator: !KalmanFilter {}\n",
+     r"key 'vision.velocity_estimator': was removed: d_dot is the raw finite difference .* "
+     r"measured no better \(docs/baselines.md"),
     ("vision:\n  kalman_acceleration_std: 0.3\n",
-     r"key 'vision.kalman_acceleration_std': is now vision.velocity_estimator.acceleration_std"),
-    ("vision:\n  velocity_smoothing: 0.3\n",
-     r"key 'vision.velocity_smoothing': is now vision.velocity_estimator.smoothing"),
+     r"key 'vision.kalman_acceleration_std': was removed"),
+    ("vision:\n  velocity_smoothing: 0.3\n", r"key 'vision.velocity_smoothing': was removed"),
     # A tag that is no kind, a parameter of another kind, a tag where none belongs.
     ("human:\n  role: !Boss {}\n", r"key 'human.role': !Boss is not one of !NoPartner, "),
     ("human:\n  role: !EqualPartner {follow_time_constant: 1.0}\n",
@@ -102,10 +91,6 @@ def test_the_plant_config_is_drakes_with_the_stations_defaults(tmp_path):
     ("human:\n  role: !EqualPartner {kd: -0.1}\n", r"key 'human.role.kd': must be >= 0, got -0.1"),
     ("human:\n  role: !FollowerPartner {follow_time_constant: 0}\n",
      r"key 'human.role.follow_time_constant': must be > 0, got 0"),
-    ("vision:\n  velocity_estimator: !FiniteDifference {smoothing: 1.0}\n",
-     r"key 'vision.velocity_estimator.smoothing': must be in \[0, 1\)"),
-    ("vision:\n  velocity_estimator: !KalmanFilter {initial_velocity_std: 0.0}\n",
-     r"key 'vision.velocity_estimator.initial_velocity_std': must be > 0, got 0"),
     ("plant_config:\n  discrete_contact_approximation: lagged\n",
      r"key 'plant_config.discrete_contact_approximation': must be sap \(the ball's rolling "
      r"coupler constraint and the fixture's pin need the SAP solver\), got 'lagged'"),
@@ -143,13 +128,13 @@ def test_a_scenario_built_in_python_with_a_string_role_is_refused():
 def test_save_and_load_keep_every_kind(tmp_path):
     scenario = Scenario()
     scenario.human.role = FollowerPartner(follow_time_constant=0.3)
-    scenario.vision.velocity_estimator = KalmanFilter(acceleration_std=0.2)
+    scenario.vision.noise_std = 0.02
     scenario.plant_config.time_step = 0.005
     save_scenario(scenario, tmp_path / "saved.yaml")
     assert "!FollowerPartner" in (tmp_path / "saved.yaml").read_text()
     again = load_scenario(tmp_path / "saved.yaml")
     assert again.human.role == scenario.human.role
-    assert again.vision.velocity_estimator == scenario.vision.velocity_estimator
+    assert again.vision == scenario.vision
     assert again.plant_config.time_step == 0.005
     assert scenario_to_dict(again) == scenario_to_dict(scenario)
 
@@ -169,8 +154,7 @@ def test_scenario_to_dict_is_plain_json_with_each_kind_tagged():
     plain = scenario_to_dict(load_scenario("sim_equal_partner"))
     assert json.loads(json.dumps(plain)) == plain
     assert plain["human"]["role"] == {"_tag": "!EqualPartner", "kp": 0.175, "kd": 0.175}
-    assert plain["vision"]["velocity_estimator"] == {"_tag": "!FiniteDifference",
-                                                     "smoothing": 0.0}
+    assert plain["vision"]["noise_std"] == 0.01 and "velocity_estimator" not in plain["vision"]
     assert plain["plant_config"]["time_step"] == 0.01
     assert plain["plant_config"]["discrete_contact_approximation"] == "sap"
     assert plain["goal_steps"] == [[0.0, 0.3], [10.0, 0.7]]

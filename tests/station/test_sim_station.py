@@ -117,8 +117,8 @@ def test_a_mistyped_key_is_named(tmp_path):
     path.write_text("safety:\n  max_wrist_force: -5\n")
     with pytest.raises(ScenarioError, match="safety.max_wrist_force"):
         load_scenario(path)
-    path.write_text("vision:\n  velocity_estimator: !Kalmann {}\n")
-    with pytest.raises(ScenarioError, match="vision.velocity_estimator': !Kalmann is not one of"):
+    path.write_text("human:\n  role: !Equal {}\n")
+    with pytest.raises(ScenarioError, match="human.role': !Equal is not one of"):
         load_scenario(path)
     path.write_text("lcm:\n  max_wrist_force: 60\n")  # moved to safety:
     with pytest.raises(ScenarioError, match="max_wrist_force"):
