@@ -8,6 +8,9 @@ export MPLBACKEND ?= Agg
 # NumPy and SciPy ship separate OpenBLAS thread pools; switching between them costs
 # ~10 ms per call on 2 cores. One thread each keeps the GP math fast and steady.
 export OPENBLAS_NUM_THREADS ?= 1
+# This checkout's package first, whichever checkout the venv's editable install names
+# (a venv shared by two worktrees points at the one that installed last).
+export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
 .PHONY: demo test lint bench diagrams notebooks scene clean
 
