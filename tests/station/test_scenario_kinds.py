@@ -1,6 +1,6 @@
-"""The scenario's typed choices: the partner's role and the vision's velocity estimator are
-tagged mappings (`role: !EqualPartner {}`), the plant is a MultibodyPlantConfig; each
-loads with its own parameters, an old or bad form is one ScenarioError naming the key,
+"""The scenario's typed choices: the partner's role is a tagged mapping
+(`role: !EqualPartner {}`), the plant is a MultibodyPlantConfig; each loads with its own
+parameters, an old, removed or bad form is one ScenarioError naming the key,
 and a scenario survives save_scenario / load_scenario and scenario_to_dict."""
 
 import json
