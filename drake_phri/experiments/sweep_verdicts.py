@@ -69,7 +69,9 @@ def true_return_medians(sc: dict) -> dict[str, float]:
     learned = [r for res in sc["seeds"].values() for r in res["iterations"][-1]]
     groups = {"learned": learned, "pd": sc["baselines"]["pd"],
               "passive": sc["baselines"]["passive"]}
-    return {name: float(np.median([r.get("true_return", math.nan) for r in records]))
+    # None: a NaN the cached JSON stored as null
+    return {name: float(np.median(np.array([r.get("true_return") for r in records],
+                                           dtype=float)))
             for name, records in groups.items()}
 
 
