@@ -12,7 +12,17 @@ import numpy as np
 from drake_phri.experiments.claims import summary
 from drake_phri.experiments.trials import TrialMetrics, TrialResult
 from drake_phri.learning.costs import PAPER_WEIGHTS, QuadraticCost
-from drake_phri.learning.vectors import ACTION_NAMES, MODELLED, STATE_NAMES, TAU
+from drake_phri.learning.vectors import (
+    ACTION_NAMES,
+    D_DOT,
+    MODELLED,
+    STATE_NAMES,
+    TAU,
+    THETA,
+    D,
+    X,
+    Z,
+)
 
 
 def forward_model_experiment(fm, held_out, control_period: float) -> tuple[dict, dict]:
@@ -123,6 +133,47 @@ def force_experiment(results: dict[str, list[TrialResult]],
     return variants
 
 
+def collection_files(out_dir: Path, iterations: int) -> list[Path]:
+    """A training run's collections in order: iter_NNN/collected.npz for each iteration
+    (iteration k ran the policy of k - 1, k = 0 the exploratory one), then the final
+    policy's extra run, final_collection.npz."""
+    files = [out_dir / f"iter_{k:03d}" / "collected.npz" for k in range(iterations)]
+    return [*files, out_dir / "final_collection.npz"]
+
+
+def tau_action_share(files: Sequence[Path]) -> dict:
+    """How much of tau's change over a period the action explains, in the transitions of
+    `files` (collected.npz): the adjusted variance share (R^2 adjusted for the number of
+    fitted terms, so that more terms gain nothing by chance) of least-squares fits of
+    tau' - tau on the state terms [1, tau, d_dot, x, z, theta, d], and on those with the
+    action a, |a|, a^2 and |a| tau added. A cost on tau can steer the policy only through
+    what the action adds (docs/learning.md, "What the learning reaches")."""
+    from drake_phri.learning.data import Transitions
+
+    data = [Transitions.load(f) for f in files]
+    s = np.concatenate([d.states for d in data])
+    a = np.concatenate([d.actions for d in data])
+    s1 = np.concatenate([d.next_states for d in data])
+    ok = np.all(np.isfinite(np.c_[s, a, s1]), axis=1)
+    s, a, s1 = s[ok], a[ok], s1[ok]
+    change = s1[:, TAU] - s[:, TAU]
+    state_terms = np.c_[np.ones(len(s)), s[:, [TAU, D_DOT, X, Z, THETA, D]]]
+    with_action = np.c_[state_terms, a, np.abs(a), a * a, np.abs(a) * s[:, [TAU]]]
+
+    def r2(inputs: np.ndarray) -> float:
+        w, *_ = np.linalg.lstsq(inputs, change, rcond=None)
+        residual = change - inputs @ w
+        if not change.var() > 0:
+            return float("nan")
+        n, p = inputs.shape
+        return float(1.0 - residual.var() / change.var() * (n - 1) / (n - p))
+
+    if len(s) <= with_action.shape[1]:
+        return {"n": int(len(s)), "r2_state": None, "r2_with_action": None}
+    return {"n": int(len(s)), "r2_state": r2(state_terms), "r2_with_action": r2(with_action),
+            "mean_abs_action": [float(v) for v in np.abs(a).mean(axis=0)]}
+
+
 def learning_curve(out_dir: Path, iterations: int, control_period: float, weights) -> dict:
     """Experiment 6 of one training run: the mean cost of each collection run (iteration
     k ran the policy of iteration k - 1; k = 0 the exploratory one; the last is the final
@@ -131,8 +182,7 @@ def learning_curve(out_dir: Path, iterations: int, control_period: float, weight
     from drake_phri.learning.data import Transitions
 
     task, own_cost = QuadraticCost(PAPER_WEIGHTS), QuadraticCost(weights)
-    files = [out_dir / f"iter_{k:03d}" / "collected.npz" for k in range(iterations)]
-    files.append(out_dir / "final_collection.npz")
+    files = collection_files(out_dir, iterations)
     cost, own, seconds, used = [], [], [], 0
     for f in files:
         data = Transitions.load(f)

@@ -284,6 +284,17 @@ def _force_section(metrics: ReportMetrics) -> list[str]:
     c = metrics.claims.force_compensation_lowers_force
     add(f"Claim (force compensation lowers the force and its variance): **{c['verdict']}**: "
         f"{c.get('why', '').rstrip('.')}.\n")
+    share = fo.tau_action_share
+    if share and share.get("r2_state") is not None:
+        x_dot, z_dot, theta_dot = share["mean_abs_action"]
+        add(f"What the force term can act on: in the with_force_term run's {share['n']} "
+            "collected transitions, a least-squares fit of tau's change over a period on "
+            f"the state terms [1, tau, d_dot, x, z, theta, d] explains (adjusted R^2) "
+            f"{100 * share['r2_state']:.1f} % of its variance, and "
+            f"{100 * share['r2_with_action']:.1f} % with the action added (a, |a|, a^2, "
+            f"|a| tau); the mean |action| was [{x_dot:.2g}, {z_dot:.2g}, {theta_dot:.2g}] "
+            "(x_dot, z_dot, theta_dot). The cost's tau term can steer the policy only by "
+            "what the action adds (docs/learning.md, \"What the learning reaches\").\n")
     return L
 
 

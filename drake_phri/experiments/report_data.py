@@ -12,11 +12,13 @@ from drake_phri.experiments import figures
 from drake_phri.experiments.claims import summary
 from drake_phri.experiments.paper_experiments import (
     ard_experiment,
+    collection_files,
     force_experiment,
     forward_model_experiment,
     human_behaviour_experiment,
     learning_curve,
     step_response_experiment,
+    tau_action_share,
     trial_cost,
     trial_curve,
 )
@@ -93,8 +95,10 @@ def step_section(out: Path, b: TrialSet, scale: Scale,
     return section
 
 
-def force_section(out: Path, b: TrialSet, scale: Scale) -> InteractionForceSection:
-    """Experiment 5: the two W_c variants (default config) on force_trials trials."""
+def force_section(out: Path, b: TrialSet, scale: Scale,
+                  train_root: Path) -> InteractionForceSection:
+    """Experiment 5: the two W_c variants (default config) on force_trials trials, and how
+    much of tau's change the action explains in the force-term run's collections."""
     force_sets = {TASK_VARIANT: b.by_policy["trained_q"][: scale.force_trials],
                   "with_force_term": b.by_policy["with_force_term"]}
     variants = force_experiment(force_sets, VARIANTS)
@@ -104,6 +108,8 @@ def force_section(out: Path, b: TrialSet, scale: Scale) -> InteractionForceSecti
         signal="tau = |tx| + |ty| + |tz| of the wrist F/T sensor (N m), the force term of "
                "W_c; the human's mean force on the plank (N) is reported beside it",
         variants=variants,
+        tau_action_share=tau_action_share(collection_files(train_root / "with_force_term",
+                                                           scale.iterations)),
     )
     figures.interaction_force(
         out / FIGURES["interaction_force"], variants[TASK_VARIANT]["t"],

@@ -85,6 +85,8 @@ class InteractionForceSection:
     seeds: list
     signal: str
     variants: dict[str, dict]  # W_c variant -> force statistics
+    # paper_experiments.tau_action_share of the force-term run's collections
+    tau_action_share: dict | None = None
 
 
 @dataclass(kw_only=True)

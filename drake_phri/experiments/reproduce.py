@@ -105,7 +105,7 @@ def reproduce(options: Options) -> ReportMetrics:
     fm, ard, hb = data.model_sections(out, train_root / TASK_VARIANT, scale, options.seed,
                                       scenario)
     step = data.step_section(out, b, scale, goal)
-    force = data.force_section(out, b, scale)
+    force = data.force_section(out, b, scale, train_root)
     curve = data.curve_section(out, b.by_policy, train_root, scale, scenario.control_period)
     timings["experiments_and_figures"] = time.perf_counter() - t_c
     wall = time.perf_counter() - t_start

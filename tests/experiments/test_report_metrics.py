@@ -26,7 +26,7 @@ from drake_phri.experiments.forward_model_eval import (
     prediction_metrics,
     smse,
 )
-from drake_phri.experiments.paper_experiments import force_statistics
+from drake_phri.experiments.paper_experiments import force_statistics, tau_action_share
 from drake_phri.experiments.reproduce_config import SCALES, goal_step_of
 from drake_phri.experiments.trials import make_step_trials, trial_metrics
 from drake_phri.learning.costs import PAPER_WEIGHTS, QuadraticCost
@@ -162,6 +162,36 @@ def test_force_statistics_hand_made():
     np.testing.assert_allclose(st["mean_over_time"], sig.mean(axis=0))
     with pytest.raises(ValueError, match="signals"):
         force_statistics(t, sig[:, :5])
+
+
+def _tau_transitions(rng, n, action_gain):
+    """Transitions whose tau changes by action_gain * |theta_dot| (+ a state term and noise)."""
+    s = rng.normal(size=(n, 7))
+    a = rng.uniform(-0.2, 0.2, size=(n, 3))
+    s1 = s.copy()
+    s1[:, 6] = s[:, 6] + 0.3 * s[:, 5] + action_gain * np.abs(a[:, 2]) + 0.05 * rng.normal(size=n)
+    return Transitions(s, a, s1)
+
+
+def test_tau_action_share_sees_an_action_driven_force_and_no_more(tmp_path):
+    rng = np.random.default_rng(0)
+    for gain, name in ((10.0, "driven"), (0.0, "free")):
+        files = []
+        for k in range(2):  # two collections, pooled
+            f = tmp_path / f"{name}_{k}.npz"
+            _tau_transitions(rng, 200, gain).save(f)
+            files.append(f)
+        share = tau_action_share(files)
+        assert share["n"] == 400
+        if gain:
+            # |theta_dot| ~ U(0, 0.2): 10 |theta_dot| has variance 1/3, the d_dot term 0.09,
+            # the noise 0.0025: the state terms explain ~21 %, with the action ~99 %.
+            assert share["r2_state"] == pytest.approx(0.09 / (0.09 + 1 / 3 + 0.0025), abs=0.06)
+            assert share["r2_with_action"] > 0.98
+        else:  # the state terms explain it all; the action adds only chance
+            assert share["r2_state"] > 0.95
+            assert share["r2_with_action"] - share["r2_state"] < 0.01
+        assert share["mean_abs_action"] == pytest.approx([0.1, 0.1, 0.1], abs=0.02)
 
 
 def test_goal_step_and_trials():

@@ -75,6 +75,10 @@ def test_smoke_writes_every_figure_metric_and_report(smoke_run):
     assert comparison["answer"] in ("yes", "no", cl.NOT_MEASURABLE)
     assert f"{comparison['question']}: **{comparison['answer']}**" in text
     assert metrics["run"]["preset"]["path"].endswith("learning_paper.yaml")
+    # what the force term can act on: the fit over the force-term run's collections
+    share = metrics["interaction_force"]["tau_action_share"]
+    assert share["n"] > 0 and -0.2 <= share["r2_state"] <= 1.0  # adjusted: may dip below 0
+    assert f"{100 * share['r2_with_action']:.1f} % with the action added" in text
 
     # sizes as the scale says
     sr = metrics["step_response"]
