@@ -177,11 +177,11 @@ def floor(scenario: Scenario, duration: float, repeats: int, keep: str = "none")
     force is zero, the safety filter passes a zero command, the F/T sensor reads zero).
     keep="none": the callbacks do nothing, so this is what the diagram's C++ systems, the
     Simulator and the calls cost on their own. keep="reads": each callback still reads
-    every input it reads in the loop and writes its state or output (what any Python
-    implementation of these ports must do, before any arithmetic). keep="kinematics":
-    as "reads", and the arm controller also sets its plant's positions and computes the
-    tool's Jacobian and pose (the IK's one unavoidable plant query). The physics differs
-    (nothing moves but the ball), so each is a floor, not a configuration."""
+    every input port it reads in the loop and makes one write of its state or output (a
+    lower bound for any Python implementation of these ports, before any arithmetic).
+    keep="kinematics": as "reads", and the arm controller also sets its plant's positions
+    and computes the tool's Jacobian and pose (the IK's one unavoidable plant query). The
+    physics differs (nothing moves but the ball), so each is a floor, not a configuration."""
     if keep not in FLOOR_KINDS:
         raise ValueError(f"floor: keep must be one of {FLOOR_KINDS}, got {keep!r}")
     from pydrake.multibody.math import SpatialForce
