@@ -157,20 +157,24 @@ def tau_action_share(files: Sequence[Path]) -> dict:
     ok = np.all(np.isfinite(np.c_[s, a, s1]), axis=1)
     s, a, s1 = s[ok], a[ok], s1[ok]
     change = s1[:, TAU] - s[:, TAU]
-    state_terms = np.c_[np.ones(len(s)), s[:, [TAU, D_DOT, X, Z, THETA, D]]]
+    columns = [TAU, D_DOT, X, Z, THETA, D]
+    state_terms = np.c_[np.ones(len(s)), s[:, columns]]
     with_action = np.c_[state_terms, a, np.abs(a), a * a, np.abs(a) * s[:, [TAU]]]
+
+    variance = change.var()
 
     def r2(inputs: np.ndarray) -> float:
         w, *_ = np.linalg.lstsq(inputs, change, rcond=None)
         residual = change - inputs @ w
-        if not change.var() > 0:
-            return float("nan")
         n, p = inputs.shape
-        return float(1.0 - residual.var() / change.var() * (n - 1) / (n - p))
+        return float(1.0 - residual.var() / variance * (n - 1) / (n - p))
 
-    if len(s) <= with_action.shape[1]:
-        return {"n": int(len(s)), "r2_state": None, "r2_with_action": None}
-    return {"n": int(len(s)), "r2_state": r2(state_terms), "r2_with_action": r2(with_action),
+    names = ["1", *(STATE_NAMES[j] for j in columns)]
+    if len(s) <= with_action.shape[1] or not variance > 0:
+        return {"n": int(len(s)), "state_terms": names, "r2_state": None,
+                "r2_with_action": None}
+    return {"n": int(len(s)), "state_terms": names, "r2_state": r2(state_terms),
+            "r2_with_action": r2(with_action),
             "mean_abs_action": [float(v) for v in np.abs(a).mean(axis=0)]}
 
 

@@ -287,9 +287,9 @@ def _force_section(metrics: ReportMetrics) -> list[str]:
     share = fo.tau_action_share
     if share and share.get("r2_state") is not None:
         x_dot, z_dot, theta_dot = share["mean_abs_action"]
-        add(f"What the force term can act on: in the with_force_term run's {share['n']} "
+        add(f"What the force term can act on: in the force-term run's {share['n']} "
             "collected transitions, a least-squares fit of tau's change over a period on "
-            f"the state terms [1, tau, d_dot, x, z, theta, d] explains (adjusted R^2) "
+            f"the state terms [{', '.join(share['state_terms'])}] explains (adjusted R^2) "
             f"{100 * share['r2_state']:.1f} % of its variance, and "
             f"{100 * share['r2_with_action']:.1f} % with the action added (a, |a|, a^2, "
             f"|a| tau); the mean |action| was [{x_dot:.2g}, {z_dot:.2g}, {theta_dot:.2g}] "

@@ -34,6 +34,7 @@ from drake_phri.experiments.report_metrics import (
 )
 from drake_phri.experiments.reproduce_config import (
     FINAL_POLICY,
+    FORCE_VARIANT,
     POLICIES,
     POLICY_DESCRIPTIONS,
     PRESET_VARIANT,
@@ -99,8 +100,8 @@ def force_section(out: Path, b: TrialSet, scale: Scale,
                   train_root: Path) -> InteractionForceSection:
     """Experiment 5: the two W_c variants (default config) on force_trials trials, and how
     much of tau's change the action explains in the force-term run's collections."""
-    force_sets = {TASK_VARIANT: b.by_policy["trained_q"][: scale.force_trials],
-                  "with_force_term": b.by_policy["with_force_term"]}
+    force_sets = {TASK_VARIANT: b.by_policy[FINAL_POLICY[TASK_VARIANT]][: scale.force_trials],
+                  FORCE_VARIANT: b.by_policy[FINAL_POLICY[FORCE_VARIANT]]}
     variants = force_experiment(force_sets, VARIANTS)
     section = InteractionForceSection(
         trials=scale.force_trials,
@@ -108,7 +109,7 @@ def force_section(out: Path, b: TrialSet, scale: Scale,
         signal="tau = |tx| + |ty| + |tz| of the wrist F/T sensor (N m), the force term of "
                "W_c; the human's mean force on the plank (N) is reported beside it",
         variants=variants,
-        tau_action_share=tau_action_share(collection_files(train_root / "with_force_term",
+        tau_action_share=tau_action_share(collection_files(train_root / FORCE_VARIANT,
                                                            scale.iterations)),
     )
     figures.interaction_force(

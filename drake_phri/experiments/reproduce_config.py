@@ -51,18 +51,19 @@ SCALES: dict[str, Scale] = {
                    step_trials=10, force_trials=10, trial_duration=20.0, step_time=2.0),
 }
 
+TASK_VARIANT = "without_force_term"
+FORCE_VARIANT = "with_force_term"
 VARIANTS: dict[str, tuple[float, float, float]] = {
-    "without_force_term": PAPER_WEIGHTS,
-    "with_force_term": FORCE_WEIGHTS,
+    TASK_VARIANT: PAPER_WEIGHTS,
+    FORCE_VARIANT: FORCE_WEIGHTS,
 }
 """The two W_c settings of the paper (experiment 5); the first is the task cost."""
 
-TASK_VARIANT = "without_force_term"
 PRESET_VARIANT = "paper_preset"
 RUNS: dict[str, tuple[float, float, float]] = {**VARIANTS, PRESET_VARIANT: PAPER_WEIGHTS}
 """Every Algorithm 1 run of step A and its W_c: the VARIANTS with the default learning
 config, PRESET_VARIANT (the task cost) with the paper preset's learning config."""
-FINAL_POLICY = {TASK_VARIANT: "trained_q", "with_force_term": "with_force_term",
+FINAL_POLICY = {TASK_VARIANT: "trained_q", FORCE_VARIANT: FORCE_VARIANT,
                 PRESET_VARIANT: "preset_trained_q"}
 """The trial name of each run's final policy."""
 POLICIES = ("initial_q", "trained_q", "preset_initial_q", "preset_trained_q", "pd", "passive")
