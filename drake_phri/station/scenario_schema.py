@@ -120,6 +120,32 @@ class LcmConfig:
 
 
 @dataclass
+class LcmTransport:
+    """run-hardware speaks the LCM protocol (docs/hardware_protocol.md) to whatever robot
+    side answers on scenario.lcm: a lab's own bridge, or `drake-phri emulate-robot`."""
+
+
+@dataclass
+class Ros1Transport:
+    """A stock PR2's ROS 1 graph (docs/pr2.md): run-hardware starts the ROS bridge
+    (drake_phri/hardware/ros/bridge.py) and stops it at the end; the bridge joins the
+    robot's master and speaks scenario.lcm to run-hardware on this machine's loopback."""
+
+    # the ROS topic map (topics, types, frames, rates), resolved like a scenario path
+    topic_map: str = "diagrams/pr2_topics.yaml"
+    master_uri: str = ""  # the robot's ROS_MASTER_URI ("" = the environment's)
+    ros_ip: str = ""  # this workstation's ROS_IP on the robot's network ("" = the environment's)
+    # the Python that runs the bridge ("" = run-hardware's own, with ROS's folders appended)
+    python: str = ""
+    start_timeout: float = 30.0  # s, for the bridge's start-up checks
+    bag: bool = True  # record every message the bridge receives and sends (<log>.bag)
+
+
+# How run-hardware reaches the robot; in YAML `transport: !Ros1Transport {...}`.
+Transport = LcmTransport | Ros1Transport
+
+
+@dataclass
 class SafetyConfig:
     """The SafetyFilter between the policy and the station (the same on both stations)."""
 
@@ -153,6 +179,8 @@ class Scenario:
     human: HumanPartnerConfig = field(default_factory=HumanPartnerConfig)
     vision: VisionConfig = field(default_factory=VisionConfig)
     lcm: LcmConfig = field(default_factory=LcmConfig)
+    # how run-hardware reaches the robot (hardware scenarios; LCM unless a ROS graph)
+    transport: Transport = field(default_factory=LcmTransport)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     # Goal schedule: [[t, d_star], ...], t in s, d_star in [0, 1]; the first entry
     # holds from t = 0.

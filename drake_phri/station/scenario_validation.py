@@ -13,8 +13,10 @@ from collections.abc import Callable
 from drake_phri.station.scenario_schema import (
     PROTOCOL_MAX_VELOCITY,
     PROTOCOL_MAX_WRIST_FORCE,
+    Ros1Transport,
     Scenario,
     ScenarioError,
+    Transport,
     schema_fields,
 )
 from drake_phri.systems.configs import (
@@ -183,6 +185,25 @@ def _check_protocol_limits(scenario: Scenario, fail: Fail) -> None:
         rate = getattr(scenario.lcm, key)
         if not 0.0 < rate <= 1000.0:
             fail(f"lcm.{key}", f"must be in (0, 1000] Hz, got {rate:g}")
+    _check_transport(scenario, fail)
+
+
+def _check_transport(scenario: Scenario, fail: Fail) -> None:
+    transport = scenario.transport
+    _check_kind(transport, Transport, "transport", fail)
+    if not isinstance(transport, Ros1Transport):
+        return
+    if not scenario.hardware:
+        fail("transport", "!Ros1Transport is the robot's transport: it needs hardware: true")
+    url = scenario.lcm.url
+    if not (url.startswith("udpm://") and "ttl=0" in url.split("?", 1)[-1].split("&")):
+        fail("lcm.url", "with !Ros1Transport must be a udpm://GROUP:PORT?ttl=0 URL: the "
+             f"bridge is another process on this machine's loopback, got {url!r}")
+    if transport.master_uri and not transport.master_uri.startswith("http://"):
+        fail("transport.master_uri",
+             f"must be an http://HOST:PORT/ URL (or empty), got {transport.master_uri!r}")
+    if not transport.start_timeout > 0:
+        fail("transport.start_timeout", f"must be > 0 s, got {transport.start_timeout}")
 
 
 def _check_arm_and_ball(scenario: Scenario, fail: Fail) -> None:
