@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from ros_rig import ROS_OK, RosMaster
 
 if not ROS_OK:  # the set-up installs ROS (Makefile); without it these tests cannot run
