@@ -166,18 +166,22 @@ def run_on_robot(
     duration: float,
     folder: EventFolder | None = None,
     poll_period: float = LCM_POLL_PERIOD,
+    before_close: Callable[[], None] | None = None,
 ) -> RunResult:
     """Waits (bounded) for the robot, runs `controller` in real time for `duration` s
     or until the robot is silent for lcm.silence_timeout s, sends zero twists, closes
     `log`. Never raises for a robot problem: the RunResult says what happened.
     folder: the events' rate limit (None: EventFolder's defaults); poll_period: see
-    build_hardware_loop."""
+    build_hardware_loop. before_close: called once the zero twists are sent, before the
+    log closes (run-hardware stops the ROS bridge there, so its last events are logged)."""
     collector = RunLogCollector(log, folder)
     loop = build_hardware_loop(scenario, controller, lcm, collector, poll_period)
     previous = _install_sigterm(_raise_terminated)  # from the wait on: SIGTERM closes the log
     outcome = _wait_for_robot(scenario, lcm)
     if outcome:  # nothing was sent
         _install_sigterm(previous)
+        if before_close is not None:
+            before_close()
         log.close(exit=outcome, t_end=0.0)
         return RunResult(outcome, 0.0, 0, log.path, waiting=True)
     simulator = Simulator(loop.diagram)
@@ -212,6 +216,8 @@ def run_on_robot(
         finally:
             _install_sigterm(previous)
     _collect_last_events(loop, collector, context)
+    if before_close is not None:
+        before_close()
     if silent and outcome == "done":
         outcome = "robot_silent"
     elif outcome == "done" and collector.force_stopped:

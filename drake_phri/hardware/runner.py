@@ -30,10 +30,11 @@ from drake_phri.hardware.hardware_station import (
     bus_open_error,
     load_hardware_scenario,
 )
+from drake_phri.hardware.ros_side import BridgeStartError, bag_the_run_log, start_ros_bridge
 from drake_phri.learning.artifacts import ArtifactError, check_policy_scenario
 from drake_phri.outputs import check_output_file
 from drake_phri.station.policy_side import make_controller
-from drake_phri.station.scenario import Scenario, ScenarioError
+from drake_phri.station.scenario import Ros1Transport, Scenario, ScenarioError
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -138,14 +139,34 @@ def main(args: argparse.Namespace) -> int:
         "lcm_url": scenario.lcm.url,
         "control_period": scenario.control_period,
     }
+    bridge = None
+    if isinstance(scenario.transport, Ros1Transport):
+        try:
+            bridge = start_ros_bridge(scenario, args.log)
+        except BridgeStartError as err:
+            return _fail(f"{err}; nothing was sent", err.code)
+        except KeyboardInterrupt:
+            return _fail("interrupted while the ROS bridge started; nothing was sent",
+                         EXIT_INTERRUPTED)
+        meta.update(transport="ros1", topic_map=scenario.transport.topic_map,
+                    bag=str(bridge.bag or ""))
     log = DecisionLog(args.log, meta)
+    if bridge is not None:
+        bridge.attach(log)
     print(
         f"run-hardware: waiting up to {scenario.lcm.first_status_timeout:g} s for the robot on "
         f"{scenario.lcm.status_channel} ({scenario.lcm.url}), then {args.duration:g} s "
         f"with {source}",
         flush=True,
     )
-    result = run_on_robot(scenario, controller, lcm, log, args.duration)
+    try:
+        result = run_on_robot(scenario, controller, lcm, log, args.duration,
+                              before_close=bridge.stop if bridge is not None else None)
+    finally:
+        if bridge is not None:
+            bridge.stop()
+    if bridge is not None and bridge.bag is not None:
+        bag_the_run_log(args.log, bridge.bag)
     if result.outcome != "done":
         return _fail(result.describe(scenario), EXIT_CODES[result.outcome])
     print(f"run-hardware: {result.describe(scenario)}", flush=True)
