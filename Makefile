@@ -12,7 +12,17 @@ export OPENBLAS_NUM_THREADS ?= 1
 # (a venv shared by two worktrees points at the one that installed last).
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: demo test lint bench diagrams notebooks scene clean
+.PHONY: demo test lint bench diagrams notebooks scene clean ros
+
+# ROS 1 from Debian's packages (the ROS transport, the fake PR2 and their tests; docs/pr2.md).
+ROS_PACKAGES := ros-core python3-rospy python3-tf2-ros python3-rosbag python3-genpy \
+	python3-genmsg python3-geometry-msgs python3-std-msgs python3-tf2-msgs
+
+ros:
+	command -v rosmaster >/dev/null 2>&1 && [ -d /usr/lib/python3/dist-packages/tf2_ros ] \
+	  || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	       $(ROS_PACKAGES); } \
+	  || echo "warning: ROS 1 not installed (the ROS transport and its tests need it)" >&2
 
 $(STAMP): pyproject.toml
 	command -v dot >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq graphviz; } \
@@ -28,7 +38,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check drake_phri tests bench
 
-test: lint
+test: lint ros
 	$(PY) -m pytest -q
 
 # The notebooks, stored executed (tests/test_notebooks.py checks they are).
