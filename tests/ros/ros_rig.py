@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -17,20 +16,13 @@ import xmlrpc.client
 from contextlib import contextmanager
 from pathlib import Path
 
-from drake_phri.hardware.ros.rosenv import ros_available, subprocess_env
+from drake_phri.hardware.ros import master
+from drake_phri.hardware.ros.bridge_checks import master_answers, master_proxy  # noqa: F401
+from drake_phri.hardware.ros.master import RosMaster, free_port  # noqa: F401 (for the tests)
+from drake_phri.hardware.ros.rosenv import ros_available
 
 REPO = Path(__file__).resolve().parents[2]
 ROS_OK = ros_available()
-
-
-def free_port() -> int:
-    """A TCP port nothing listens on now (never ROS's fixed 11311)."""
-    while True:
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
-        if port != 11311:
-            return port
 
 
 def wait_for(condition, timeout: float, interval: float = 0.02) -> bool:
@@ -43,65 +35,21 @@ def wait_for(condition, timeout: float, interval: float = 0.02) -> bool:
     return bool(condition())
 
 
-def master_answers(uri: str) -> bool:
-    try:
-        code, _, _ = xmlrpc.client.ServerProxy(uri).getPid("/drake_phri_test")
-    except (OSError, xmlrpc.client.Error):
-        return False
-    return code == 1
-
-
 def topic_types(uri: str) -> dict[str, str]:
     """{topic: type} of every published topic the master knows."""
     try:
-        code, _, types = xmlrpc.client.ServerProxy(uri).getTopicTypes("/drake_phri_test")
+        code, _, types = master_proxy(uri).getTopicTypes("/drake_phri_test")
     except (OSError, xmlrpc.client.Error):
         return {}
     return dict(types) if code == 1 else {}
 
 
 def ros_env(uri: str, home: Path) -> dict:
-    env = subprocess_env()
-    env.update(
-        ROS_MASTER_URI=uri,
-        ROS_IP="127.0.0.1",
-        ROS_HOME=str(home),
-        ROS_LOG_DIR=str(home / "log"),
-        DRAKE_ALLOW_NETWORK="lcm:meshcat",
-        PYTHONUNBUFFERED="1",
-        PYTHONPATH=os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]),
-    )
-    env.pop("ROS_HOSTNAME", None)
+    """The ROS environment for a test's subprocesses, with this checkout importable."""
+    env = master.ros_env(uri, str(home))
+    env.update(DRAKE_ALLOW_NETWORK="lcm:meshcat", PYTHONUNBUFFERED="1",
+               PYTHONPATH=os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]))
     return env
-
-
-class RosMaster:
-    """A rosmaster process on a free port; stop() kills it (also mid-test)."""
-
-    def __init__(self, home: Path):
-        self.home = home
-        self.port = free_port()
-        self.uri = f"http://127.0.0.1:{self.port}/"
-        self.env = ros_env(self.uri, home)
-        self.process: subprocess.Popen | None = None
-
-    def start(self) -> RosMaster:
-        self.process = subprocess.Popen(
-            ["rosmaster", "--core", "-p", str(self.port)],
-            env=self.env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        if not wait_for(lambda: master_answers(self.uri), 30.0):
-            self.stop()
-            raise RuntimeError(f"rosmaster on port {self.port} did not answer")
-        return self
-
-    def stop(self) -> None:
-        if self.process is not None and self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGKILL)
-            self.process.wait()
 
 
 def python_module(module: str, *args: str, env: dict, **kwargs) -> subprocess.Popen:
