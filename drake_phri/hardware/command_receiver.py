@@ -16,6 +16,7 @@ from drake_phri.learning.actions import check_max_velocity
 from drake_phri.systems import ports
 
 LOGGER = logging.getLogger("drake_phri.robot")
+COMMAND_RECEIVED = "command_received"  # output: 1 once a valid command has arrived
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,7 @@ class PhriCommandReceiver(LeafSystem):
     Output port:
       ee_velocity_command (3): [x_dot, z_dot, theta_dot] (m/s, m/s, rad/s), base frame:
         the latest valid command, or zero when none arrived for `command_timeout` s.
+      command_received (1): 1 once a valid command has arrived (the run has started).
     Every `period` s each new message is decoded and validated (type, entry names,
     finite, |value| <= max_velocity, utime later than the last valid one while the
     stream is live); an invalid one is dropped and logged (logger "drake_phri.robot").
@@ -59,6 +61,13 @@ class PhriCommandReceiver(LeafSystem):
             3,
             self._calc,
             {self.time_ticket(), self.abstract_state_ticket(self._state_index)},
+        )
+
+        self.DeclareVectorOutputPort(
+            COMMAND_RECEIVED,
+            1,
+            self._calc_received,
+            {self.abstract_state_ticket(self._state_index)},
         )
 
     def command_state(self, context: Context) -> CommandState:
@@ -99,6 +108,9 @@ class PhriCommandReceiver(LeafSystem):
                 LOGGER.info("t=%.3f commands resumed", t)
             current = replace(current, timed_out=timed_out)
         state.get_mutable_abstract_state(self._state_index).set_value(current)
+
+    def _calc_received(self, context: Context, output: BasicVector) -> None:
+        output.SetAtIndex(0, float(self.command_state(context).receipt_time > -math.inf))
 
     def _calc(self, context: Context, output: BasicVector) -> None:
         current = self.command_state(context)

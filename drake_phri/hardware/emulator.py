@@ -10,7 +10,8 @@ hardware scenario) can be exercised without the PR2.
 
 The simulated station is built from the same scenario with `hardware` off (the human
 partner and the vision as the scenario sets them); its `sim_goal` input, where it has
-one, gets the scenario's goal schedule.
+one, gets the scenario's goal schedule counted from the first command received
+(GoalFromStart: the runner's t = 0), so the partner and the runner step together.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ from pydrake.systems.lcm import (
     PySerializer,
 )
 
-from drake_phri.hardware.command_receiver import PhriCommandReceiver
+from drake_phri.hardware.command_receiver import COMMAND_RECEIVED, PhriCommandReceiver
+from drake_phri.hardware.goal_from_start import STARTED, GoalFromStart
 from drake_phri.hardware.hardware_station import (
     add_scenario_argument,
     bus_open_error,
@@ -116,10 +118,9 @@ def make_robot_emulator(
         )
         builder.Connect(sender.GetOutputPort(port), publisher.get_input_port())
 
-    if station.HasInputPort(ports.SIM_GOAL):
-        from drake_phri.station.policy_side import make_goal_source
-
-        goal = builder.AddNamedSystem("goal", make_goal_source(scenario.goal_steps))
+    if station.HasInputPort(ports.SIM_GOAL):  # the partner's goal, from the run's start
+        goal = builder.AddNamedSystem("goal", GoalFromStart(scenario.goal_steps))
+        builder.Connect(receiver.GetOutputPort(COMMAND_RECEIVED), goal.GetInputPort(STARTED))
         builder.Connect(goal.get_output_port(), station.GetInputPort(ports.SIM_GOAL))
     diagram = builder.Build()
     diagram.set_name("robot_emulator")
