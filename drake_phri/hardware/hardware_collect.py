@@ -15,6 +15,7 @@ moved for another time than the model assumes. `summaries` says how many per run
 
 from __future__ import annotations
 
+import atexit
 import logging
 import tempfile
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ from drake_phri.hardware.hardware_loop import run_on_robot
 from drake_phri.hardware.hardware_station import validate_lcm_config
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.station import Policy, Station
-from drake_phri.station.scenario import Scenario
+from drake_phri.station.scenario import Ros1Transport, Scenario
 
 LOGGER = logging.getLogger("drake_phri.hardware")
 MAX_PERIOD_ERROR = 0.2  # a transition whose wall-clock period is off by more is dropped
@@ -91,6 +92,28 @@ class HardwareDataStation(Station):
         self.log_dir = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp())
         self.log_paths: list[Path] = []
         self.summaries: list[CollectSummary] = []
+        self._bridge = None  # the ROS bridge of a !Ros1Transport scenario, once started
+
+    def _ros_bridge(self):
+        """With a !Ros1Transport scenario, the ROS bridge, started at the first collection
+        and kept between them (it sends nothing while no twist comes); None otherwise."""
+        if not isinstance(self.scenario.transport, Ros1Transport):
+            return None
+        if self._bridge is None:
+            from drake_phri.hardware.ros_side import BridgeStartError, start_ros_bridge
+
+            try:
+                self._bridge = start_ros_bridge(self.scenario, self.log_dir / "ros_bridge.npz")
+            except BridgeStartError as err:
+                raise RobotUnavailableError(f"the ROS bridge did not start: {err}") from None
+            atexit.register(self.close)
+        return self._bridge
+
+    def close(self) -> None:
+        """Stops the ROS bridge, if one was started (the controller holds)."""
+        if self._bridge is not None:
+            self._bridge.stop()
+            self._bridge = None
 
     def collect(
         self, policy: Policy, num_steps: int, *, seed: int = 0, episode: int = 0
@@ -111,9 +134,14 @@ class HardwareDataStation(Station):
         controller = QPolicySystem(policy, period)
         path = self.log_dir / f"collect_episode{episode:03d}.npz"
         meta = {"scenario": self.scenario.name, "episode": episode, "seed": seed}
+        bridge = self._ros_bridge()
         log = DecisionLog(path, meta)
+        if bridge is not None:
+            bridge.attach(log)
+        before_close = (lambda: bridge.attach(None)) if bridge is not None else None
         result = run_on_robot(
-            self.scenario, controller, self.lcm, log, (num_steps + 1) * period + 0.5 * period
+            self.scenario, controller, self.lcm, log, (num_steps + 1) * period + 0.5 * period,
+            before_close=before_close,
         )
         self.log_paths.append(path)
         if result.outcome in ("no_robot", "robot_silent", "force_stop"):

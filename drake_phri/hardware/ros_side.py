@@ -148,10 +148,14 @@ class RosBridgeProcess:
             log = self.log
         log.add_event({"t": log.wall_time(), **event})
 
-    def attach(self, log: DecisionLog) -> None:
-        """From now on the bridge's events go into `log` (t = the log's wall clock, s)."""
+    def attach(self, log: DecisionLog | None) -> None:
+        """From now on the bridge's events go into `log` (t = the log's wall clock, s);
+        None: kept until the next log is attached (between collections)."""
         with self._lock:
-            self.log, pending, self.pending = log, self.pending, []
+            self.log = log
+            if log is None:
+                return
+            pending, self.pending = self.pending, []
         for event in pending:
             log.add_event({"t": log.wall_time(), **event})
 
