@@ -146,7 +146,8 @@ class RosBridgeProcess:
                 self.pending.append(event)
                 return
             log = self.log
-        log.add_event({"t": log.wall_time(), **event})
+        now = log.wall_time()
+        log.add_event({"t": now, "wall_time": now, **event})
 
     def attach(self, log: DecisionLog | None) -> None:
         """From now on the bridge's events go into `log` (t = the log's wall clock, s);
@@ -157,7 +158,8 @@ class RosBridgeProcess:
                 return
             pending, self.pending = self.pending, []
         for event in pending:
-            log.add_event({"t": log.wall_time(), **event})
+            now = log.wall_time()
+            log.add_event({"t": now, "wall_time": now, **event})
 
     def stop(self) -> int | None:
         """SIGTERM (the bridge stops publishing at once), then SIGKILL after
