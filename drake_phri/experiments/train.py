@@ -3,6 +3,7 @@
   drake-phri train --scenario diagrams/sim_equal_partner.yaml --iterations 5 --out runs/demo
   drake-phri train ... --config my_learning.yaml      # LearningConfig keys (+ `collection:`)
   drake-phri train ... --resume                        # continue after an interrupt
+  drake-phri train ... --data runs/pr2.npz runs/ros.bag  # iteration 0 learns from run logs
 
 Output folder (every file written atomically; .npz with allow_pickle=False + JSON):
   iter_NNN/collected.npz      the transitions collected in iteration NNN
@@ -20,6 +21,10 @@ Output folder (every file written atomically; .npz with allow_pickle=False + JSO
 derive from the config's seed and the iteration number, so a resumed run ends with the
 same artifacts as an uninterrupted one.
 
+--data PATH...: the transitions of these robot run logs (run-hardware .npz, a ROS run's
+.bag) are iteration 0's data, in place of its exploration run (train_data.py); metadata
+records them (`data`), a resume does not load them again and refuses other data.
+
 The training scenario needs a partner that shares the task: a scenario whose human.role is
 `!EqualPartner` (e.g. diagrams/sim_equal_partner.yaml); the robot-alone default works too.
 """
@@ -34,6 +39,12 @@ import time
 from pathlib import Path
 
 from drake_phri.experiments.collection import CollectionSettings, SimulatedStation
+from drake_phri.experiments.train_data import (
+    LoggedData,
+    LoggedDataStation,
+    RunLogDataError,
+    load_logged_data,
+)
 from drake_phri.learning import artifacts
 from drake_phri.learning.algorithm import Learner, LearnerState
 from drake_phri.learning.config import LearningConfig, config_from_dict, config_to_dict
@@ -155,6 +166,7 @@ class TrainingRun:
         config: LearningConfig,
         collection: CollectionSettings | None = None,
         progress=None,
+        data: LoggedData | None = None,
     ) -> None:
         # The scenario's period and xi (the learning layer has no scenario, so its config
         # carries copies, set here).
@@ -171,6 +183,9 @@ class TrainingRun:
             self.station = HardwareDataStation(scenario, log_dir=self.out / "hardware_logs")
         else:
             self.station = SimulatedStation(scenario, self.collection, progress)
+        self.data = data
+        if data is not None:  # iteration 0 learns from the run logs
+            self.station = LoggedDataStation(self.station, data.transitions)
         self.learner = Learner(config, self.station, progress)
         self.identity = {
             "config": config_to_dict(config),
@@ -195,6 +210,7 @@ class TrainingRun:
                 "iterations_done": 0,
                 "curve": [],
                 "status": "running",
+                **({"data": self.data.records} if self.data is not None else {}),
             }
             return LearnerState()
         if not resume:
@@ -209,8 +225,21 @@ class TrainingRun:
                     "resume with the same --scenario and --config (this version's defaults "
                     f"may differ from the run's), or move {self.out} away to start anew"
                 )
+        self._check_resumed_data(meta)
         self.meta = meta
         return self.load_state(int(meta["iterations_done"]))
+
+    def _check_resumed_data(self, meta: dict) -> None:
+        """A resume loads no --data (iteration 0 has it); if given, it must be the run's."""
+        if self.data is None:
+            return
+        made = [r.get("sha256") for r in meta.get("data") or []]
+        if made != self.data.fingerprint():
+            had = "other --data" if made else "no --data"
+            raise TrainingError(
+                f"{self.meta_path}: the run was made with {had}; resume with its --data "
+                "(or none: iteration 0 already holds it), or move the run away to start anew"
+            )
 
     def load_state(self, done: int) -> LearnerState:
         state = LearnerState(iteration=done, curve=list(self.meta["curve"]))
@@ -278,6 +307,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=None, help="LearningConfig YAML (default: defaults)")
     parser.add_argument("--seed", type=int, default=None, help="overrides the config's seed")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument(
+        "--data", nargs="+", default=None, metavar="LOG",
+        help="robot run logs (run-hardware .npz, a ROS run's .bag with its run log) whose "
+        "transitions are iteration 0's data, in place of its exploration run",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -289,6 +323,9 @@ def main(args: argparse.Namespace) -> int:
             raise TrainingError(f"--iterations must be >= 1, got {args.iterations}")
         scenario = load_scenario(args.scenario)
         config, collection = load_training_config(args.config)
+        data = None
+        if args.data:
+            data = load_logged_data(args.data, scenario.control_period)
         if args.seed is not None:
             config = dataclasses.replace(config, seed=args.seed)
         progress = None
@@ -296,9 +333,9 @@ def main(args: argparse.Namespace) -> int:
             from tqdm import tqdm
 
             progress = tqdm
-        run = TrainingRun(args.out, scenario, args.scenario, config, collection, progress)
+        run = TrainingRun(args.out, scenario, args.scenario, config, collection, progress, data)
         state = run.start_or_resume(args.resume)
-    except (TrainingError, ScenarioError, artifacts.ArtifactError) as err:
+    except (TrainingError, ScenarioError, artifacts.ArtifactError, RunLogDataError) as err:
         print(f"drake-phri train: {err}", file=sys.stderr)
         return 2
     if state.iteration >= args.iterations:
