@@ -193,6 +193,7 @@ def start_ros_bridge(scenario: Scenario, log_path: Path) -> RosBridgeProcess:
     except BaseException:
         bridge.stop()
         raise
+    print(f"run-hardware: the ROS bridge is ready (pid {bridge.process.pid})", flush=True)
     return bridge
 
 

@@ -34,7 +34,7 @@ from drake_phri.hardware.ros.bridge_checks import master_answers
 from drake_phri.hardware.ros.setpoints import SetpointStream
 from drake_phri.hardware.ros.topic_map import TopicMap
 
-EVENT_WINDOW = 1.0  # s: repeats of one event reason within this are folded into a count
+EVENT_WINDOW = 1.0  # s: a flood of one reason is listed once per window, then counted
 MASTER_CHECK_PERIOD = 0.5  # s
 
 
@@ -59,27 +59,47 @@ class BridgeConfig:
 
 
 class Events:
-    """The bridge's events as JSON lines on stdout, repeats folded per reason."""
+    """The bridge's events as JSON lines on stdout. A flood (fold=True: a message the
+    bridge refuses, at the sensor's rate) is listed once per EVENT_WINDOW s and counted:
+    a `folded` record says how many were not listed; a transition is always listed."""
 
     def __init__(self, stream=None):
         self.stream = stream if stream is not None else sys.stdout
         self.counts = {}  # reason -> every occurrence
-        self._last = {}  # reason -> (monotonic time printed, folded since)
+        self._windows = {}  # reason -> [window start (monotonic), not listed since]
         self._lock = threading.Lock()
 
-    def emit(self, reason: str, detail: str = "", **extra) -> None:
+    def emit(self, reason: str, detail: str = "", fold: bool = False) -> None:
         now = time.monotonic()
         with self._lock:
             self.counts[reason] = self.counts.get(reason, 0) + 1
-            printed, folded = self._last.get(reason, (-math.inf, 0))
-            if now - printed < EVENT_WINDOW:
-                self._last[reason] = (printed, folded + 1)
+            window = self._windows.get(reason)
+            if fold and window is not None and now - window[0] < EVENT_WINDOW:
+                window[1] += 1
                 return
-            self._last[reason] = (now, 0)
-            record = {"source": "ros_bridge", "reason": reason, "detail": detail,
-                      "bridge_time": time.time(), "folded": folded}
-            record.update(extra)
-            self.line({"event": record})
+            if window is not None and window[1]:
+                self._folded(reason, window[1])
+            if fold:
+                self._windows[reason] = [now, 0]
+            self._record(reason, detail)
+
+    def flush(self, final: bool = False) -> None:
+        """Lists the counts of floods whose window is over (all of them when final)."""
+        now = time.monotonic()
+        with self._lock:
+            for reason, window in self._windows.items():
+                if window[1] and (final or now - window[0] >= EVENT_WINDOW):
+                    self._folded(reason, window[1])
+                    window[1] = 0
+
+    def _folded(self, reason: str, count: int) -> None:
+        self._record("folded", f"{count} more '{reason}' events", kind=reason, count=count)
+
+    def _record(self, reason: str, detail: str, **extra) -> None:
+        record = {"source": "ros_bridge", "reason": reason, "detail": detail,
+                  "bridge_time": time.time()}
+        record.update(extra)
+        self.line({"event": record})
 
     def line(self, record: dict) -> None:
         self.stream.write(json.dumps(record) + "\n")
@@ -110,6 +130,7 @@ class RosBridge:
         self._d_dot = 0.0
         self._anchor = None  # (y, roll, yaw) held by the setpoints
         self._holding = "no twist yet"
+        self._last_stamp = None  # the last setpoint tick's ROS time
         self.sent = {"setpoints": 0, "status": 0, "wrench": 0, "ball": 0}
         self.bag = None
         if config.bag:
@@ -150,7 +171,7 @@ class RosBridge:
         self._record(self.topics.wrench.topic, msg)
         if msg.header.frame_id != self.topics.wrench.frame:
             self.events.emit("wrong_frame", f"wrench in '{msg.header.frame_id}', expected "
-                             f"'{self.topics.wrench.frame}': not forwarded")
+                             f"'{self.topics.wrench.frame}': not forwarded", fold=True)
             return
         with self._lock:
             self._wrenches.append((_utime(msg.header.stamp), self.wrench_in_s(msg)))
@@ -159,7 +180,7 @@ class RosBridge:
         self._record(self.topics.ball.topic, msg)
         if msg.header.frame_id != self.topics.ball.frame:
             self.events.emit("wrong_frame", f"ball in '{msg.header.frame_id}', expected "
-                             f"'{self.topics.ball.frame}': not forwarded")
+                             f"'{self.topics.ball.frame}': not forwarded", fold=True)
             return
         point = np.array([msg.point.x, msg.point.y, msg.point.z])
         if self.topics.ball.frame != self.topics.pose.base_frame:
@@ -179,7 +200,7 @@ class RosBridge:
         try:
             _, twist = wire.decode_twist_command(data, self.config.max_velocity)
         except wire.WireError as err:
-            self.events.emit("bad_command", str(err))
+            self.events.emit("bad_command", str(err), fold=True)
             return
         with self._lock:
             self._twist = (time.monotonic(), twist)
@@ -193,7 +214,7 @@ class RosBridge:
             t = self.buffer.lookup_transform(
                 self.topics.pose.base_frame, self.topics.pose.tool_frame, rospy.Time(0))
         except Exception as err:  # noqa: BLE001 (tf2: the transform went away)
-            self.events.emit("tf_lookup", f"{type(err).__name__}: {err}")
+            self.events.emit("tf_lookup", f"{type(err).__name__}: {err}", fold=True)
             return
         if t.header.stamp == self._pose_stamp:
             return
@@ -259,9 +280,14 @@ class RosBridge:
             return "no fresh twist from run-hardware"
         return ""
 
-    def tick_setpoint(self, now: float, dt: float) -> None:
+    def tick_setpoint(self, now: float) -> None:
+        """The next setpoint, stamped now; it moves by the twist over the time since the
+        last stamp, so its velocity between stamps never exceeds xi."""
         import rospy
 
+        stamp = rospy.Time.now()
+        last, self._last_stamp = self._last_stamp, stamp
+        dt = (stamp - last).to_sec() if last is not None else 1.0 / self.topics.command.rate
         reason = self.hold_reason(now)
         if reason:
             if not self._holding:
@@ -278,13 +304,13 @@ class RosBridge:
         setpoint = self.stream.step(twist, pose[1], dt)
         if setpoint is None:
             self.events.emit("lead_exceeded", "the measured pose left the setpoint's bound "
-                             "faster than xi: no setpoint, re-anchoring")
+                             "faster than xi: no setpoint, re-anchoring", fold=True)
             return
         if self._holding:
             self.events.emit("streaming", f"setpoints resume from the measured pose (after: "
                              f"{self._holding})")
             self._holding = ""
-        msg = self._pose_msg(setpoint, rospy.Time.now(), self._anchor)
+        msg = self._pose_msg(setpoint, stamp, self._anchor)
         msg.header.frame_id = self.topics.command.frame
         self.publisher.publish(msg)
         self.sent["setpoints"] += 1
@@ -323,11 +349,10 @@ class RosBridge:
             self.tick_pose: 1.0 / self.topics.pose.rate,
             self.tick_wrench: 1.0 / self.config.status_rate,
             self.tick_ball: self.config.ball_period,
-            self._tick_command: 1.0 / self.topics.command.rate,
+            self.tick_setpoint: 1.0 / self.topics.command.rate,
         }
         start = time.monotonic()
         due = {tick: start for tick in periods}
-        self._last_setpoint_tick = start
         while not self.stopping.is_set():
             if self.config.parent_pid and os.getppid() != self.config.parent_pid:
                 self.events.emit("parent_exited", "run-hardware is gone: stopping")
@@ -337,16 +362,14 @@ class RosBridge:
                 if now >= due[tick]:
                     tick(now)
                     due[tick] = max(due[tick] + period, now)  # late: skip, never catch up
+            self.events.flush()
             self.stopping.wait(max(0.0, min(due.values()) - time.monotonic()))
         self.stop()
-
-    def _tick_command(self, now: float) -> None:
-        dt, self._last_setpoint_tick = now - self._last_setpoint_tick, now
-        self.tick_setpoint(now, dt)
 
     def stop(self) -> None:
         """Publishes nothing more (the controller holds); closes the bag."""
         self.stopping.set()
+        self.events.flush(final=True)
         if self.bag is not None:
             self.bag.close()
 

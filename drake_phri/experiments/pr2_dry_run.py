@@ -1,7 +1,7 @@
 """The learned policy on the fake PR2 through ROS, beside the same policy on the
 emulated robot over LCM, on the same step-response trials (docs/pr2.md, "Dry run").
 
-    python -m drake_phri.hardware.pr2_dry_run --policy runs/demo/policy.npz --trials 5
+    python -m drake_phri.experiments.pr2_dry_run --policy runs/demo/policy.npz --trials 5
 
 Each trial is one goal step of experiments/trials.py (the ball at rest at d_start, the
 goal stepping to `goal` at --step-time, the trial's partner and vision seeds), written
@@ -185,7 +185,7 @@ def table(results: list[DryTrial]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m drake_phri.hardware.pr2_dry_run",
+    parser = argparse.ArgumentParser(prog="python -m drake_phri.experiments.pr2_dry_run",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy", type=Path, required=True)
     parser.add_argument("--trials", type=int, default=5)
