@@ -6,8 +6,10 @@ Every setpoint of every run is checked against the lead bound and xi (check_setp
 
 from __future__ import annotations
 
+import ast
 import os
 import signal
+import subprocess
 import threading
 
 import numpy as np
@@ -30,7 +32,7 @@ from ros_rig import ros_env, stop, wait_for
 
 from drake_phri.experiments.pr2_dry_run import log_outcome, policy_cost
 from drake_phri.hardware.decision_log import load_hardware_log
-from drake_phri.hardware.ros.bridge_checks import EXIT_NO_CONTROLLER
+from drake_phri.hardware.ros.bridge_checks import EXIT_AT_REST, EXIT_NO_CONTROLLER
 from drake_phri.hardware.runner import EXIT_INTERRUPTED, EXIT_SILENT
 
 
@@ -131,8 +133,10 @@ def test_faults_in_one_run_each_stop_the_setpoints_or_the_commands_and_are_logge
     assert code == EXIT_SILENT, out + err
     _, meta = load_hardware_log(log)
     assert meta["exit"] == "robot_silent"
+    assert bridge_events_complete(err, meta["events"])
     stale = {e["source"] for e in meta["events"][before:] if e["reason"] == "stale"}
-    assert stale == {"robot_status", "wrist_wrench", "ball_measurement"}, stale
+    # the bridge still reports the silent tracker's samples as dropouts (valid = 0)
+    assert stale == {"robot_status", "wrist_wrench"}, stale
     check_setpoints(log.with_suffix(".bag"))
 
 
@@ -156,6 +160,11 @@ def test_a_killed_bridge_sends_nothing_more_and_the_run_ends_silent(rig, ros_nod
     assert any(e["reason"] == "bridge_exited" for e in meta["events"]), meta["events"]
     # messages already in flight may land within a few ms; nothing is sent after that
     assert not [t for t in watch.times if t > killed_at + 0.05]
+    active = log.with_suffix(".bag.active")
+    assert active.is_file() and not log.with_suffix(".bag").exists()
+    subprocess.run(["rosbag", "reindex", str(active)], env=rig["env"], check=True,
+                   capture_output=True, timeout=120)
+    assert check_setpoints(active) > 10
 
 
 def test_sigint_stops_run_hardware_and_the_bridge_and_the_arm_holds(rig, ros_node):
@@ -174,6 +183,8 @@ def test_sigint_stops_run_hardware_and_the_bridge_and_the_arm_holds(rig, ros_nod
     assert "ros bridge: stopped" in err
     _, meta = load_hardware_log(log)
     assert meta["exit"] == "interrupted"
+    assert bridge_events_complete(err, meta["events"])
+    check_setpoints(log.with_suffix(".bag"))
     assert not wait_for(lambda: watch.count() > count, 1.0)  # nothing after the exit
     watch.close()
     assert all(t <= ended_at for t in watch.times)
@@ -201,3 +212,38 @@ def _stdout_lines(process):
         yield line
         if "bridge is ready" in line:
             return
+
+
+def test_a_wrench_at_rest_that_disagrees_with_the_plank_is_refused(rig, ros_node):
+    """The at-rest check: a topic map expecting 40 N at rest (the plank weighs ~11 N on
+    the wrist) stops the run before anything is sent."""
+    from drake_phri.station.scenario import load_scenario, save_scenario
+
+    topic_map = rig["folder"] / "heavy_plank_topics.yaml"
+    topic_map.write_text("wrench: {rest_force: 40.0, rest_tolerance: 5.0}\n")
+    scenario = load_scenario(rig["scenario"])
+    scenario.transport.topic_map = str(topic_map)
+    path = rig["folder"] / "heavy_plank.yaml"
+    save_scenario(scenario, path)
+    watch = SetpointWatch(ros_node)
+    code, out, err = finish(run_hardware(path, rig["folder"] / "rest.npz", rig["env"],
+                                         rig["policy"], 10.0), 120)
+    assert code == EXIT_AT_REST, out + err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "at rest" in lines[0] and "40 +- 5 N" in lines[0], err
+    assert watch.count() == 0
+    watch.close()
+
+
+def bridge_events_complete(stderr: str, events: list[dict]) -> bool:
+    """Every event the bridge counted (its closing line on stderr) is in the run log,
+    listed or counted in a `folded` record."""
+    line = next(x for x in stderr.splitlines() if x.startswith("ros bridge: stopped"))
+    counted = ast.literal_eval(line.split("events ", 1)[1].rstrip(")"))
+    logged: dict[str, int] = {}
+    for e in events:
+        if e.get("source") == "ros_bridge" and e["reason"] != "bridge_exited":
+            reason, n = (e["kind"], e["count"]) if e["reason"] == "folded" else (e["reason"], 1)
+            logged[reason] = logged.get(reason, 0) + n
+    assert logged == counted, (logged, counted)
+    return True
