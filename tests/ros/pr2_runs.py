@@ -90,13 +90,16 @@ def jsonl(log: Path) -> tuple[list[dict], list[dict]]:
     return rows, events
 
 
-def wait_for_event(log: Path, source: str, reason: str, after: int = 0,
+def wait_for_event(log: Path, source: str, reason: str | tuple[str, ...], after: int = 0,
                    timeout: float = 30.0) -> dict:
-    """The first event (source, reason) past the first `after` events of the log."""
+    """The first event (source, reason) past the first `after` events of the log
+    (reason: one, or a tuple of which any will do)."""
+    reasons = (reason,) if isinstance(reason, str) else reason
+
     def found():
         events = jsonl(log)[1][after:]
         return next((e for e in events if e.get("source") == source
-                     and e.get("reason") == reason), None)
+                     and e.get("reason") in reasons), None)
 
     assert wait_for(lambda: found() is not None, timeout), (
         f"no {source} {reason} event after event {after}: {jsonl(log)[1][after:]}")

@@ -18,10 +18,8 @@ No Drake here (docs/pr2.md): rospy, tf2_ros, numpy and lcm.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -31,10 +29,10 @@ import numpy as np
 
 from drake_phri.hardware.ros import frames, wire
 from drake_phri.hardware.ros.bridge_checks import master_answers
+from drake_phri.hardware.ros.bridge_events import Events
 from drake_phri.hardware.ros.setpoints import SetpointStream
 from drake_phri.hardware.ros.topic_map import TopicMap
 
-EVENT_WINDOW = 1.0  # s: a flood of one reason is listed once per window, then counted
 MASTER_CHECK_PERIOD = 0.5  # s
 
 
@@ -58,63 +56,19 @@ class BridgeConfig:
     parent_pid: int = 0  # exit when this process is gone (0: no parent to watch)
 
 
-class Events:
-    """The bridge's events as JSON lines on stdout. A flood (fold=True: a message the
-    bridge refuses, at the sensor's rate) is listed once per EVENT_WINDOW s and counted:
-    a `folded` record says how many were not listed; a transition is always listed."""
-
-    def __init__(self, stream=None):
-        self.stream = stream if stream is not None else sys.stdout
-        self.counts = {}  # reason -> every occurrence
-        self._windows = {}  # reason -> [window start (monotonic), not listed since]
-        self._lock = threading.Lock()
-
-    def emit(self, reason: str, detail: str = "", fold: bool = False) -> None:
-        now = time.monotonic()
-        with self._lock:
-            self.counts[reason] = self.counts.get(reason, 0) + 1
-            window = self._windows.get(reason)
-            if fold and window is not None and now - window[0] < EVENT_WINDOW:
-                window[1] += 1
-                return
-            if window is not None and window[1]:
-                self._folded(reason, window[1])
-            if fold:
-                self._windows[reason] = [now, 0]
-            self._record(reason, detail)
-
-    def flush(self, final: bool = False) -> None:
-        """Lists the counts of floods whose window is over (all of them when final)."""
-        now = time.monotonic()
-        with self._lock:
-            for reason, window in self._windows.items():
-                if window[1] and (final or now - window[0] >= EVENT_WINDOW):
-                    self._folded(reason, window[1])
-                    window[1] = 0
-
-    def _folded(self, reason: str, count: int) -> None:
-        self._record("folded", f"{count} more '{reason}' events", kind=reason, count=count)
-
-    def _record(self, reason: str, detail: str, **extra) -> None:
-        record = {"source": "ros_bridge", "reason": reason, "detail": detail,
-                  "bridge_time": time.time()}
-        record.update(extra)
-        self.line({"event": record})
-
-    def line(self, record: dict) -> None:
-        self.stream.write(json.dumps(record) + "\n")
-        self.stream.flush()
-
-
 class RosBridge:
     """The running bridge (after the start-up checks): call run() until stop()."""
 
-    def __init__(self, config: BridgeConfig, topics: TopicMap, lcm, buffer, events: Events):
+    def __init__(self, config: BridgeConfig, topics: TopicMap, lcm, buffer, events: Events,
+                 listener=None):
+        """buffer: a tf2_ros.Buffer that `listener` (its TransformListener, kept here)
+        fills; lcm: an lcm.LCM on config.lcm_url."""
         import rospy
         from geometry_msgs.msg import PointStamped, PoseStamped, WrenchStamped
 
         self.config, self.topics, self.lcm, self.buffer, self.events = (
             config, topics, lcm, buffer, events)
+        self.listener = listener
         self.stream = SetpointStream(config.max_velocity, topics.command.max_lead)
         self.stopping = threading.Event()
         self.master_ok = True
@@ -167,6 +121,12 @@ class RosBridge:
             R, p, [w.torque.x, w.torque.y, w.torque.z], [w.force.x, w.force.y, w.force.z])
         return self.topics.wrench.sign * np.concatenate([torque, force])
 
+    def take_wrenches(self) -> List[tuple]:
+        """The (utime, wrench in S) received since the last call (or tick_wrench)."""
+        with self._lock:
+            samples, self._wrenches = self._wrenches, []
+        return samples
+
     def _on_wrench(self, msg) -> None:
         self._record(self.topics.wrench.topic, msg)
         if msg.header.frame_id != self.topics.wrench.frame:
@@ -184,7 +144,11 @@ class RosBridge:
             return
         point = np.array([msg.point.x, msg.point.y, msg.point.z])
         if self.topics.ball.frame != self.topics.pose.base_frame:
-            point = self._in_base(point, self.topics.ball.frame)
+            try:
+                point = self._in_base(point, self.topics.ball.frame)
+            except Exception as err:  # noqa: BLE001 (tf2: the camera's frame not known now)
+                self.events.emit("tf_lookup", f"ball: {type(err).__name__}: {err}", fold=True)
+                return
         with self._lock:
             self._ball = (_utime(msg.header.stamp), point, time.monotonic())
 
@@ -233,8 +197,7 @@ class RosBridge:
 
     def tick_wrench(self, now: float) -> None:
         """The mean of the wrenches since the last tick, stamped with the newest."""
-        with self._lock:
-            samples, self._wrenches = self._wrenches, []
+        samples = self.take_wrenches()
         if not samples:
             return
         utime = samples[-1][0]

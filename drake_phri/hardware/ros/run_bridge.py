@@ -19,7 +19,8 @@ import time
 from typing import List, Optional
 
 from drake_phri.hardware.ros import bridge_checks as checks
-from drake_phri.hardware.ros.bridge import BridgeConfig, Events, RosBridge
+from drake_phri.hardware.ros.bridge import BridgeConfig, RosBridge
+from drake_phri.hardware.ros.bridge_events import Events
 from drake_phri.hardware.ros.topic_map import TopicMapError, load_topic_map, topic_map_dict
 
 
@@ -68,9 +69,7 @@ def _at_rest_forces(bridge: RosBridge, seconds: float) -> List[float]:
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         time.sleep(0.02)
-        with bridge._lock:
-            samples, bridge._wrenches = bridge._wrenches, []
-        forces.extend(float(np.linalg.norm(s[1][3:])) for s in samples)
+        forces.extend(float(np.linalg.norm(s[1][3:])) for s in bridge.take_wrenches())
     return forces
 
 
@@ -99,10 +98,9 @@ def start(args: argparse.Namespace, events: Events) -> RosBridge:
     rospy.init_node("drake_phri_bridge", anonymous=True, disable_signals=True)
     checks.check_controller(topics, args.start_timeout)
     buffer = tf2_ros.Buffer()
-    bridge_listener = tf2_ros.TransformListener(buffer)  # noqa: F841 (keeps tf flowing)
+    listener = tf2_ros.TransformListener(buffer)
     checks.check_frames(buffer, topics, args.start_timeout)
-    bridge = RosBridge(config, topics, bus, buffer, events)
-    bridge.listener = bridge_listener
+    bridge = RosBridge(config, topics, bus, buffer, events, listener)
     try:
         checks.check_at_rest(_at_rest_forces(bridge, topics.wrench.rest_time), topics)
     except checks.StartupError:
