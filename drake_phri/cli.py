@@ -26,6 +26,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("drake_phri.experiments.evaluate", "evaluate a policy against baselines"),
     "reproduce": ("drake_phri.experiments.reproduce", "reproduce the paper's experiments"),
     "emulate-robot": ("drake_phri.hardware.emulator", "simulated PR2 behind the LCM protocol"),
+    "emulate-pr2": (
+        "drake_phri.hardware.fake_pr2",
+        "simulated PR2 behind its own ROS 1 topics (a dry run)",
+    ),
     "run-hardware": ("drake_phri.hardware.runner", "run a policy against the LCM robot"),
     "validate-scenario": (
         "drake_phri.station.scenario_check",
