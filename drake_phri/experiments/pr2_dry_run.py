@@ -22,6 +22,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -81,6 +82,8 @@ def start_robot(kind: str, scenario: Path, env: dict, wrench_rate: float) -> sub
                 break
         else:
             raise RuntimeError(f"emulate-pr2 exited ({robot.wait()}) before it was ready")
+    # the rest of its output is read (and dropped) as it comes: a full pipe would block it
+    threading.Thread(target=robot.stdout.read, daemon=True).start()
     return robot
 
 

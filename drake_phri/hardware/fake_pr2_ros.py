@@ -42,7 +42,10 @@ FAULT_KINDS = (
 )
 START_ONLY = ("wrong_wrench_type",)  # the topic's type is fixed once it is advertised
 WRONG_WRENCH_FRAME = "l_gripper_palm_link"
-STAMP_OFFSETS = {"stamps_backwards": -2.0, "stamps_jump": 5.0}  # s, wrench and ball stamps
+# s, wrench and ball stamps. 0.5 s back: run-hardware rejects them until they pass the
+# last accepted stamp, within its silence timeout (1 s); 5 s ahead: rejected until three
+# consistent ones re-anchor the channel.
+STAMP_OFFSETS = {"stamps_backwards": -0.5, "stamps_jump": 5.0}
 CONTROLLERS = ("l_arm_controller", "r_arm_controller", "l_cart")
 CONTROLLER_STATES = ("stopped", "running", "running")
 # The lab's tf_echo l_force_torque_link -> l_gripper_tool_frame (PR2_ROS_FACTS.md): the

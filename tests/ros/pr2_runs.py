@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -55,8 +56,14 @@ def start_fake_pr2(scenario: Path, env: dict, *faults: str) -> subprocess.Popen:
                             text=True, start_new_session=True)
     for line in fake.stdout:
         if line.startswith("emulate-pr2: ready"):
+            drain(fake.stdout)
             return fake
     raise AssertionError(f"emulate-pr2 exited ({fake.wait()}) before it was ready")
+
+
+def drain(stream) -> None:
+    """Reads a child's pipe to its end in a thread, so the child never blocks on it."""
+    threading.Thread(target=lambda: stream.read(), daemon=True).start()
 
 
 def run_hardware(scenario: Path, log: Path, env: dict, policy: Path | None,

@@ -103,27 +103,34 @@ def test_faults_in_one_run_each_stop_the_setpoints_or_the_commands_and_are_logge
     run = run_hardware(rig["scenario"], log, rig["env"], rig["policy"], 120.0)
     try:
         wait_for_rows(log, 4)
-        # (fault, the evidence in the log: (source, reason)); each is cleared after
+        # (fault, the evidence in the log, (source, reason) each: what found the fault,
+        # then what the arm did about it); each fault is cleared once all of it is there
+        zero = ("safety_filter", ("STALE", "NON_FINITE"))  # run-hardware sends zero twists
+        hold = ("ros_bridge", "holding")  # the bridge sends no setpoints
         sequence = [
-            ("nan_pose", ("robot_status", "stale")),
-            ("inf_wrench", ("wrist_wrench", "non_finite")),
-            ("nan_ball", ("ball_measurement", "non_finite")),
-            ("wrong_wrench_frame", ("ros_bridge", "wrong_frame")),
-            ("stale_tf", ("ros_bridge", "holding")),
-            ("stamps_backwards", ("wrist_wrench", "old_utime")),
-            ("stamps_jump", ("wrist_wrench", "bad_utime")),
+            ("nan_pose", [("robot_status", "stale"), hold, zero]),
+            ("inf_wrench", [("wrist_wrench", "non_finite"), zero]),
+            ("nan_ball", [("ball_measurement", "non_finite")]),
+            ("wrong_wrench_frame", [("ros_bridge", "wrong_frame"), ("wrist_wrench", "stale"),
+                                    zero]),
+            ("stale_tf", [hold, ("robot_status", "stale"), zero]),
+            ("stamps_backwards", [("wrist_wrench", "old_utime"), ("wrist_wrench", "recovered")]),
         ]
-        seen = {}
-        for fault, (source, reason) in sequence:
+        for fault, evidence in sequence:
             before = len(jsonl(log)[1])
             inject(ros_node, fault)
-            seen[fault] = wait_for_event(log, source, reason, after=before)
-            before = len(jsonl(log)[1])
+            for source, reason in evidence:
+                wait_for_event(log, source, reason, after=before)
             inject(ros_node, "clear")
             rows = len(jsonl(log)[0])
             # recovered: decisions go out again (a row whose command passed, status OK)
             assert wait_for(lambda n=rows: any(
                 r["safety_status"][0] == 0 for r in jsonl(log)[0][n:]), 30.0), fault
+        # last, since the stamps' return from 5 s ahead is refused until the run ends
+        before = len(jsonl(log)[1])
+        inject(ros_node, "stamps_jump")
+        for reason in ("bad_utime", "reanchored"):
+            wait_for_event(log, "wrist_wrench", reason, after=before)
         before = len(jsonl(log)[1])
         inject(ros_node, "silent")
         code, out, err = finish(run, 60)
