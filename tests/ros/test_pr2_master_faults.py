@@ -21,10 +21,10 @@ from pr2_runs import (
     wait_for_event,
     wait_for_rows,
 )
-from ros_rig import RosMaster, ros_env, stop
+from ros_rig import RosMaster, free_port, ros_env, stop
 
 from drake_phri.hardware.decision_log import load_hardware_log
-from drake_phri.hardware.ros.bridge_checks import EXIT_WRONG_TYPE
+from drake_phri.hardware.ros.bridge_checks import EXIT_NO_MASTER, EXIT_NO_TOPIC, EXIT_WRONG_TYPE
 from drake_phri.hardware.runner import EXIT_TERMINATED
 
 
@@ -82,3 +82,33 @@ def test_the_master_killed_mid_run_stops_the_setpoints_then_sigterm_ends_the_run
     assert not after, f"{len(after)} setpoints after the master was lost"
     events = [json.loads(m.data) for _, m in bag_messages(bag, "/drake_phri/events")]
     assert any(e["reason"] == "master_lost" for e in events)
+
+
+def _quick_start(scenario_path, tmp_path, **transport):
+    """The scenario with a short start-up bound (each check waits this long)."""
+    from drake_phri.station.scenario import load_scenario, save_scenario
+
+    scenario = load_scenario(scenario_path)
+    scenario.transport.start_timeout = 2.0
+    for key, value in transport.items():
+        setattr(scenario.transport, key, value)
+    path = tmp_path / "quick.yaml"
+    save_scenario(scenario, path)
+    return path
+
+
+def test_no_master_and_missing_topics_are_refused_each_with_its_exit_code(private, tmp_path):
+    master, env, scenario = private
+    quick = _quick_start(scenario, tmp_path)
+    # a master with nothing on it: the F/T driver's topic is not there
+    code, out, err = finish(run_hardware(quick, tmp_path / "a.npz", env, None, 5.0), 120)
+    assert code == EXIT_NO_TOPIC, out + err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and TOPICS.wrench.topic in lines[0], err
+    # no master at all (the transport's master_uri overrides the environment)
+    nobody = f"http://127.0.0.1:{free_port()}/"
+    quick = _quick_start(scenario, tmp_path, master_uri=nobody)
+    code, out, err = finish(run_hardware(quick, tmp_path / "b.npz", env, None, 5.0), 120)
+    assert code == EXIT_NO_MASTER, out + err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and nobody in lines[0], err
