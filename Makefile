@@ -12,7 +12,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 # (a venv shared by two worktrees points at the one that installed last).
 export PYTHONPATH := $(CURDIR)$(if $(PYTHONPATH),:$(PYTHONPATH))
 
-.PHONY: demo test lint bench diagrams notebooks scene clean ros
+.PHONY: demo test lint bench diagrams notebooks scene clean ros setup
 
 # ROS 1 from Debian's packages (the ROS transport, the fake PR2 and their tests; docs/pr2.md).
 ROS_PACKAGES := ros-core python3-rospy python3-tf2-ros python3-rosbag python3-genpy \
@@ -31,6 +31,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,cluster]'
 	touch $(STAMP)
+
+# Only the set-up (the venv, graphviz, ROS 1): what the dry run of docs/pr2.md needs.
+setup: $(STAMP) ros
 
 demo: $(STAMP)
 	$(VENV)/bin/drake-phri reproduce --out out/report --scale demo
