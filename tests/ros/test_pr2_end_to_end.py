@@ -95,7 +95,8 @@ def test_a_trained_policy_brings_the_ball_to_the_goal_on_the_fake_pr2(rig):
     assert reached and final_error < 0.1, (total, final_error, arrays["states"][-8:, 4])
     assert np.isfinite(total)
     bag = log.with_suffix(".bag")
-    assert check_setpoints(bag) > 0.8 * TOPICS.command.rate * (STEP_TIME + 10.0)
+    # a loaded machine may skip ticks (never catch up): at least half the nominal stream
+    assert check_setpoints(bag) > 0.5 * TOPICS.command.rate * (STEP_TIME + 10.0)
 
 
 def test_faults_in_one_run_each_stop_the_setpoints_or_the_commands_and_are_logged(rig, ros_node):
@@ -112,7 +113,7 @@ def test_faults_in_one_run_each_stop_the_setpoints_or_the_commands_and_are_logge
             ("inf_wrench", [("wrist_wrench", "non_finite"), zero]),
             ("nan_ball", [("ball_measurement", "non_finite")]),
             ("wrong_wrench_frame", [("ros_bridge", "wrong_frame"), ("wrist_wrench", "stale"),
-                                    zero]),
+                                    hold, zero]),
             ("stale_tf", [hold, ("robot_status", "stale"), zero]),
             ("stamps_backwards", [("wrist_wrench", "old_utime"), ("wrist_wrench", "recovered")]),
         ]

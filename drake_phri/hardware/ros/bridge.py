@@ -77,6 +77,7 @@ class RosBridge:
         self._pose = None  # (monotonic time of a new transform, pose, position, rotation)
         self._pose_stamp = None
         self._wrenches: List[tuple] = []  # (utime, [tx..fz] in S) since the last send
+        self._wrench_time = -math.inf  # monotonic time of the last wrench in its frame
         self._ball = None  # (utime, point in base) of the newest point
         self._ball_sent = None  # utime of the last point sent
         self._ball_last = None  # (utime, d) of the last valid sample, for d_dot
@@ -135,6 +136,7 @@ class RosBridge:
             return
         with self._lock:
             self._wrenches.append((_utime(msg.header.stamp), self.wrench_in_s(msg)))
+            self._wrench_time = time.monotonic()
 
     def _on_ball(self, msg) -> None:
         self._record(self.topics.ball.topic, msg)
@@ -230,7 +232,7 @@ class RosBridge:
     def hold_reason(self, now: float) -> str:
         """Why no setpoint may go out now ("" = none)."""
         with self._lock:
-            twist, pose = self._twist, self._pose
+            twist, pose, wrench_time = self._twist, self._pose, self._wrench_time
         if self.stopping.is_set():
             return "stopping"
         if not self.master_ok:
@@ -239,6 +241,8 @@ class RosBridge:
             return "pose stale (no new tf transform)"
         if not np.all(np.isfinite(pose[1])):
             return "pose not finite"
+        if now - wrench_time > self.config.status_timeout:
+            return "wrench stale (no wrench in its frame)"
         if twist is None or now - twist[0] > self.config.command_timeout:
             return "no fresh twist from run-hardware"
         return ""
