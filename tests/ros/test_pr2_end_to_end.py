@@ -255,3 +255,30 @@ def bridge_events_complete(stderr: str, events: list[dict]) -> bool:
             logged[reason] = logged.get(reason, 0) + n
     assert logged == counted, (logged, counted)
     return True
+
+
+def test_training_collects_through_the_bridge_and_keeps_it_between_collections(rig, tmp_path):
+    """Algorithm 1's collection on a !Ros1Transport scenario (HardwareDataStation): the
+    bridge starts with the first collection, serves the next, and stops on close()."""
+    from drake_phri.hardware.hardware_collect import HardwareDataStation
+    from drake_phri.learning.policy import UCBPolicy
+    from drake_phri.station.scenario import load_scenario
+
+    scenario = load_scenario(rig["scenario"])
+    saved = dict(os.environ)
+    os.environ.update(rig["env"])  # the bridge finds the master as run-hardware's would
+    station = HardwareDataStation(scenario, log_dir=tmp_path)
+    try:
+        policy = UCBPolicy.load(rig["policy"])
+        first = station.collect(policy, 6, episode=0)
+        bridge = station._bridge
+        second = station.collect(policy, 6, episode=1)
+        assert station._bridge is bridge and bridge.process.poll() is None
+    finally:
+        station.close()
+        os.environ.clear()
+        os.environ.update(saved)
+    assert bridge.process.poll() == 0  # stopped in order
+    assert len(first) >= 4 and len(second) >= 4
+    _, meta = load_hardware_log(station.log_paths[0])
+    assert any(e["source"] == "ros_bridge" for e in meta["events"])
