@@ -11,7 +11,8 @@ then (the step size is |d* - d_start|).
                     the log, minus t_step; nan if it is outside at the end.
   steady_state_error  mean |d - d*| over the last `tail` seconds of the log.
   trial_return      sum over the control periods of c(s_k) (the task cost; lower is
-                    better), optionally discounted by gamma^k.
+                    better), optionally discounted by gamma^k; a period without an
+                    estimate (d NaN after a vision gap) is charged the last defined c.
   true_state_return the same sum on the true ball state: s_k with its delta_d, d and
                     d_dot replaced by the simulated ball's (true_states). The return
                     charges the estimate the robot saw, so a smoother velocity estimate
@@ -76,11 +77,23 @@ def steady_state_error(t, d, goal: float, tail: float = 3.0) -> float:
 
 
 def trial_return(states: np.ndarray, cost: QuadraticCost, gamma: float = 1.0) -> float:
-    """sum_k gamma^k c(s_k) over the logged states (7 columns) of one trial."""
+    """sum_k gamma^k c(s_k) over the logged states (7 columns) of one trial.
+
+    A period without a state estimate (the vision lost the ball for longer than its
+    hold time, so d is NaN) is charged the cost of the last period that had one: the task
+    is as far from done as it was last seen. Periods before the first estimate are not
+    charged; a log with no estimate at all has no return (NaN). So the return is defined
+    whenever the camera drops samples."""
     s = np.asarray(states, dtype=float)
     if s.ndim != 2 or s.shape[1] != 7:
         raise ValueError(f"metrics: states must be (K, 7), got {s.shape}")
     c = np.asarray(cost(s), dtype=float)
+    defined = np.isfinite(c)
+    if not defined.any():
+        return float("nan")
+    if not defined.all():
+        last = np.maximum.accumulate(np.where(defined, np.arange(len(c)), -1))
+        c = np.where(last >= 0, c[np.maximum(last, 0)], 0.0)
     return float(np.sum(c * gamma ** np.arange(len(c))))
 
 

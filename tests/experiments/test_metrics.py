@@ -133,3 +133,18 @@ def test_bad_inputs_are_named():
         settling_time([0, 0], [0.1, 0.2], 0.5, 0, 0.1)
     with pytest.raises(ValueError, match="step size"):
         overshoot([0, 1], [0.5, 0.5], 0.5, 0, 0.5)
+
+
+def test_a_period_without_an_estimate_is_charged_the_last_defined_cost():
+    cost = QuadraticCost((1.0, 0.2, 0.0))
+    states = np.zeros((6, 7))
+    states[:, 3] = [np.nan, 0.3, 0.2, np.nan, np.nan, 0.1]  # delta_d; NaN: no estimate
+    states[:, 4] = states[:, 3] + 0.5
+    by_hand = 0.0 + 0.3**2 + 0.2**2 + 0.2**2 + 0.2**2 + 0.1**2  # the first is not charged
+    assert np.isclose(trial_return(states, cost), by_hand)
+    gamma = 0.5
+    weights = gamma ** np.arange(6)
+    expected = np.dot(weights, [0.0, 0.09, 0.04, 0.04, 0.04, 0.01])
+    assert np.isclose(trial_return(states, cost, gamma), expected)
+    states[:, 3:5] = np.nan  # no estimate at all: nothing to judge
+    assert np.isnan(trial_return(states, cost))
