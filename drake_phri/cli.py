@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "simulated PR2 behind its own ROS 1 topics (a dry run)",
     ),
     "run-hardware": ("drake_phri.hardware.runner", "run a policy against the LCM robot"),
+    "log-to-bag": ("drake_phri.hardware.log_to_bag", "a run-hardware log as a ROS bag"),
     "validate-scenario": (
         "drake_phri.station.scenario_check",
         "check scenario files; the arm's static load against its effort limits",
