@@ -38,19 +38,20 @@ MASTER_CHECK_PERIOD = 0.5  # s
 
 @dataclass
 class BridgeConfig:
-    """The LCM side and the task's facts (run-hardware passes them from the scenario)."""
+    """The LCM side and the task's facts: run-hardware passes each from the scenario
+    (ros_side.bridge_command), their one home; none has a default here."""
 
     lcm_url: str
-    command_channel: str = "PHRI_EE_TWIST_COMMAND"
-    status_channel: str = "PHRI_ROBOT_STATUS"
-    wrench_channel: str = "PHRI_WRIST_WRENCH"
-    ball_channel: str = "PHRI_BALL_MEASUREMENT"
-    max_velocity: Sequence[float] = (0.1, 0.1, 0.2)  # xi (m/s, m/s, rad/s)
-    command_timeout: float = 0.1  # s: an older twist is no twist (publish nothing)
-    status_timeout: float = 0.1  # s: an older pose is stale (publish nothing)
-    status_rate: float = 100.0  # Hz, the LCM wrench messages
-    ball_period: float = 0.25  # s, one LCM ball message per vision sample
-    plank_length: float = 1.0  # m, grip to grip (d = 1 at the partner's grip)
+    command_channel: str
+    status_channel: str
+    wrench_channel: str
+    ball_channel: str
+    max_velocity: Sequence[float]  # xi (m/s, m/s, rad/s)
+    command_timeout: float  # s: an older twist is no twist (publish nothing)
+    status_timeout: float  # s: an older pose or wrench is stale (publish nothing)
+    status_rate: float  # Hz, the LCM wrench messages
+    ball_period: float  # s, one LCM ball message per vision sample
+    plank_length: float  # m, grip to grip (d = 1 at the partner's grip)
     master_uri: str = ""
     bag: str = ""  # "" = no bag
     parent_pid: int = 0  # exit when this process is gone (0: no parent to watch)

@@ -1,8 +1,8 @@
 """`python -m drake_phri.hardware.ros.run_bridge`: the ROS bridge's command.
 
-run-hardware starts it itself for a `transport: !Ros1Transport` scenario; on a
-workstation whose ROS Python cannot run Drake (Noetic's Python 3.8) it is started by
-hand with the line `drake-phri run-hardware --print-bridge-command` prints (docs/pr2.md).
+run-hardware starts it for a `transport: !Ros1Transport` scenario and stops it at the
+end (drake_phri/hardware/ros_side.py builds its command line from the scenario), under
+transport.python where ROS's Python is not run-hardware's (Noetic's 3.8; docs/pr2.md).
 The start-up checks run first (bridge_checks.py: each failure is one line on stderr
 and its own exit status), then a `{"ready": ...}` line on stdout, then the bridge runs
 until SIGINT or SIGTERM (exit 0: it stops publishing at once, and the JT controller
@@ -25,21 +25,20 @@ from drake_phri.hardware.ros.topic_map import TopicMapError, load_topic_map, top
 
 
 def parser() -> argparse.ArgumentParser:
+    """The bridge's options: run-hardware gives each from the scenario."""
     p = argparse.ArgumentParser(prog="drake_phri.hardware.ros.run_bridge",
                                 description=__doc__.split("\n\n")[0])
-    d = BridgeConfig(lcm_url="")
     p.add_argument("--topic-map", default=None, help="topic map YAML (default: stock PR2)")
     p.add_argument("--lcm-url", required=True, help="udpm://GROUP:PORT?ttl=0 to run-hardware")
     for name in ("command", "status", "wrench", "ball"):
-        p.add_argument(f"--{name}-channel", default=getattr(d, f"{name}_channel"))
-    p.add_argument("--max-velocity", type=float, nargs=3, default=list(d.max_velocity),
+        p.add_argument(f"--{name}-channel", required=True, help="the scenario's lcm channel")
+    p.add_argument("--max-velocity", type=float, nargs=3, required=True,
                    help="xi (m/s, m/s, rad/s)")
     for name, unit in (("command_timeout", "s"), ("status_timeout", "s"),
                        ("status_rate", "Hz"), ("ball_period", "s"), ("plank_length", "m")):
-        p.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name),
-                       help=f"{unit} (default {getattr(d, name)})")
+        p.add_argument(f"--{name.replace('_', '-')}", type=float, required=True, help=unit)
     p.add_argument("--bag", default="", help="record every message in and out to this bag")
-    p.add_argument("--start-timeout", type=float, default=30.0,
+    p.add_argument("--start-timeout", type=float, required=True,
                    help="s for each start-up check (the master, topics, controller, tf)")
     p.add_argument("--parent-pid", type=int, default=0, help="exit when this process is gone")
     return p
