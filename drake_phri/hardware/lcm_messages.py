@@ -20,41 +20,34 @@ module needs the `drake` LCM types but not pydrake.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from drake import lcmt_force_torque, lcmt_robot_state
 
+from drake_phri.hardware.ros.wire import (  # noqa: F401 (this module's names, as before)
+    BALL_D_BOUNDS,
+    BALL_NAMES,
+    MAX_BALL_SPEED,
+    MAX_FORCE,
+    MAX_TORQUE,
+    MAX_UTIME,
+    POSE_BOUNDS,
+    POSE_NAMES,
+    REASONS,
+    TWIST_NAMES,
+    TWIST_TOLERANCE,
+)
 from drake_phri.learning.actions import check_max_velocity
 
 # The three status messages, robot -> controller, in this order: PhriStatusSender's output
 # ports, PhriStatusReceiver's channels (its events' `channel`, the run log's `source`).
 STATUS_MESSAGES = ("robot_status", "wrist_wrench", "ball_measurement")
 
-TWIST_NAMES = ("x_dot", "z_dot", "theta_dot")
-POSE_NAMES = ("x", "z", "theta")
-BALL_NAMES = ("d", "d_dot", "valid")
-
-# Plausibility bounds: a value outside them is a broken sensor or bridge, not a state.
-POSE_BOUNDS = ((-1.0, 2.0), (-1.0, 2.5), (-math.pi / 2, math.pi / 2))  # x, z (m), theta (rad)
-MAX_FORCE = 1000.0  # N, per axis
-MAX_TORQUE = 100.0  # N m, per axis
-BALL_D_BOUNDS = (-0.25, 1.25)  # scaled plank units; the plank is [0, 1]
-MAX_BALL_SPEED = 10.0  # 1/s
-MAX_UTIME = 2**62  # us; rejects garbage timestamps
-# float32 rounding of a twist exactly at its bound must not count as out of range.
-_TWIST_TOLERANCE = 1e-6
-
-REASONS = (
-    "truncated",  # fewer or more bytes than the type's encoding
-    "foreign_type",  # fingerprint of another LCM type
-    "wrong_fields",  # lcmt_robot_state with other entry names or count
-    "non_finite",  # NaN or inf
-    "out_of_range",  # outside the bounds above
-    "bad_utime",  # negative or absurd timestamp
-)
+# The entry names, the plausibility bounds (a value outside them is a broken sensor or
+# bridge, not a state) and the rejection reasons have one home, the Drake-free codec the
+# ROS bridge uses (ros/wire.py); this module applies them with Drake's lcmt types.
 
 
 class MessageError(ValueError):
@@ -151,7 +144,7 @@ def decode_twist_command(data: bytes, max_velocity: Sequence[float]) -> Decoded:
     """Validates a command; |component| must not exceed max_velocity (xi)."""
     decoded = _decode_named(data, TWIST_NAMES, "twist command")
     xi = check_max_velocity(max_velocity, "decode_twist_command")
-    bounds = [(-(b + _TWIST_TOLERANCE), b + _TWIST_TOLERANCE) for b in xi]
+    bounds = [(-(b + TWIST_TOLERANCE), b + TWIST_TOLERANCE) for b in xi]
     _check_bounds(decoded.values, bounds, TWIST_NAMES, "twist command")
     return Decoded(decoded.utime, np.clip(decoded.values, -xi, xi))
 

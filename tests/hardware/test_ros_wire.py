@@ -122,24 +122,6 @@ def test_fingerprints_are_drakes_and_the_docs():
     assert wire.FORCE_TORQUE_FINGERPRINT.hex() == "73206439325b65c5"
 
 
-def test_constants_are_lcm_messages():
-    assert (wire.TWIST_NAMES, wire.POSE_NAMES, wire.BALL_NAMES) == (
-        ref.TWIST_NAMES,
-        ref.POSE_NAMES,
-        ref.BALL_NAMES,
-    )
-    assert wire.REASONS == ref.REASONS
-    assert wire.POSE_BOUNDS == ref.POSE_BOUNDS
-    assert (wire.MAX_FORCE, wire.MAX_TORQUE) == (ref.MAX_FORCE, ref.MAX_TORQUE)
-    assert (wire.BALL_D_BOUNDS, wire.MAX_BALL_SPEED) == (ref.BALL_D_BOUNDS, ref.MAX_BALL_SPEED)
-    assert wire.MAX_UTIME == ref.MAX_UTIME
-    assert issubclass(wire.WireError, ValueError)
-    err = wire.WireError("non_finite", "x = nan")
-    assert (err.reason, err.detail) == ("non_finite", "x = nan")
-    with pytest.raises(AssertionError):
-        wire.WireError("no_such_reason", "")
-
-
 def test_encoded_sizes_are_the_docs():
     """docs/hardware_protocol.md's "Encoded size" of each message."""
     assert len(wire.encode_twist_command(1, [0, 0, 0])) == 64

@@ -31,14 +31,14 @@ WRENCH_NAMES = ("tx", "ty", "tz", "fx", "fy", "fz")  # the project's order
 ROBOT_STATE_FINGERPRINT = bytes.fromhex("84cfb1722d58bd59")
 FORCE_TORQUE_FINGERPRINT = bytes.fromhex("73206439325b65c5")
 
-# lcm_messages' plausibility bounds (the test checks they are the same).
+# The plausibility bounds of every status message (lcm_messages.py reads them here).
 POSE_BOUNDS = ((-1.0, 2.0), (-1.0, 2.5), (-math.pi / 2, math.pi / 2))  # x, z (m), theta (rad)
 MAX_FORCE = 1000.0  # N, per axis
 MAX_TORQUE = 100.0  # N m, per axis
 BALL_D_BOUNDS = (-0.25, 1.25)  # scaled plank units; the plank is [0, 1]
 MAX_BALL_SPEED = 10.0  # 1/s
 MAX_UTIME = 2**62  # us
-_TWIST_TOLERANCE = 1e-6  # float32 rounding of a twist exactly at its bound
+TWIST_TOLERANCE = 1e-6  # float32 rounding of a twist exactly at its bound
 
 REASONS = (
     "truncated",  # fewer or more bytes than the type's encoding
@@ -203,7 +203,7 @@ def decode_twist_command(data: bytes, max_velocity: Sequence[float]) -> Decoded:
     returns (utime, twist clipped to [-xi, xi])."""
     decoded = _decode_named(data, TWIST_NAMES, "twist command")
     xi = check_max_velocity(max_velocity)
-    bounds = [(-(b + _TWIST_TOLERANCE), b + _TWIST_TOLERANCE) for b in xi]
+    bounds = [(-(b + TWIST_TOLERANCE), b + TWIST_TOLERANCE) for b in xi]
     _check_bounds(decoded.values, bounds, TWIST_NAMES, "twist command")
     return Decoded(decoded.utime, np.clip(decoded.values, -xi, xi))
 
