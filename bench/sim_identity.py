@@ -11,8 +11,14 @@ and trials do) for --duration s with the PD and with the passive controller and 
 the largest absolute difference against the stored one, and exits 1 when any exceeds
 --tolerance (default 1e-9) or a shape differs.
 
+`--forward-model PATH` wires a fitted forward model (and its monitor) into the loops and
+leaves its own log arrays and states out of the comparison: compared against a
+reference written without it, it shows the model changes nothing else.
+
 Usage: .venv/bin/python bench/sim_identity.py --write out/sim_reference.npz
        .venv/bin/python bench/sim_identity.py --compare out/sim_reference.npz
+       .venv/bin/python bench/sim_identity.py --compare out/sim_reference.npz \
+           --forward-model runs/demo/iter_002/forward_model.npz
 """
 
 from __future__ import annotations
@@ -25,17 +31,42 @@ import numpy as np
 
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "lcm:meshcat")
 
-from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator  # noqa: E402
+from drake_phri.experiments.closed_loop import (  # noqa: E402
+    FORWARD_MODEL_LOG_FIELDS,
+    build_closed_loop,
+    make_simulator,
+)
 from drake_phri.station.scenario import load_scenario  # noqa: E402
 from drake_phri.systems import ports  # noqa: E402
 
 CONTROLLERS = ("pd", "passive")
+# The systems a forward model adds (station/forward_model_side.py): not compared.
+FORWARD_MODEL_SYSTEMS = ("forward_model", "model_monitor", "hold_predicted_mean",
+                         "hold_predicted_std")
 
 
-def run(scenario_path: str, controller: str, duration: float) -> dict[str, np.ndarray]:
+def _discrete_state(loop, context) -> np.ndarray:
+    """Every discrete state of the diagram in its order, the forward model's left out."""
+    parts = []
+    for system in loop.diagram.GetSystems():
+        if system.get_name() in FORWARD_MODEL_SYSTEMS:
+            continue
+        sub = system.GetMyContextFromRoot(context)
+        parts += [np.asarray(sub.get_discrete_state(i).value(), dtype=float)
+                  for i in range(sub.num_discrete_state_groups())]
+    return np.concatenate(parts)
+
+
+def run(scenario_path: str, controller: str, duration: float,
+        forward_model_path: str | None = None) -> dict[str, np.ndarray]:
     """The arrays of one closed-loop run, keys prefixed by the controller's name."""
     scenario = load_scenario(scenario_path)
-    loop = build_closed_loop(scenario, controller)
+    model = None
+    if forward_model_path is not None:
+        from drake_phri.learning.forward_model import ForwardModel
+
+        model = ForwardModel.load(forward_model_path, scenario.control_period)
+    loop = build_closed_loop(scenario, controller, forward_model=model)
     simulator = make_simulator(loop)
     simulator.Initialize()
     context = simulator.get_context()
@@ -50,15 +81,11 @@ def run(scenario_path: str, controller: str, duration: float) -> dict[str, np.nd
         wrenches.append(np.array(human_wrench.Eval(station_context)))
     simulator.AdvancePendingEvents()
     log = loop.log(context, events_done=True)
-    out = {f"{controller}/log/{name}": np.asarray(v, dtype=float) for name, v in log.items()}
+    out = {f"{controller}/log/{name}": np.asarray(v, dtype=float) for name, v in log.items()
+           if name not in FORWARD_MODEL_LOG_FIELDS}
     out[f"{controller}/plant_state"] = np.array(states)
     out[f"{controller}/human_wrench"] = np.array(wrenches)
-    out[f"{controller}/final_discrete_state"] = np.concatenate(
-        [
-            np.asarray(context.get_discrete_state(i).value(), dtype=float)
-            for i in range(context.num_discrete_state_groups())
-        ]
-    )
+    out[f"{controller}/final_discrete_state"] = _discrete_state(loop, context)
     out[f"{controller}/final_continuous_state"] = np.asarray(
         context.get_continuous_state_vector().CopyToVector(), dtype=float
     )
@@ -70,6 +97,7 @@ def main() -> int:
     parser.add_argument("--scenario", default="diagrams/sim_equal_partner.yaml")
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--tolerance", type=float, default=1e-9)
+    parser.add_argument("--forward-model", default=None, metavar="PATH")
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--write", metavar="PATH")
     group.add_argument("--compare", metavar="PATH")
@@ -77,7 +105,7 @@ def main() -> int:
 
     arrays: dict[str, np.ndarray] = {}
     for controller in CONTROLLERS:
-        arrays.update(run(args.scenario, controller, args.duration))
+        arrays.update(run(args.scenario, controller, args.duration, args.forward_model))
     if args.write:
         os.makedirs(os.path.dirname(os.path.abspath(args.write)), exist_ok=True)
         np.savez(args.write, **arrays)

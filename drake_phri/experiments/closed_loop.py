@@ -29,6 +29,12 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import VectorLogSink, ZeroOrderHold
 
 from drake_phri.learning.artifacts import atomic_write_bytes
+from drake_phri.learning.forward_model import ForwardModel
+from drake_phri.station.forward_model_side import (
+    ForwardModelSide,
+    add_forward_model,
+    add_predicted_ball_band,
+)
 from drake_phri.station.policy_side import (  # noqa: F401 (re-exported for callers)
     CONTROLLERS,
     add_policy_side,
@@ -44,6 +50,8 @@ from drake_phri.systems.sensorimotor_state import SensorimotorState
 STATION_LOG_PORTS = ports.STATION_OUTPUTS
 LOG_FIELDS = ("t", "s", "a", "true_ball_state", "human_force", "safety_status")
 """The arrays of a closed-loop log (see ClosedLoop.log), plus STATION_LOG_PORTS."""
+FORWARD_MODEL_LOG_FIELDS = ("predicted_mean", "predicted_std", "partner_changed", "miss_share")
+"""The arrays a loop with a forward model adds (see ClosedLoop.log)."""
 
 
 def parse_goal_steps(text: str) -> list[list[float]]:
@@ -76,6 +84,7 @@ class ClosedLoop:
     control_period: float
     loggers: dict[str, VectorLogSink] = field(default_factory=dict)
     scenario: Scenario | None = None
+    forward_model: ForwardModelSide | None = None
 
     def log(self, root_context: Context, events_done: bool = False) -> dict[str, np.ndarray]:
         """The closed loop's record, one row per control decision.
@@ -86,7 +95,10 @@ class ClosedLoop:
         ee_pose (3), wrist_wrench (6), ball_measurement (3), all as the controller saw
         them at t_k. The decision at the last logged tick t_n is in when the context
         is past t_n, or at t_n with its events handled (events_done, e.g. after
-        Simulator.AdvancePendingEvents(); simulate_closed_loop does that)."""
+        Simulator.AdvancePendingEvents(); simulate_closed_loop does that). With a
+        forward model: predicted_mean (7) and predicted_std (7), the prediction of s_k
+        made at t_{k-1} (nan in row 0), partner_changed (1) and miss_share (1), the
+        ModelMonitor after comparing s_k with it."""
         logs = {name: logger.FindLog(root_context) for name, logger in self.loggers.items()}
         t = np.asarray(logs["s"].sample_times(), dtype=float)
         n = max(len(t) - 1, 0)
@@ -107,12 +119,17 @@ def build_closed_loop(
     controller: str | System = "pd",
     goal_steps: Sequence[Sequence[float]] | None = None,
     meshcat: Meshcat | None = None,
+    forward_model: ForwardModel | None = None,
 ) -> ClosedLoop:
     """Station (sim or hardware, by scenario.hardware) wired to a controller.
 
     goal_steps overrides scenario.goal_steps. controller is 'passive', 'pd' or any
     LeafSystem with an input `state` (7) and an output `action` (3); a source with
-    one output (e.g. a ConstantVectorSource of an action) works too.
+    one output (e.g. a ConstantVectorSource of an action) works too. forward_model (a
+    fitted ForwardModel): predicts each period's outcome beside the loop, with the
+    ModelMonitor (station/forward_model_side.py) and, with `meshcat` on a simulated
+    station, the predicted ball drawn (add_predicted_ball_band); logged
+    (FORWARD_MODEL_LOG_FIELDS), never fed back.
     """
     from drake_phri.hardware.make_station import make_station
 
@@ -133,9 +150,18 @@ def build_closed_loop(
         sources["human_force"] = station.GetOutputPort(ports.SIM_HUMAN_WRENCH)
     for name in STATION_LOG_PORTS:
         sources[name] = station.GetOutputPort(name)
+    held = {"a"}  # the action is held by the controller itself
+    fm_side = None
+    if forward_model is not None:
+        fm_side = add_forward_model(builder, side, forward_model, scenario)
+        for name in FORWARD_MODEL_LOG_FIELDS:  # held by their holds and the monitor
+            sources[name] = getattr(fm_side, name)
+            held.add(name)
+        if meshcat is not None and station.HasOutputPort(ports.SIM_BODY_POSES):
+            add_predicted_ball_band(builder, station, fm_side, scenario, meshcat)
     loggers = {}
     for name, port in sources.items():
-        if name != "a":  # the action is held by the controller itself
+        if name not in held:
             hold = builder.AddNamedSystem(f"sample_{name}", ZeroOrderHold(period, port.size()))
             builder.Connect(port, hold.get_input_port())
             port = hold.get_output_port()
@@ -145,7 +171,7 @@ def build_closed_loop(
     diagram = builder.Build()
     diagram.set_name("closed_loop")
     return ClosedLoop(
-        diagram, station, side.controller, state, safety, period, loggers, scenario
+        diagram, station, side.controller, state, safety, period, loggers, scenario, fm_side
     )
 
 

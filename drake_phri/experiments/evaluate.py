@@ -11,14 +11,20 @@ std over trials of the overshoot (%), the settling time to the 5 % band (s; the 
 trials that never settled is shown), the steady-state error, the human's mean force on
 the plank (N) and the return (sum of c(s_k) after the step, lower is better); then per
 controller the arm joints that reached their effort limit, with the fraction of time at
-it (mean and largest over the trials; also in --out's "arm_saturation").
+it (mean and largest over the trials; also in --out's "arm_saturation"). With a forward
+model (--forward-model; by default the policy's own, from its training run) every trial
+logs its one-period-ahead prediction beside the outcome, and the end prints, per
+controller, the share of outcomes within 1 and 2 sigma of it, per modelled entry and
+overall, and in how many trials the partner monitor fired (--out's "forward_model").
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,7 +36,12 @@ from drake_phri.experiments.controllers import (
 from drake_phri.experiments.metrics import StepMetrics
 from drake_phri.experiments.trials import Controller, StepTrial, make_trials, run_trial
 from drake_phri.learning.costs import QuadraticCost
+from drake_phri.station.forward_model_side import FORWARD_MODEL_HELP
 from drake_phri.station.scenario import Scenario
+
+if TYPE_CHECKING:
+    from drake_phri.hardware.prediction_calibration import Calibration
+    from drake_phri.learning.forward_model import ForwardModel
 
 
 class EvaluateError(ValueError):
@@ -58,19 +69,55 @@ def evaluate_controllers(
     step_time: float = 1.0,
     progress=None,
     saturation: dict[str, list[np.ndarray]] | None = None,
+    forward_model: ForwardModel | None = None,
+    predictions: dict[str, list[tuple[Calibration, float]]] | None = None,
 ) -> dict[str, list[StepMetrics]]:
     """Every controller on every trial (trials.run_trial); {name: [StepMetrics per trial]}.
     saturation, when given, gets {name: [per-joint fraction of time at the effort limit,
-    per trial]}."""
+    per trial]}. forward_model: wired into every trial; predictions, when given, gets
+    {name: [(the trial's Calibration, the time the partner monitor fired or nan)]}."""
+    from drake_phri.hardware.prediction_calibration import log_calibration, monitor_fired_at
+
     results: dict[str, list[StepMetrics]] = {name: [] for name in controllers}
     jobs = [(name, t) for name in controllers for t in trials]
     it = progress(jobs, desc="trials") if progress else jobs
     for name, t in it:
-        result = run_trial(base, controllers[name], t, duration, step_time, cost)
+        result = run_trial(base, controllers[name], t, duration, step_time, cost,
+                           forward_model=forward_model)
         results[name].append(result.metrics.step)
         if saturation is not None and "arm_saturation" in result.log:
             saturation.setdefault(name, []).append(result.log["arm_saturation"])
+        if predictions is not None and forward_model is not None:
+            predictions.setdefault(name, []).append(
+                (log_calibration(result.log), monitor_fired_at(result.log))
+            )
     return results
+
+
+def summarize_predictions(
+    predictions: dict[str, list[tuple[Calibration, float]]],
+) -> tuple[dict[str, Calibration], dict[str, list[float]]]:
+    """Per controller: the trials' calibrations pooled, and the monitor's times (s, nan:
+    it did not fire) per trial."""
+    pooled, fired = {}, {}
+    for name, per_trial in predictions.items():
+        pooled[name] = functools.reduce(lambda a, b: a.merge(b), [c for c, _ in per_trial])
+        fired[name] = [t for _, t in per_trial]
+    return pooled, fired
+
+
+def format_monitor(fired: dict[str, list[float]]) -> str:
+    """One line per controller: in how many trials the partner monitor fired, and when."""
+    from drake_phri.systems import model_monitor as mm
+
+    lines = [f"partner monitor (miss share over the last {mm.WINDOW} periods > "
+             f"{mm.THRESHOLD:g}, outside {mm.SIGMAS:g} sigma in x, z, theta):"]
+    for name, times in fired.items():
+        t = np.asarray(times, dtype=float)
+        hit = t[np.isfinite(t)]
+        when = f", at t = {', '.join(f'{v:.2f}' for v in hit)} s" if hit.size else ""
+        lines.append(f"  {name:12s}fired in {hit.size} of {t.size} trials{when}")
+    return "\n".join(lines)
 
 
 def summarize_saturation(saturation: dict[str, list[np.ndarray]]) -> dict[str, dict]:
@@ -155,6 +202,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--baselines", default="pd,passive", help="comma-separated: pd, passive (or empty)"
     )
+    parser.add_argument("--forward-model", default=None, help=FORWARD_MODEL_HELP)
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -165,6 +213,7 @@ def main(args: argparse.Namespace) -> int:
 
     try:
         scenario_path, scenario, meta = _inputs(args)
+        model_path, model = _forward_model(args, scenario)
         controllers = {"learned": LearnedPolicy(str(args.policy))}
         for name in [b for b in args.baselines.split(",") if b]:
             controllers[name] = parse_baseline(name)
@@ -179,9 +228,10 @@ def main(args: argparse.Namespace) -> int:
         progress = tqdm
     trials = make_trials(args.trials, args.seed)
     saturation: dict[str, list[np.ndarray]] = {}
+    predictions: dict[str, list] = {}
     results = evaluate_controllers(
         scenario, controllers, trials, cost, args.duration, args.step_time, progress,
-        saturation,
+        saturation, model, predictions,
     )
     summary = summarize(results)
     saturation_summary = summarize_saturation(saturation)
@@ -189,6 +239,7 @@ def main(args: argparse.Namespace) -> int:
     print(format_table(summary))
     if saturation_summary:
         print(format_saturation_table(saturation_summary))
+    forward_model = _report_predictions(model_path, predictions)
     if args.out:
         from drake_phri.experiments.report_metrics import to_jsonable
 
@@ -200,8 +251,41 @@ def main(args: argparse.Namespace) -> int:
             "summary": summary,
             "arm_saturation": saturation_summary,
             "per_trial": {k: [m.as_dict() for m in v] for k, v in results.items()},
+            "forward_model": forward_model,
         }))
     return 0
+
+
+def _forward_model(args: argparse.Namespace, scenario: Scenario):
+    """(--forward-model's path or None, the loaded model or None); ArtifactError."""
+    from drake_phri.station.forward_model_side import load_forward_model, resolve_forward_model
+
+    path = resolve_forward_model(args.forward_model, args.policy)
+    return path, (load_forward_model(path, scenario) if path is not None else None)
+
+
+def _report_predictions(model_path, predictions: dict[str, list]) -> dict | None:
+    """Prints the forward model's calibration per controller and the monitor's line;
+    returns them for --out (None without a model)."""
+    if model_path is None:
+        print("forward model: none (--forward-model; the policy's run has none)")
+        return None
+    from drake_phri.hardware.prediction_calibration import format_calibration
+    from drake_phri.systems import model_monitor as mm
+
+    pooled, fired = summarize_predictions(predictions)
+    print(f"forward model {model_path}")
+    print(format_calibration(pooled))
+    print(format_monitor(fired))
+    return {
+        "path": str(model_path),
+        "calibration": {name: c.as_dict() for name, c in pooled.items()},
+        "monitor": {
+            "rule": {"window_periods": mm.WINDOW, "threshold": mm.THRESHOLD,
+                     "sigmas": mm.SIGMAS, "entries": list(mm.ENTRIES)},
+            "fired_at": fired,
+        },
+    }
 
 
 def _inputs(args: argparse.Namespace) -> tuple[str, Scenario, dict]:

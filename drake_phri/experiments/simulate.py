@@ -5,10 +5,14 @@
   drake-phri simulate ... --record out/sim.html  # standalone replay (Meshcat.StaticHtml)
   drake-phri simulate ... --log out/sim.npz      # the closed-loop log (ClosedLoop.log)
   drake-phri simulate ... --controller constant --command "0,0,0.05"
+  drake-phri simulate ... --policy runs/demo/policy.npz --meshcat  # a trained policy, its
+      # forward model's predicted ball and 2-sigma band drawn on the plank
 
 The diagram is experiments/closed_loop.py's: station (+ human partner and ball vision
-from the scenario) + goal source + SensorimotorState + controller + SafetyFilter.
-run_simulation() is the function behind it.
+from the scenario) + goal source + SensorimotorState + controller + SafetyFilter, and
+with a forward model (--forward-model, by default the --policy's own) its prediction and
+the partner monitor beside them (logged; with Meshcat the predicted ball and its
+2-sigma band drawn). run_simulation() is the function behind it.
 """
 
 from __future__ import annotations
@@ -24,15 +28,17 @@ import numpy as np
 from drake_phri.experiments.controllers import (
     BASELINES,
     ConstantCommand,
+    LearnedPolicy,
     PassiveController,
     PdController,
     controller_system,
 )
 from drake_phri.experiments.viewer import DEFAULT_HOST
 from drake_phri.learning.artifacts import atomic_write_bytes
+from drake_phri.station.forward_model_side import FORWARD_MODEL_HELP
 from drake_phri.systems import ports
 
-SimulateController = PdController | PassiveController | ConstantCommand
+SimulateController = PdController | PassiveController | ConstantCommand | LearnedPolicy
 CONTROLLERS = ("passive", "pd", "constant")  # --controller's names
 LOG_PORTS = (*ports.STATION_OUTPUTS, ports.TRUE_BALL_STATE)
 PROGRESS_STEP = 1.0  # s of simulated time between progress updates
@@ -101,12 +107,13 @@ def run_simulation(
     realtime_rate: float = 0.0,
     goal_steps: list[list[float]] | None = None,
     progress: Callable[[float], object] | None = None,
+    forward_model=None,
 ) -> SimulationResult:
     """Simulates the closed loop under a controller for `duration` s.
 
     controller: PassiveController() (PassiveRobot), PdController() (BallPDController) or
       ConstantCommand(velocity) (clamped to scenario.command_limits by the SafetyFilter
-      and the station); or the name of a baseline, 'passive' or 'pd'.
+      and the station), LearnedPolicy(path); or the name of a baseline, 'passive' or 'pd'.
     meshcat: a pydrake Meshcat to draw in (None: none, unless `record` needs one); with a
       human partner it draws the partner's figure too (viewer.attach_partner_figure).
     record: path of a standalone HTML replay (Meshcat recording), written atomically.
@@ -121,6 +128,9 @@ def run_simulation(
     realtime_rate: Simulator target rate (0 = as fast as possible).
     progress: called with the simulated seconds of each step of at most PROGRESS_STEP s
       (e.g. a tqdm bar's update); the simulation is the same with or without it.
+    forward_model: a fitted ForwardModel predicting each period beside the loop, with
+      the partner monitor (closed_loop.FORWARD_MODEL_LOG_FIELDS in the log) and, in
+      Meshcat, the predicted ball and its 2-sigma band; the rest is the same without it.
     """
     from drake_phri.experiments.arm_effort import ArmEffortRecorder
     from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator, save_log
@@ -136,7 +146,8 @@ def run_simulation(
         meshcat = start_meshcat()
 
     system = controller_system(controller, scenario)
-    loop = build_closed_loop(scenario, system, goal_steps=goal_steps, meshcat=meshcat)
+    loop = build_closed_loop(scenario, system, goal_steps=goal_steps, meshcat=meshcat,
+                             forward_model=forward_model)
     simulator = make_simulator(loop, realtime_rate)
     effort = ArmEffortRecorder(loop, scenario.plant_config.time_step)
     effort.attach(simulator)
@@ -204,6 +215,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--command", default=None, help="'x_dot,z_dot,theta_dot' for --controller constant"
     )
+    parser.add_argument(
+        "--policy", default=None,
+        help="a trained policy (.npz from train) as the controller, instead of --controller",
+    )
+    parser.add_argument("--forward-model", default=None, help=FORWARD_MODEL_HELP)
     parser.add_argument("--meshcat", action="store_true", help="show it live in Meshcat")
     parser.add_argument(
         "--meshcat-host",
@@ -235,7 +251,8 @@ def main(args: argparse.Namespace) -> int:
 
     try:
         scenario, controller, goal_steps = _inputs(args)
-    except (ScenarioError, ValueError) as err:
+        model = _forward_model(args, scenario)
+    except (ScenarioError, ValueError) as err:  # ArtifactError is a ValueError
         print(f"drake-phri simulate: {err}", file=sys.stderr)
         return 2
     from drake_phri.experiments.viewer import start_meshcat
@@ -255,7 +272,8 @@ def main(args: argparse.Namespace) -> int:
     try:
         result = run_simulation(scenario, controller, args.duration, meshcat=meshcat,
                                 record=args.record, log=args.log, realtime_rate=rate,
-                                goal_steps=goal_steps, progress=bar.update)
+                                goal_steps=goal_steps, progress=bar.update,
+                                forward_model=model)
     except ValueError as err:
         print(f"drake-phri simulate: {err}", file=sys.stderr)
         return 2
@@ -271,6 +289,8 @@ def main(args: argparse.Namespace) -> int:
         f"goal d* = {goal:.3f}"
     )
     print(format_saturation(result.log["arm_saturation"], result.log["arm_effort_requested"]))
+    if model is not None:
+        print(format_prediction(result.log))
     if args.record:
         print(f"wrote {args.record}")
     if args.log:
@@ -299,4 +319,36 @@ def _inputs(args: argparse.Namespace):
     check_output_file(args.log, "--log")
     if args.controller == "constant" and command is None:
         raise ValueError("--controller constant needs --command 'x_dot,z_dot,theta_dot'")
+    if args.policy is not None:
+        from drake_phri.learning.artifacts import check_policy_scenario
+        from drake_phri.learning.policy import UCBPolicy
+
+        policy = UCBPolicy.load(args.policy)
+        check_policy_scenario(args.policy, policy.settings,
+                              scenario.command_limits.max_velocity, scenario.control_period)
+        return scenario, LearnedPolicy(str(args.policy)), goal_steps
     return scenario, simulate_controller(args.controller, command), goal_steps
+
+
+def _forward_model(args: argparse.Namespace, scenario):
+    """The --forward-model (by default the --policy's own), loaded, or None."""
+    from drake_phri.station.forward_model_side import load_forward_model, resolve_forward_model
+
+    path = resolve_forward_model(args.forward_model, args.policy)
+    if path is None:
+        return None
+    print(f"forward model {path}", flush=True)
+    return load_forward_model(path, scenario)
+
+
+def format_prediction(log: dict) -> str:
+    """One line: the share of outcomes within 1 / 2 sigma of the forward model's
+    one-period-ahead prediction (every modelled entry) and the partner monitor."""
+    from drake_phri.hardware.prediction_calibration import log_calibration, monitor_fired_at
+
+    calibration = log_calibration(log)
+    fired = monitor_fired_at(log)
+    monitor = f"fired at t = {fired:.2f} s" if np.isfinite(fired) else "did not fire"
+    return (f"forward model: outcomes within 1 / 2 sigma {calibration.overall(1):.3f} / "
+            f"{calibration.overall(2):.3f} (n {int(calibration.n.sum())}); partner monitor "
+            f"{monitor}")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from drake_phri.experiments.metrics import (
 from drake_phri.learning.costs import QuadraticCost
 from drake_phri.learning.station import Policy
 from drake_phri.station.scenario import Scenario
+
+if TYPE_CHECKING:
+    from drake_phri.learning.forward_model import ForwardModel
 
 Controller = ControllerConfig | Policy
 """A controller variant, or a learning Policy already in memory (reset for each trial)."""
@@ -138,10 +142,12 @@ class TrialResult:
 
 
 def run_trial(base: Scenario, controller: Controller, trial: StepTrial, duration: float,
-              step_time: float, cost: QuadraticCost, record_effort: bool = True
-              ) -> TrialResult:
+              step_time: float, cost: QuadraticCost, record_effort: bool = True,
+              forward_model: ForwardModel | None = None) -> TrialResult:
     """Runs one trial of `controller` on `base` for `duration` s, the goal stepping at
-    step_time; `cost` is the task cost of the trial's return."""
+    step_time; `cost` is the task cost of the trial's return. forward_model: predicts
+    each period beside the loop, with the ModelMonitor (closed_loop's
+    FORWARD_MODEL_LOG_FIELDS in the log; the rest of the log is the same)."""
     from drake_phri.experiments.arm_effort import ArmEffortRecorder
     from drake_phri.experiments.closed_loop import build_closed_loop, make_simulator
     from drake_phri.experiments.controllers import controller_system, policy_system
@@ -151,7 +157,7 @@ def run_trial(base: Scenario, controller: Controller, trial: StepTrial, duration
         system = policy_system(controller, sc, trial.index)
     else:
         system = controller_system(controller, sc, trial.index)
-    loop = build_closed_loop(sc, system)
+    loop = build_closed_loop(sc, system, forward_model=forward_model)
     if not duration > 0:
         raise ValueError(f"duration must be > 0 s, got {duration}")
     simulator = make_simulator(loop)

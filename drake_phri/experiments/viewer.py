@@ -6,6 +6,9 @@ it prints a localhost URL: anyone on the network could then watch or drive the v
 
 The human partner's figure (systems/partner_figure.py), drawn beside the station's
 MeshcatVisualizer, live and in a recording: `attach_partner_figure` (simulate uses it).
+The forward model's predicted ball and its 2-sigma band (systems/predicted_ball_band.py)
+is in the closed loop's diagram when it has a model
+(station/forward_model_side.add_predicted_ball_band).
 """
 
 from __future__ import annotations
@@ -131,3 +134,4 @@ def frame_scene(meshcat: Meshcat, partner_x: float) -> None:
 
     target = np.array([0.5 * partner_x, 0.19, 0.85])
     meshcat.SetCameraPose(target + [-0.15, -2.5, 0.5], target)
+

@@ -200,24 +200,47 @@ _ARRAYS = {
     "command": ("commands", 3),
     "safety_status": ("safety_status", 1),
     "status_age": ("status_age", 1),
+    # the forward model's (decision_recorder.PREDICTION_FIELDS); nan in a log of a run
+    # without one, and filled with nan where an older log has none (with_prediction_arrays)
+    "predicted_mean": ("predicted_mean", 7),
+    "predicted_std": ("predicted_std", 7),
+    "partner_changed": ("partner_changed", 1),
+    "miss_share": ("miss_share", 1),
 }
+PREDICTION_ARRAYS = ("predicted_mean", "predicted_std", "partner_changed", "miss_share")
 
 
 def _rows_to_arrays(rows: list[dict]) -> dict[str, np.ndarray]:
     arrays = {}
     for name, (array_name, width) in _ARRAYS.items():
-        values = np.asarray([row[name] for row in rows], dtype=float).reshape(len(rows), width)
+        values = np.asarray(
+            [row.get(name, [np.nan] * width) for row in rows], dtype=float
+        ).reshape(len(rows), width)
         arrays[array_name] = values[:, 0] if width == 1 else values
     return arrays
 
 
+def with_prediction_arrays(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """`arrays` with nan PREDICTION_ARRAYS where it has none (a log written before the
+    forward model was logged, or a bag: run_log_bag does not carry them)."""
+    n = len(np.asarray(arrays["t"]).reshape(-1))
+    out = dict(arrays)
+    for name in PREDICTION_ARRAYS:
+        width = _ARRAYS[name][1]
+        out.setdefault(name, np.full((n, width) if width > 1 else n, np.nan))
+    return out
+
+
 def load_hardware_log(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     """(arrays, meta) of a run log: t (N,), wall_time (N,), states (N, 7), actions (N, 3),
-    commands (N, 3), safety_status (N,), status_age (N,); meta holds `events`. Reads `<path>`,
+    commands (N, 3), safety_status (N,), status_age (N,), predicted_mean (N, 7),
+    predicted_std (N, 7), partner_changed (N,), miss_share (N,) (nan without a forward
+    model, and for a log written before they were); meta holds `events`. Reads `<path>`,
     or `<path>.jsonl` when a crashed run left no .npz. Raises ArtifactError."""
     path = Path(path)
     if path.is_file():
-        return artifacts.load_npz(path, KIND)
+        arrays, meta = artifacts.load_npz(path, KIND)
+        return with_prediction_arrays(arrays), meta
     jsonl = path.with_name(path.name + ".jsonl")
     if not jsonl.is_file():
         raise artifacts.ArtifactError(f"{path}: no hardware log (nor {jsonl.name}) found")

@@ -14,7 +14,9 @@ DecisionLog, written by the log's own thread; a flood of one kind is folded into
 records). Every way out after the wait (the end, silence, a signal, an error inside the
 loop) sends zero twists, collects the last events and closes the log with its reason;
 the RunResult says which. `drake-phri run-hardware` (runner.py) and the collection on
-the robot (hardware_collect.py) both run it.
+the robot (hardware_collect.py) both run it. Given a forward model, its prediction and
+the partner monitor run beside the loop (station/forward_model_side.py, observation only)
+and each row holds them; the monitor's flag rising is an event (source forward_model).
 """
 
 from __future__ import annotations
@@ -31,11 +33,13 @@ from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
 from drake_phri.hardware import lcm_messages
 from drake_phri.hardware.decision_log import DecisionLog
-from drake_phri.hardware.decision_recorder import DecisionRecorder
+from drake_phri.hardware.decision_recorder import PREDICTION_FIELDS, DecisionRecorder
 from drake_phri.hardware.event_folder import EventFolder
 from drake_phri.hardware.hardware_station import RECEIVER_NAME, make_hardware_station
 from drake_phri.hardware.run_log_collector import LogTap, RunLogCollector
 from drake_phri.hardware.run_result import RunResult
+from drake_phri.learning.forward_model import ForwardModel
+from drake_phri.station.forward_model_side import ForwardModelSide, add_forward_model
 from drake_phri.station.policy_side import add_policy_side
 from drake_phri.station.scenario import Scenario
 from drake_phri.systems import ports
@@ -57,6 +61,7 @@ class HardwareLoop:
     controller: LeafSystem
     safety: SafetyFilter
     lcm: DrakeLcmInterface
+    forward_model: ForwardModelSide | None = None
 
 
 def build_hardware_loop(
@@ -65,10 +70,14 @@ def build_hardware_loop(
     lcm: DrakeLcmInterface,
     collector: RunLogCollector,
     poll_period: float = LCM_POLL_PERIOD,
+    forward_model: ForwardModel | None = None,
 ) -> HardwareLoop:
     """The closed loop around the hardware station; `collector` gets one row per
     decision (DecisionRecorder, wall_time from its log) and a tick per command period
-    (LogTap). The loop steps at least every poll_period s (0: no extra steps)."""
+    (LogTap). The loop steps at least every poll_period s (0: no extra steps).
+    forward_model: its prediction and the ModelMonitor beside the loop (observation
+    only: station/forward_model_side.py), in the rows (PREDICTION_FIELDS), the monitor's
+    flag an event (source "forward_model")."""
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("hardware_station", make_hardware_station(scenario, lcm))
     side = add_policy_side(builder, station, controller, scenario)
@@ -85,6 +94,12 @@ def build_hardware_loop(
     builder.Connect(command, recorder.GetInputPort("command"))
     builder.Connect(safety.GetOutputPort("safety_status"), recorder.GetInputPort("safety_status"))
     builder.Connect(station.GetOutputPort(ports.STATUS_AGE), recorder.GetInputPort("status_age"))
+    fm_side = None
+    if forward_model is not None:
+        fm_side = add_forward_model(builder, side, forward_model, scenario)
+        for name in PREDICTION_FIELDS:
+            builder.Connect(getattr(fm_side, name), recorder.GetInputPort(name))
+        collector.monitor = fm_side.monitor
     tap = builder.AddNamedSystem("log_tap", LogTap(1.0 / scenario.lcm.command_rate, collector.tick))
     builder.Connect(safety.GetOutputPort("safety_status"), tap.GetInputPort("safety_status"))
     if poll_period > 0:
@@ -94,7 +109,7 @@ def build_hardware_loop(
     diagram = builder.Build()
     diagram.set_name("run_hardware")
     collector.receiver_system = station.GetSubsystemByName(RECEIVER_NAME)
-    return HardwareLoop(diagram, station, controller, safety, lcm)
+    return HardwareLoop(diagram, station, controller, safety, lcm, fm_side)
 
 
 def wait_for_status(scenario: Scenario, lcm: DrakeLcmInterface, timeout: float) -> bool:
@@ -167,15 +182,17 @@ def run_on_robot(
     folder: EventFolder | None = None,
     poll_period: float = LCM_POLL_PERIOD,
     before_close: Callable[[], None] | None = None,
+    forward_model: ForwardModel | None = None,
 ) -> RunResult:
     """Waits (bounded) for the robot, runs `controller` in real time for `duration` s
     or until the robot is silent for lcm.silence_timeout s, sends zero twists, closes
     `log`. Never raises for a robot problem: the RunResult says what happened.
     folder: the events' rate limit (None: EventFolder's defaults); poll_period: see
     build_hardware_loop. before_close: called once the zero twists are sent, before the
-    log closes (run-hardware stops the ROS bridge there, so its last events are logged)."""
+    log closes (run-hardware stops the ROS bridge there, so its last events are logged).
+    forward_model: see build_hardware_loop."""
     collector = RunLogCollector(log, folder)
-    loop = build_hardware_loop(scenario, controller, lcm, collector, poll_period)
+    loop = build_hardware_loop(scenario, controller, lcm, collector, poll_period, forward_model)
     previous = _install_sigterm(_raise_terminated)  # from the wait on: SIGTERM closes the log
     outcome = _wait_for_robot(scenario, lcm)
     if outcome:  # nothing was sent

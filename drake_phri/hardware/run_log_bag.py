@@ -19,7 +19,8 @@ folder (append: a copy of the bag), renamed onto the bag when complete.
 
 `load_run_log_bag` returns what `load_hardware_log` returns for the log: the arrays t,
 wall_time, states, actions, commands, safety_status, status_age and the meta with its
-events, so training learns from the bag as from the .npz.
+events, so training learns from the bag as from the .npz; the forward model's arrays
+(predicted_mean, predicted_std, partner_changed, miss_share) are not carried: nan.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_phri.hardware.decision_log import load_hardware_log
+from drake_phri.hardware.decision_log import load_hardware_log, with_prediction_arrays
 from drake_phri.learning.artifacts import ArtifactError
 from drake_phri.learning.vectors import ACTION_NAMES, STATE_NAMES
 
@@ -248,10 +249,10 @@ def _rows(found: dict[str, list], rows: int, name: Path) -> dict[str, np.ndarray
             arrays[names[0]] = data
         else:
             arrays.update({n: data[:, i].copy() for i, n in enumerate(names)})
-    return {
+    return with_prediction_arrays({
         n: arrays[n]
         for n in ("t", "wall_time", "states", "actions", "commands", "safety_status", "status_age")
-    }  # load_hardware_log's order
+    })  # load_hardware_log's order; the forward model's arrays are not in the bag: nan
 
 
 def load_run_log_bag(bag_path: str | Path) -> tuple[dict[str, np.ndarray], dict]:

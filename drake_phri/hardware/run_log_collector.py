@@ -4,6 +4,9 @@ SafetyFilter's changes into a DecisionLog, with LogTap, the LeafSystem that tick
     DecisionRecorder --row---> RunLogCollector ------------------> DecisionLog
     LogTap ------------tick---> RunLogCollector --> EventFolder --> DecisionLog
     (every command period)      (the receiver's events, SafetyFilter changes)
+
+A row whose ModelMonitor flag (partner_changed) rose is also an event: source
+"forward_model", reason "partner_changed", at the row's t.
 """
 
 from __future__ import annotations
@@ -58,9 +61,29 @@ class RunLogCollector:
         self.receiver: ReceiverState | None = None  # the latest state seen
         self._taken = 0  # receiver events taken from its buffer (its num_events)
         self._seen: dict[tuple[str, str], int] = {}  # messages listed or folded, per kind
+        self.monitor = None  # the loop's ModelMonitor, when it has a forward model
+        self._flag = 0.0  # the monitor's flag in the last row
 
     def row(self, row: dict) -> None:
         self.log.add_row(row)
+        flag = (row.get("partner_changed") or [0.0])[0]
+        if flag > 0.5 and not self._flag > 0.5:
+            self._add(self._monitor_event(row))
+        self._flag = flag
+
+    def _monitor_event(self, row: dict) -> dict:
+        share = (row.get("miss_share") or [float("nan")])[0]
+        rule = ""
+        if self.monitor is not None:
+            rule = (f" > {self.monitor.threshold:g} over the last {self.monitor.window} "
+                    f"predicted periods (outside {self.monitor.sigmas:g} sigma)")
+        return {
+            "t": row["t"],
+            "source": "forward_model",
+            "reason": "partner_changed",
+            "detail": f"miss share {share:.3f}{rule}: the partner is not the one this "
+            "model learned",
+        }
 
     def receiver_state(self) -> ReceiverState:
         """The station's PhriStatusReceiver state (ReceiverState) in the root context."""

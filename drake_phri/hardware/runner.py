@@ -5,7 +5,10 @@ sent the scenario, the options and the policy file are checked (a truncated, edi
 foreign file, or an xi other than the scenario's command_limits.max_velocity, is an
 error), then the bus is opened and `run_on_robot` waits for the robot and runs the loop
 in real time for --duration s, logging every decision and event to --log
-(docs/hardware_protocol.md, "The run-hardware log").
+(docs/hardware_protocol.md, "The run-hardware log"). With a forward model (--forward-model,
+by default the policy's own) each row also holds its prediction of the state and the
+partner monitor's output, and the end of the run prints the model's calibration on it
+(prediction_calibration.py).
 
 Exit status: 0 done; 2 bad input (scenario, policy file, option, --log, a bus LCM
 cannot open); 3 the robot went silent during the run; 4 no robot status before the
@@ -33,6 +36,11 @@ from drake_phri.hardware.hardware_station import (
 from drake_phri.hardware.ros_side import BridgeStartError, bag_the_run_log, start_ros_bridge
 from drake_phri.learning.artifacts import ArtifactError, check_policy_scenario
 from drake_phri.outputs import check_output_file
+from drake_phri.station.forward_model_side import (
+    FORWARD_MODEL_HELP,
+    load_forward_model,
+    resolve_forward_model,
+)
 from drake_phri.station.policy_side import make_controller
 from drake_phri.station.scenario import Ros1Transport, Scenario, ScenarioError
 
@@ -81,6 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             "'The run-hardware log')"
         ),
     )
+    parser.add_argument("--forward-model", default=None, help=FORWARD_MODEL_HELP)
     parser.add_argument(
         "--lcm-url",
         default=None,
@@ -98,6 +107,30 @@ def load_policy_controller(path: Path, scenario: Scenario) -> LeafSystem:
     check_policy_scenario(path, controller.policy.settings,
                           scenario.command_limits.max_velocity, scenario.control_period)
     return controller
+
+
+def print_calibration(log_path: Path) -> None:
+    """The forward model's calibration on the run (its log) and the monitor's event."""
+    from drake_phri.hardware.decision_log import load_hardware_log
+    from drake_phri.hardware.prediction_calibration import (
+        format_calibration,
+        log_calibration,
+        monitor_fired_at,
+    )
+
+    try:
+        arrays, _ = load_hardware_log(log_path)
+    except ArtifactError as err:
+        print(f"run-hardware: forward model: the log cannot be read ({err})", flush=True)
+        return
+    calibration = log_calibration(arrays)
+    if calibration is None or not calibration.n.sum():
+        print("run-hardware: forward model: no outcome to compare", flush=True)
+        return
+    print(format_calibration({"run": calibration}), flush=True)
+    fired = monitor_fired_at(arrays)
+    print("partner monitor: " + (f"fired at t = {fired:.2f} s" if math.isfinite(fired)
+                                 else "did not fire"), flush=True)
 
 
 def _fail(message: str, code: int) -> int:
@@ -128,6 +161,11 @@ def main(args: argparse.Namespace) -> int:
             source = f"controller:{args.controller}"
     except (ArtifactError, ValueError, OSError) as err:
         return _fail(f"{err}; the policy was not used, nothing was sent", EXIT_BAD_INPUT)
+    try:
+        model_path = resolve_forward_model(args.forward_model, args.policy)
+        model = load_forward_model(model_path, scenario) if model_path is not None else None
+    except (ArtifactError, ValueError, OSError) as err:
+        return _fail(f"--forward-model: {err}; nothing was sent", EXIT_BAD_INPUT)
 
     try:
         lcm = DrakeLcm(scenario.lcm.url)
@@ -138,6 +176,7 @@ def main(args: argparse.Namespace) -> int:
         "source": source,
         "lcm_url": scenario.lcm.url,
         "control_period": scenario.control_period,
+        "forward_model": str(model_path or ""),
     }
     bridge = None
     if isinstance(scenario.transport, Ros1Transport):
@@ -161,12 +200,15 @@ def main(args: argparse.Namespace) -> int:
     )
     try:
         result = run_on_robot(scenario, controller, lcm, log, args.duration,
-                              before_close=bridge.stop if bridge is not None else None)
+                              before_close=bridge.stop if bridge is not None else None,
+                              forward_model=model)
     finally:
         if bridge is not None:
             bridge.stop()
     if bridge is not None and bridge.bag is not None:
         bag_the_run_log(args.log, bridge.bag)
+    if model is not None:
+        print_calibration(result.log_path)
     if result.outcome != "done":
         return _fail(result.describe(scenario), EXIT_CODES[result.outcome])
     print(f"run-hardware: {result.describe(scenario)}", flush=True)

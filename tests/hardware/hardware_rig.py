@@ -242,7 +242,8 @@ class LoopRig:
     `step` is one simulator step, in which the loop handles what was published before
     it (one message per channel per step reaches the receiver)."""
 
-    def __init__(self, log_path: Path, action=(0.05, 0.0, 0.0), folder=None):
+    def __init__(self, log_path: Path, action=(0.05, 0.0, 0.0), folder=None,
+                 forward_model=None):
         from pydrake.systems.analysis import Simulator
 
         from drake_phri.hardware.decision_log import DecisionLog
@@ -255,7 +256,8 @@ class LoopRig:
         self.lcm = DrakeLcm("memq://")
         self.log = DecisionLog(log_path, {"source": "LoopRig"})
         self.collector = RunLogCollector(self.log, folder)
-        self.loop = build_hardware_loop(scenario, ConstantAction(action), self.lcm, self.collector)
+        self.loop = build_hardware_loop(scenario, ConstantAction(action), self.lcm, self.collector,
+                                        forward_model=forward_model)
         self.simulator = Simulator(self.loop.diagram)
         self.context = self.simulator.get_mutable_context()
         self.collector.root_context = self.context

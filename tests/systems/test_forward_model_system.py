@@ -56,3 +56,50 @@ def test_non_finite_input_gives_nan(model):
 def test_needs_a_fitted_model():
     with pytest.raises(ValueError, match="fitted"):
         ForwardModelSystem(ForwardModel())
+
+
+def _tick(system, ctx):
+    """The system's periodic update at the context's time, applied."""
+    ctx.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(ctx).value())
+
+
+def test_with_a_control_period_it_predicts_from_the_state_latched_at_the_tick(model):
+    fm, data = model
+    system = ForwardModelSystem(fm, control_period=0.25)
+    assert system.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 0.25
+    ctx = system.CreateDefaultContext()
+    state, action = system.GetInputPort("state"), system.GetInputPort("action")
+    mean, std = system.GetOutputPort("next_state_mean"), system.GetOutputPort("next_state_std")
+    state.FixValue(ctx, data.states[3])
+    action.FixValue(ctx, data.actions[3])
+    assert np.all(np.isnan(mean.Eval(ctx))) and np.all(np.isnan(std.Eval(ctx)))  # no tick yet
+    _tick(system, ctx)
+    expected, cov = fm.predict(data.states[3], data.actions[3])
+    np.testing.assert_array_equal(mean.Eval(ctx), expected)
+    np.testing.assert_array_equal(std.Eval(ctx), np.sqrt(np.diag(cov)))
+    state.FixValue(ctx, data.states[40])  # the state moves on between ticks: not read
+    np.testing.assert_array_equal(mean.Eval(ctx), expected)
+    action.FixValue(ctx, data.actions[40])  # the command is read as it is now
+    np.testing.assert_array_equal(mean.Eval(ctx), fm.predict(data.states[3], data.actions[40])[0])
+    _tick(system, ctx)
+    np.testing.assert_array_equal(mean.Eval(ctx), fm.predict(data.states[40], data.actions[40])[0])
+
+
+def test_a_latched_non_finite_state_gives_nan_until_the_next_tick(model):
+    fm, data = model
+    system = ForwardModelSystem(fm, control_period=0.25)
+    ctx = system.CreateDefaultContext()
+    s = data.states[0].copy()
+    s[4] = np.nan
+    system.GetInputPort("state").FixValue(ctx, s)
+    system.GetInputPort("action").FixValue(ctx, data.actions[0])
+    _tick(system, ctx)
+    assert np.all(np.isnan(system.GetOutputPort("next_state_mean").Eval(ctx)))
+    system.GetInputPort("state").FixValue(ctx, data.states[0])
+    _tick(system, ctx)
+    assert np.all(np.isfinite(system.GetOutputPort("next_state_std").Eval(ctx)))
+
+
+def test_a_bad_control_period_is_refused(model):
+    with pytest.raises(ValueError, match="control_period"):
+        ForwardModelSystem(model[0], control_period=0.0)
