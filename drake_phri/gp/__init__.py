@@ -3,7 +3,8 @@
 GaussianProcess: SE-ARD regression with learned noise, marginal-likelihood fitting
 (likelihood.py), gradients, uncertain-input moments (uncertain.py), O(N^2) incremental data
 (incremental.py), in its own coordinates (coordinates.py); Posterior: a fitted GP's frozen
-posterior (posterior.py).
+posterior (posterior.py). SparseGaussianProcess: the same model with M inducing inputs
+(Titsias' variational bound, sparse.py, sparse_bound.py, inducing.py), for large N.
 """
 
 from .coordinates import Coordinates, scaled_coordinates, standardised_coordinates
@@ -12,6 +13,7 @@ from .kernels import se_ard_kernel, se_ard_kernel_gradient, se_ard_kernel_input_
 from .likelihood import HyperparameterBoundWarning, order_of_magnitude
 from .linalg import JITTER_LADDER, CholeskyError
 from .posterior import Posterior
+from .sparse import SparseGaussianProcess
 from .uncertain import expected_mean_and_gradient, predict_uncertain_multi
 
 __all__ = [
@@ -22,6 +24,7 @@ __all__ = [
     "HyperparameterBoundWarning",
     "NotFittedError",
     "Posterior",
+    "SparseGaussianProcess",
     "expected_mean_and_gradient",
     "order_of_magnitude",
     "predict_uncertain_multi",

@@ -4,7 +4,9 @@ Girard et al. 2003 / Kuss & Rasmussen for one GP, Deisenroth's PILCO (exact mome
 for several GPs sharing the training inputs. S may be singular, e.g. diag(S_state, 0) for a
 deterministic action block: only S + Lambda and I + S Lambda^-1 are inverted.
 The functions take frozen posteriors (posterior.py) and data-unit mu and S, and compute in
-the GPs' coordinates (their shared input map; each GP's own target map).
+the GPs' coordinates (their shared input map; each GP's own target map). A sparse GP's
+posterior (its inducing inputs as X, beta as alpha, W as kinv) gives its moments by the
+same formulas.
 The D x D algebra and the products here use NumPy only (no SciPy calls between them), see
 linalg.matmul for why the two BLAS pools should not alternate.
 """
