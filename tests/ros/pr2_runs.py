@@ -15,6 +15,7 @@ from ros_rig import REPO, wait_for
 
 from drake_phri.experiments.pr2_dry_run import ROS_SCENARIO, trial_file
 from drake_phri.experiments.trials import StepTrial, make_trials
+from drake_phri.hardware.ros.bridge import REANCHOR_TOPIC
 from drake_phri.hardware.ros.topic_map import load_topic_map
 from drake_phri.station.scenario import Scenario, load_scenario
 
@@ -135,19 +136,22 @@ def pose_xzt(msg) -> np.ndarray:
 
 def check_setpoints(bag: Path) -> int:
     """Every setpoint the bridge sent was within the lead bound of the pose it had
-    measured last, and, within a stream, moved no faster than xi. Returns the count."""
+    measured last, and moved no faster than xi from the one before, except where a
+    stream starts (again) at the measured pose itself. Returns the count."""
     setpoints = [(t, msg.header.stamp.to_sec(), pose_xzt(msg))
                  for t, msg in bag_messages(bag, TOPICS.command.topic)]
     measured = [(t, pose_xzt(msg)) for t, msg in bag_messages(bag, "/drake_phri/bridge/ee_pose")]
+    anchors = {msg.header.stamp.to_sec() for _, msg in bag_messages(bag, REANCHOR_TOPIC)}
     times = np.array([t for t, _ in measured])
     poses = np.array([p for _, p in measured])
-    period = 1.0 / TOPICS.command.rate
     previous = None
     for t, stamp, setpoint in setpoints:
         k = np.searchsorted(times, t, side="right") - 1
         assert k >= 0, "a setpoint before any measured pose"
         assert np.all(np.abs(setpoint - poses[k]) <= LEAD + 1e-6), (t, setpoint, poses[k])
-        if previous is not None and stamp - previous[0] < 1.5 * period:
+        if stamp in anchors:  # a stream starts at the measured pose (within the lead)
+            assert np.allclose(setpoint, poses[k]), (t, setpoint, poses[k])
+        elif previous is not None:
             speed = np.abs(setpoint - previous[1]) / max(stamp - previous[0], 1e-6)
             assert np.all(speed <= XI * (1 + 1e-6) + 1e-9), (t, speed)
         previous = (stamp, setpoint)

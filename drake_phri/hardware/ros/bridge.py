@@ -34,6 +34,9 @@ from drake_phri.hardware.ros.setpoints import SetpointStream
 from drake_phri.hardware.ros.topic_map import TopicMap
 
 MASTER_CHECK_PERIOD = 0.5  # s
+# In the bag: each setpoint that starts a stream at the measured pose (the first, and the
+# first after every gap); within a stream no setpoint moves faster than xi.
+REANCHOR_TOPIC = "/drake_phri/bridge/reanchor"
 
 
 @dataclass
@@ -266,7 +269,8 @@ class RosBridge:
             return
         with self._lock:
             twist, pose = self._twist[1], self._pose
-        if self.stream.setpoint is None:  # (re-)anchor: hold y, roll, yaw as measured
+        anchoring = self.stream.setpoint is None
+        if anchoring:  # (re-)anchor: hold y, roll, yaw as measured
             roll, _, yaw = frames.matrix_rpy(pose[3])
             self._anchor = (float(pose[2][1]), roll, yaw)
         setpoint = self.stream.step(twist, pose[1], dt)
@@ -283,6 +287,8 @@ class RosBridge:
         self.publisher.publish(msg)
         self.sent["setpoints"] += 1
         self._record(self.topics.command.topic, msg)
+        if anchoring:  # a stream starts (again) here, at the measured pose: the bag says so
+            self._record(REANCHOR_TOPIC, msg)
 
     def _pose_msg(self, pose, stamp, anchor=None):
         y, roll, yaw = anchor if anchor is not None else (0.0, 0.0, 0.0)
@@ -329,7 +335,9 @@ class RosBridge:
             for tick, period in periods.items():
                 if now >= due[tick]:
                     tick(now)
-                    due[tick] = max(due[tick] + period, now)  # late: skip, never catch up
+                    due[tick] += period
+                    if due[tick] <= now:  # more than a period late: skip, never catch up
+                        due[tick] = now + period
             self.events.flush()
             self.stopping.wait(max(0.0, min(due.values()) - time.monotonic()))
         self.stop()
