@@ -63,7 +63,6 @@ class SparseTerms:
     precision: np.ndarray  # (M, M) W = Kuu^-1 - Sigma
     jitter: float  # added to Kuu's diagonal by the factorisation
     gradient: np.ndarray | None = None  # dF / dlog([ell..., sf, sn]) (D + 2,)
-    inducing_gradient: np.ndarray | None = None  # dF / dZ (M, D)
 
 
 class VariationalBound:
@@ -80,10 +79,8 @@ class VariationalBound:
         self.n, self.d = X.shape
         self.m = Z.shape[0]
 
-    def evaluate(self, log_theta: np.ndarray, eval_gradient: bool = True,
-                 inducing_gradient: bool = False) -> SparseTerms:
-        """The bound, the posterior's beta and W, and (eval_gradient) the gradient, with
-        inducing_gradient also dF/dZ."""
+    def evaluate(self, log_theta: np.ndarray, eval_gradient: bool = True) -> SparseTerms:
+        """The bound, the posterior's beta and W, and (eval_gradient) its gradient."""
         d, n, m = self.d, self.n, self.m
         theta = np.exp(log_theta)
         ell, sf, sn = theta[:d], float(theta[d]), float(theta[d + 1])
@@ -127,10 +124,6 @@ class VariationalBound:
         tr_cinv = (n - m + float(np.trace(Binv))) / sn2
         dsn2 = 0.5 * (float(alpha @ alpha) - tr_cinv) + 0.5 * (n * sf * sf - trQ) / (sn2 * sn2)
         terms.gradient = np.concatenate([g_ell, [g_sf, 2.0 * sn2 * dsn2]])
-        if inducing_gradient:
-            gz = (E_uf.sum(axis=1)[:, None] * Zs - matmul(E_uf, Xs)
-                  + 2.0 * (E_uu.sum(axis=1)[:, None] * Zs - matmul(E_uu, Zs)))
-            terms.inducing_gradient = -gz / ell
         return terms
 
     def __call__(self, log_theta: np.ndarray):

@@ -106,6 +106,9 @@ class LearningConfig:
             fail("q.mean_inputs", str(err))
         if self.q.plan_on_physics_mean and not self.forward_model.physics_mean:
             fail("q.plan_on_physics_mean", "needs forward_model.physics_mean: true")
+        for key, low in (("sparse_above", 2), ("inducing_points", 1)):
+            if getattr(self.forward_model, key) < low:
+                fail(f"forward_model.{key}", f"must be >= {low}")
         if not self.forward_model.control_period > 0.0:
             fail(
                 "forward_model.control_period",

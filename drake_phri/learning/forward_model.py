@@ -28,6 +28,13 @@ Hyperparameters are learned by marginal likelihood, on a seeded random subset of
 `warm_start` starts the optimiser from the previous fit's hyperparameters (as numbers in
 the GPs' coordinates).
 
+Above `sparse_above` transitions the GPs are sparse (gp.SparseGaussianProcess, Titsias'
+bound, `inducing_points` inducing inputs): O(N M^2) to fit, M x M to keep and to save (a
+load refactorises nothing), hyperparameters from the bound on 2000 rows, which on
+collected data did not fall into the white-noise optimum that the exact GPs' 300-row fit
+found (docs/decisions.md, 2026-12-24). A warm start passes between fits of one kind only.
+At or below the threshold the exact GPs fit and predict as before the switch existed.
+
 The next-state prediction for a deterministic [s, a] is Gaussian with mean s + E[change]
 and a covariance that is diagonal over the six modelled entries (independent GPs; the
 latent variance plus the GP's noise variance, since the transitions themselves are noisy);
@@ -42,7 +49,12 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_phri.gp import Coordinates, GaussianProcess, standardised_coordinates
+from drake_phri.gp import (
+    Coordinates,
+    GaussianProcess,
+    SparseGaussianProcess,
+    standardised_coordinates,
+)
 from drake_phri.learning import artifacts
 from drake_phri.learning.data import Transitions
 from drake_phri.learning.physics_mean import ROW, fit_physics_mean, planning_weights
@@ -65,8 +77,8 @@ KIND = "forward_model"
 class ForwardModelConfig:
     """How the forward model's GPs are fitted (bounds in standardised units)."""
 
-    n_restarts: int = 1
-    max_fit_points: int = 300
+    n_restarts: int = 1  # the exact GPs' (the sparse GPs' one start: docs/decisions.md)
+    max_fit_points: int = 300  # the exact GPs' (the sparse GPs fit on 2000 rows)
     warm_start: bool = True
     max_iter: int = 200
     lengthscale_bounds: tuple[float, float] = (0.05, 100.0)
@@ -80,6 +92,10 @@ class ForwardModelConfig:
     # True: the GPs model the residual of the physics mean; False: zero-mean GPs (the
     # paper's)
     physics_mean: bool = True
+    # Above this many transitions the GPs are sparse (the module docstring): the sparse
+    # refit is 1.33x the exact's at 3000, 0.89x at 3500 (docs/decisions.md, 2026-12-24).
+    sparse_above: int = 3000
+    inducing_points: int = 512  # M of the sparse GPs (measured: docs/decisions.md)
 
 
 class ForwardModel:
@@ -90,8 +106,12 @@ class ForwardModel:
         if not isinstance(self.config.physics_mean, bool):
             raise ValueError("forward_model.physics_mean must be true or false, got "
                              f"{self.config.physics_mean!r}")
+        for key, low in (("sparse_above", 2), ("inducing_points", 1)):
+            v = getattr(self.config, key)
+            if isinstance(v, bool) or int(v) != v or v < low:
+                raise ValueError(f"forward_model.{key} must be an integer >= {low}, got {v!r}")
         self.seed = int(seed)
-        self.gps: list[GaussianProcess] = []
+        self.gps: list[GaussianProcess | SparseGaussianProcess] = []
         self.mean_weights = np.zeros((len(MODELLED), 1 + INPUT_DIM))
 
     # ------------------------------------------------------------------ fitting
@@ -106,6 +126,20 @@ class ForwardModel:
             optimize=True,
             max_iter=c.max_iter,
         )
+
+    def _new_sparse_gp(self, j: int, seed: int) -> SparseGaussianProcess:
+        c = self.config
+        return SparseGaussianProcess(
+            inducing_points=c.inducing_points, seed=seed + 7919 * j,
+            lengthscale_bounds=tuple(c.lengthscale_bounds),
+            signal_std_bounds=tuple(c.signal_std_bounds),
+            noise_std_bounds=tuple(c.noise_std_bounds), max_iter=c.max_iter,
+        )
+
+    @property
+    def sparse(self) -> bool:
+        """Whether the fitted GPs are sparse (fit: more than sparse_above transitions)."""
+        return self.is_fitted and isinstance(self.gps[0], SparseGaussianProcess)
 
     def fit(self, data: Transitions, seed: int | None = None, progress=None,
             identification: int | None = None) -> ForwardModel:
@@ -135,20 +169,27 @@ class ForwardModel:
             )
         R = dY - self.physics_mean(X)
         coordinates = standardised_coordinates(X, R)
-        rng = np.random.default_rng(seed)
         n = len(data)
-        m = min(n, int(self.config.max_fit_points))
-        subset = np.sort(rng.choice(n, size=m, replace=False)) if m < n else None
-        old = self.gps if (self.config.warm_start and len(self.gps) == len(MODELLED)) else None
+        sparse = n > self.config.sparse_above
+        if not sparse:
+            rng = np.random.default_rng(seed)
+            m = min(n, int(self.config.max_fit_points))
+            subset = np.sort(rng.choice(n, size=m, replace=False)) if m < n else None
+        old = self.gps if (self.config.warm_start and self.is_fitted) else None
+        if old is not None and self.sparse != sparse:
+            old = None  # a warm start passes between fits of one kind only
         gps = []
         outputs = range(len(MODELLED))
         if progress is not None:
             outputs = progress(outputs, desc="forward model", leave=False)
         for j in outputs:
-            gp = self._new_gp(j, seed)
+            gp = self._new_sparse_gp(j, seed) if sparse else self._new_gp(j, seed)
             if old is not None:
                 gp.set_hyperparameters(old[j].lengthscales_, old[j].signal_std_, old[j].noise_std_)
-            gp.fit(X, R[:, j], coordinates[j], fit_rows=subset)
+            if sparse:
+                gp.fit(X, R[:, j], coordinates[j])
+            else:
+                gp.fit(X, R[:, j], coordinates[j], fit_rows=subset)
             gps.append(gp)
         self.gps = gps
         self.X_raw, self.dY_raw = X.copy(), dY.copy()
@@ -262,7 +303,9 @@ class ForwardModel:
         if not self.is_fitted:
             raise RuntimeError("ForwardModel is not fitted")
         coordinates = [gp.coordinates_ for gp in self.gps]  # the GPs' standardisation
-        return {
+        sparse = {f"{k}_{j}": v for j, gp in enumerate(self.gps) if self.sparse
+                  for k, v in gp.posterior_arrays().items()}  # what a prediction needs
+        return sparse | {
             "X": self.X_raw,
             "dY": self.dY_raw,
             "mean_weights": self.mean_weights,
@@ -276,7 +319,8 @@ class ForwardModel:
         }
 
     def save(self, path: str | Path) -> None:
-        meta = {"config": asdict(self.config), "seed": self.seed}
+        meta = {"config": asdict(self.config), "seed": self.seed,
+                "posterior": "sparse" if self.sparse else "exact"}
         artifacts.save_npz(path, KIND, self.to_arrays(), meta)
 
     @staticmethod
@@ -287,6 +331,9 @@ class ForwardModel:
         arrays, meta = artifacts.load_npz(path, KIND)
         try:
             config = ForwardModelConfig(**meta["config"])
+            kind = meta.get("posterior", "exact")  # files before the sparse GPs: exact
+            if kind not in ("exact", "sparse") or (kind == "sparse") != ("beta_0" in arrays):
+                raise ValueError(f"posterior {kind!r} with arrays {sorted(arrays)}")
             model = ForwardModel.from_arrays(arrays, config, int(meta["seed"]))
         except (KeyError, TypeError, ValueError) as err:
             if isinstance(err, artifacts.ArtifactError):
@@ -318,6 +365,13 @@ class ForwardModel:
             raise ValueError(f"array 'lengthscales' must be ({n_out}, {INPUT_DIM}), got {ls.shape}")
         R = dY - fm.physics_mean(X)
         for j in range(n_out):
+            if "beta_0" in arrays:  # a sparse model: its posterior as saved, no data
+                gp = fm._new_sparse_gp(j, seed).set_posterior(
+                    **{k: arrays[f"{k}_{j}"] for k in SparseGaussianProcess.POSTERIOR_ARRAYS},
+                    lengthscales=ls[j], signal_std=float(arrays["signal_std"][j]),
+                    noise_std=float(arrays["noise_std"][j]), coordinates=coordinates[j])
+                fm.gps.append(gp)
+                continue
             gp = fm._new_gp(j, seed)
             gp.set_hyperparameters(
                 ls[j], float(arrays["signal_std"][j]), float(arrays["noise_std"][j])

@@ -31,12 +31,11 @@ def _central(f, x, h=1e-6):
 
 def test_bound_gradients_match_finite_differences():
     X, y, Z = _data()
-    terms = VariationalBound(X, y, Z).evaluate(LOG_THETA, True, inducing_gradient=True)
-    assert terms.jitter == 0.0
-    fd = _central(lambda lt: VariationalBound(X, y, Z).evaluate(lt, False).bound, LOG_THETA)
-    np.testing.assert_allclose(terms.gradient, fd, rtol=1e-6, atol=1e-6)
-    fd_z = _central(lambda U: VariationalBound(X, y, U).evaluate(LOG_THETA, False).bound, Z)
-    np.testing.assert_allclose(terms.inducing_gradient, fd_z, rtol=1e-6, atol=1e-6)
+    for log_theta in (LOG_THETA, np.log([3.0, 0.2, 8.0, 0.7, 1.2])):
+        terms = VariationalBound(X, y, Z).evaluate(log_theta, True)
+        assert terms.jitter == 0.0
+        fd = _central(lambda lt: VariationalBound(X, y, Z).evaluate(lt, False).bound, log_theta)
+        np.testing.assert_allclose(terms.gradient, fd, rtol=1e-6, atol=1e-6)
 
 
 def test_bound_is_below_the_evidence_and_equals_it_with_the_data_as_inducing_inputs():
