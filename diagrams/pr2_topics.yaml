@@ -18,7 +18,7 @@ wrench:             # ethercat_hardware wg06 with enable_ft_sensor; gravity not 
   sensor_offset: [-0.18, 0.0, 0.0]
   sign: 1.0
   rest_force: 11.0
-  rest_tolerance: 6.0
+  rest_tolerance: 8.0
   rest_time: 0.5
 ball:               # the lab's tracker: the ball's centre in base_link at >= 4 Hz
   topic: /ball_tracker/point

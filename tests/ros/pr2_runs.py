@@ -114,8 +114,21 @@ def wait_for_event(log: Path, source: str, reason: str | tuple[str, ...], after:
     return found()
 
 
-def wait_for_rows(log: Path, n: int, timeout: float = 60.0) -> None:
-    assert wait_for(lambda: len(jsonl(log)[0]) >= n, timeout), f"{log}: fewer than {n} rows"
+def wait_for_rows(log: Path, n: int, process: subprocess.Popen | None = None,
+                  timeout: float = 60.0) -> None:
+    """Waits for the run's n-th decision; fails at once, with its output, if the run
+    (`process`) ended first."""
+    def done() -> bool:
+        return len(jsonl(log)[0]) >= n or (process is not None and process.poll() is not None)
+
+    wait_for(done, timeout)
+    if len(jsonl(log)[0]) >= n:
+        return
+    output = ""
+    if process is not None and process.poll() is not None:
+        out, err = process.communicate()
+        output = f" (run-hardware exited {process.returncode}: {out}{err})"
+    raise AssertionError(f"{log}: fewer than {n} rows{output}")
 
 
 def bag_messages(bag: Path, topic: str) -> list[tuple[float, object]]:

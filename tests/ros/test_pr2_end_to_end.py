@@ -103,7 +103,7 @@ def test_faults_in_one_run_each_stop_the_setpoints_or_the_commands_and_are_logge
     log = rig["folder"] / "faults.npz"
     run = run_hardware(rig["scenario"], log, rig["env"], rig["policy"], 120.0)
     try:
-        wait_for_rows(log, 4)
+        wait_for_rows(log, 4, run)
         # (fault, the evidence in the log, (source, reason) each: what found the fault,
         # then what the arm did about it); each fault is cleared once all of it is there
         zero = ("safety_filter", ("STALE", "NON_FINITE"))  # run-hardware sends zero twists
@@ -153,7 +153,7 @@ def test_a_killed_bridge_sends_nothing_more_and_the_run_ends_silent(rig, ros_nod
     watch = SetpointWatch(ros_node)
     run = run_hardware(rig["scenario"], log, rig["env"], rig["policy"], 60.0)
     try:
-        wait_for_rows(log, 4)
+        wait_for_rows(log, 4, run)
         assert wait_for(lambda: watch.count() > 10, 30.0)
         pid = int(next(line for line in _stdout_lines(run) if "bridge is ready" in line)
                   .split("pid ")[1].rstrip(")\n"))
@@ -180,7 +180,7 @@ def test_sigint_stops_run_hardware_and_the_bridge_and_the_arm_holds(rig, ros_nod
     watch = SetpointWatch(ros_node)
     run = run_hardware(rig["scenario"], log, rig["env"], rig["policy"], 60.0)
     try:
-        wait_for_rows(log, 4)
+        wait_for_rows(log, 4, run)
         os.kill(run.pid, signal.SIGINT)
         code, out, err = finish(run, 60)
         ended_at = ros_node.get_time()
@@ -224,21 +224,26 @@ def _stdout_lines(process):
 
 def test_a_wrench_at_rest_that_disagrees_with_the_plank_is_refused(rig, ros_node):
     """The at-rest check: a topic map expecting 40 N at rest (the plank weighs ~11 N on
-    the wrist) stops the run before anything is sent."""
+    the wrist), or one with the wrench's sign flipped (the load then pulls up), stops the
+    run before anything is sent."""
     from drake_phri.station.scenario import load_scenario, save_scenario
 
-    topic_map = rig["folder"] / "heavy_plank_topics.yaml"
-    topic_map.write_text("wrench: {rest_force: 40.0, rest_tolerance: 5.0}\n")
-    scenario = load_scenario(rig["scenario"])
-    scenario.transport.topic_map = str(topic_map)
-    path = rig["folder"] / "heavy_plank.yaml"
-    save_scenario(scenario, path)
     watch = SetpointWatch(ros_node)
-    code, out, err = finish(run_hardware(path, rig["folder"] / "rest.npz", rig["env"],
-                                         rig["policy"], 10.0), 120)
-    assert code == EXIT_AT_REST, out + err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and "at rest" in lines[0] and "40 +- 5 N" in lines[0], err
+    for name, text, expected in (
+        ("heavy_plank", "wrench: {rest_force: 40.0, rest_tolerance: 5.0}\n", "40 +- 5 N"),
+        ("flipped_sign", "wrench: {sign: -1.0}\n", "11 +- 8 N"),
+    ):
+        topic_map = rig["folder"] / f"{name}_topics.yaml"
+        topic_map.write_text(text)
+        scenario = load_scenario(rig["scenario"])
+        scenario.transport.topic_map = str(topic_map)
+        path = rig["folder"] / f"{name}.yaml"
+        save_scenario(scenario, path)
+        code, out, err = finish(run_hardware(path, rig["folder"] / f"{name}.npz", rig["env"],
+                                             rig["policy"], 10.0), 120)
+        assert code == EXIT_AT_REST, out + err
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert len(lines) == 1 and "at rest" in lines[0] and expected in lines[0], err
     assert watch.count() == 0
     watch.close()
 

@@ -60,12 +60,12 @@ def test_the_master_killed_mid_run_stops_the_setpoints_then_sigterm_ends_the_run
     fake = start_fake_pr2(scenario, env)
     run = run_hardware(scenario, log, env, None, 60.0)
     try:
-        wait_for_rows(log, 4)
+        wait_for_rows(log, 4, run)
         master.stop()
         lost = wait_for_event(log, "ros_bridge", "master_lost")
         wait_for_event(log, "ros_bridge", "holding")
         rows = len(jsonl(log)[0])
-        wait_for_rows(log, rows + 2)  # the run goes on: the status still flows
+        wait_for_rows(log, rows + 2, run)  # the run goes on: the status still flows
         os.kill(run.pid, signal.SIGTERM)
         code, out, err = finish(run, 60)
     finally:

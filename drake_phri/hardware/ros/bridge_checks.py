@@ -10,7 +10,7 @@ own exit code (the bridge's, and run-hardware's when it started the bridge):
 | 22 | each of them has the topic map's message type |
 | 23 | the Cartesian controller is running (pr2_controller_manager's list_controllers) |
 | 24 | tf knows the base -> tool transform and the F/T frame |
-| 25 | the wrench at rest agrees with the plank's weight (topic map's wrench.rest_*) |
+| 25 | the wrench at rest pulls the wrist down with the plank's weight (wrench.rest_*) |
 | 26 | the LCM bus to run-hardware opens |
 """
 
@@ -155,14 +155,15 @@ def check_frames(buffer, topics: TopicMap, timeout: float) -> None:
                                "publisher up, and the F/T link in the robot's URDF?") from None
 
 
-def check_at_rest(force_norms: List[float], topics: TopicMap) -> None:
-    """The mean |f| at rest agrees with wrench.rest_force within wrench.rest_tolerance."""
+def check_at_rest(down_forces: List[float], topics: TopicMap) -> None:
+    """The mean downward force at rest (N, base -Z) agrees with wrench.rest_force within
+    wrench.rest_tolerance."""
     w = topics.wrench
-    if not force_norms:
+    if not down_forces:
         raise StartupError(EXIT_AT_REST, f"no wrench on {w.topic} in {w.rest_time:g} s at rest")
-    mean = sum(force_norms) / len(force_norms)
+    mean = sum(down_forces) / len(down_forces)
     if not abs(mean - w.rest_force) <= w.rest_tolerance:
-        raise StartupError(EXIT_AT_REST, f"the wrench at rest is |f| = {mean:.1f} N, the plank "
-                           f"should weigh on the wrist {w.rest_force:g} +- {w.rest_tolerance:g} N "
-                           "(wrench.rest_force): is the plank in the hand, the sensor zeroed "
-                           "without it, and wrench.frame/sign right?")
+        raise StartupError(EXIT_AT_REST, f"the wrench at rest pulls the wrist down with "
+                           f"{mean:.1f} N, the plank should weigh on it {w.rest_force:g} +- "
+                           f"{w.rest_tolerance:g} N (wrench.rest_force): is the plank in the "
+                           "hand, the sensor zeroed without it, and wrench.frame/sign right?")

@@ -61,14 +61,26 @@ def _config(args: argparse.Namespace) -> BridgeConfig:
 
 
 def _at_rest_forces(bridge: RosBridge, seconds: float) -> List[float]:
-    """|f| of every wrench in S during `seconds` s at rest (nothing is sent meanwhile)."""
+    """The downward force (N, along base -Z) of every wrench during `seconds` s at rest
+    (nothing is sent meanwhile): the load in S rotated into base_link with the tool
+    frame's measured orientation, so a wrong frame or sign shows, as |f| would not."""
     import numpy as np
+    import rospy
+
+    from drake_phri.hardware.ros import frames
 
     forces: List[float] = []
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         time.sleep(0.02)
-        forces.extend(float(np.linalg.norm(s[1][3:])) for s in bridge.take_wrenches())
+        samples = bridge.take_wrenches()
+        if not samples:
+            continue
+        r = bridge.buffer.lookup_transform(bridge.topics.pose.base_frame,
+                                           bridge.topics.pose.tool_frame,
+                                           rospy.Time(0)).transform.rotation
+        R = frames.quaternion_matrix([r.x, r.y, r.z, r.w])
+        forces.extend(float(-(R @ np.asarray(s[1][3:]))[2]) for s in samples)
     return forces
 
 

@@ -54,11 +54,14 @@ class WrenchTopic:
     # shifted into S with the robot's own tf.
     sensor_offset: List[float] = field(default_factory=lambda: [-0.18, 0.0, 0.0])
     sign: float = 1.0  # -1 where the driver reports the wrench the sensor applies
-    # The check at rest, before anything is sent: |f| averaged over rest_time s must be
-    # within rest_tolerance of rest_force (N): the palm and the arm's share of the plank
-    # (11 N with a partner carrying half, 16.5 N with none).
+    # The check at rest, before anything is sent: the downward force (base -Z, from the
+    # load in S and the tool's measured orientation) averaged over rest_time s must be
+    # within rest_tolerance of rest_force (N): the palm and the arm's share of the plank,
+    # 11 N with a partner carrying half, 16.5 N with none, 5 N where the partner's hands
+    # sit below the robot's grip and carry more. A sensor zeroed with the plank in the
+    # hand (0 N), a wrong sign (negative) or a frame turned away from S fails it.
     rest_force: float = 11.0
-    rest_tolerance: float = 6.0
+    rest_tolerance: float = 8.0
     rest_time: float = 0.5
 
 
